@@ -1,0 +1,137 @@
+#include "host/device.hpp"
+
+#include <algorithm>
+#include <cctype>
+#include <cstdlib>
+#include <sstream>
+
+namespace waft {
+
+namespace {
+
+std::string lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+  return s;
+}
+
+std::string trim(std::string s) {
+  while (!s.empty() && (s.back() == '\0' || std::isspace(static_cast<unsigned char>(s.back()))))
+    s.pop_back();
+  return s;
+}
+
+DeviceInfo describe(const cl::Platform& p, const cl::Device& d, int index) {
+  DeviceInfo i;
+  i.index = index;
+  i.platform = p;
+  i.device = d;
+  i.platform_name = trim(p.getInfo<CL_PLATFORM_NAME>());
+  i.platform_version = trim(p.getInfo<CL_PLATFORM_VERSION>());
+  i.name = trim(d.getInfo<CL_DEVICE_NAME>());
+  i.vendor = trim(d.getInfo<CL_DEVICE_VENDOR>());
+  i.version = trim(d.getInfo<CL_DEVICE_VERSION>());
+  i.driver_version = trim(d.getInfo<CL_DRIVER_VERSION>());
+  i.opencl_c_version = trim(d.getInfo<CL_DEVICE_OPENCL_C_VERSION>());
+  i.extensions = trim(d.getInfo<CL_DEVICE_EXTENSIONS>());
+  const cl_device_type t = d.getInfo<CL_DEVICE_TYPE>();
+  i.device_class = (t & CL_DEVICE_TYPE_GPU)   ? DeviceClass::GPU
+                   : (t & CL_DEVICE_TYPE_CPU) ? DeviceClass::CPU
+                                              : DeviceClass::Other;
+  i.compute_units = d.getInfo<CL_DEVICE_MAX_COMPUTE_UNITS>();
+  i.global_mem_bytes = d.getInfo<CL_DEVICE_GLOBAL_MEM_SIZE>();
+  i.local_mem_bytes = d.getInfo<CL_DEVICE_LOCAL_MEM_SIZE>();
+  i.max_alloc_bytes = d.getInfo<CL_DEVICE_MAX_MEM_ALLOC_SIZE>();
+  i.max_work_group_size = d.getInfo<CL_DEVICE_MAX_WORK_GROUP_SIZE>();
+  i.base_addr_align_bytes = std::max<unsigned>(d.getInfo<CL_DEVICE_MEM_BASE_ADDR_ALIGN>() / 8, 4);
+  i.local_mem_is_dedicated = d.getInfo<CL_DEVICE_LOCAL_MEM_TYPE>() == CL_LOCAL;
+  i.fp16 = i.has_extension("cl_khr_fp16");
+  i.subgroups = i.has_extension("cl_khr_subgroups") || i.has_extension("cl_intel_subgroups");
+  return i;
+}
+
+}  // namespace
+
+std::string DeviceInfo::type_name() const {
+  switch (device_class) {
+    case DeviceClass::CPU:
+      return "CPU";
+    case DeviceClass::GPU:
+      return "GPU";
+    default:
+      return "other";
+  }
+}
+
+bool DeviceInfo::has_extension(const std::string& ext) const {
+  std::istringstream in(extensions);
+  std::string e;
+  while (in >> e)
+    if (e == ext) return true;
+  return false;
+}
+
+std::vector<DeviceInfo> list_devices() {
+  std::vector<DeviceInfo> out;
+  std::vector<cl::Platform> platforms;
+  // No ICD or no platform is not an error here: the caller reports "no OpenCL device".
+  if (cl::Platform::get(&platforms) != CL_SUCCESS) return out;
+  for (const auto& p : platforms) {
+    std::vector<cl::Device> devices;
+    try {
+      p.getDevices(CL_DEVICE_TYPE_ALL, &devices);
+    } catch (const cl::Error&) {
+      continue;  // a platform with no devices answers CL_DEVICE_NOT_FOUND
+    }
+    for (const auto& d : devices) out.push_back(describe(p, d, static_cast<int>(out.size())));
+  }
+  return out;
+}
+
+std::string device_spec_from_env() {
+  const char* s = std::getenv("WAFT_DEVICE");
+  return s ? std::string(s) : std::string();
+}
+
+DeviceInfo select_device(const std::string& spec) {
+  std::vector<DeviceInfo> all = cl_try("listing OpenCL devices", list_devices);
+  if (all.empty())
+    throw Error(
+        "no OpenCL device found: install an OpenCL driver (for the CPU: apt-get install "
+        "pocl-opencl-icd)");
+  if (spec.empty()) {
+    for (auto cls : {DeviceClass::GPU, DeviceClass::CPU})
+      for (const auto& d : all)
+        if (d.device_class == cls) return d;
+    return all.front();
+  }
+  const bool numeric =
+      std::all_of(spec.begin(), spec.end(), [](unsigned char c) { return std::isdigit(c); });
+  if (numeric) {
+    const long idx = std::strtol(spec.c_str(), nullptr, 10);
+    if (idx >= 0 && idx < static_cast<long>(all.size())) return all[idx];
+  } else {
+    const std::string want = lower(spec);
+    for (const auto& d : all)
+      if (lower(d.platform_name + " / " + d.name).find(want) != std::string::npos) return d;
+  }
+  std::ostringstream msg;
+  msg << "no OpenCL device matches '" << spec << "'; available devices:";
+  for (const auto& d : all)
+    msg << "\n  " << d.index << ": " << d.name << " (" << d.platform_name << ", " << d.type_name()
+        << ")";
+  throw Error(msg.str());
+}
+
+Device::Device(const DeviceInfo& info) : info_(info) {
+  cl_try("creating the OpenCL context for " + info_.name, [&] {
+    context_ = cl::Context(info_.device);
+    queue_ = cl::CommandQueue(context_, info_.device, CL_QUEUE_PROFILING_ENABLE);
+  });
+  programs_ = std::make_unique<ProgramCache>(*this, ProgramCache::default_dir());
+}
+
+std::shared_ptr<Device> Device::open(const std::string& spec) {
+  return std::make_shared<Device>(select_device(spec.empty() ? device_spec_from_env() : spec));
+}
+
+}  // namespace waft

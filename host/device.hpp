@@ -1,0 +1,72 @@
+// OpenCL platforms and devices: listing, choosing one by index or name, and the context and
+// in-order profiling queue that every graph on that device uses.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "host/cl.hpp"
+#include "host/program_cache.hpp"
+
+namespace waft {
+
+enum class DeviceClass { CPU, GPU, Other };
+
+struct DeviceInfo {
+  int index = 0;  // position in list_devices(), the number --device accepts
+  std::string platform_name, platform_version;
+  std::string name, vendor, version, driver_version, opencl_c_version, extensions;
+  DeviceClass device_class = DeviceClass::Other;
+  unsigned compute_units = 0;
+  uint64_t global_mem_bytes = 0, local_mem_bytes = 0, max_alloc_bytes = 0;
+  size_t max_work_group_size = 0;
+  unsigned base_addr_align_bytes = 0;   // sub-buffer origins must be multiples of this
+  bool local_mem_is_dedicated = false;  // CL_LOCAL (true on GPUs), CL_GLOBAL on PoCL
+  bool fp16 = false;                    // cl_khr_fp16
+  bool subgroups = false;               // cl_khr_subgroups or cl_intel_subgroups
+  cl::Device device;
+  cl::Platform platform;
+
+  std::string type_name() const;
+  bool has_extension(const std::string& ext) const;
+};
+
+// Every device of every platform, in platform order. Empty when no ICD is installed.
+std::vector<DeviceInfo> list_devices();
+
+// spec: "" (default: the first GPU, else the first CPU, else the first device), a decimal index
+// into list_devices(), or a case-insensitive substring of "platform name / device name".
+// Throws waft::Error listing the available devices when nothing matches.
+DeviceInfo select_device(const std::string& spec);
+
+// The device spec from the WAFT_DEVICE environment variable, or "" when unset.
+std::string device_spec_from_env();
+
+// A chosen device with its context and one in-order queue with profiling enabled. Shared by the
+// graphs and programs built on it; not copyable (it owns the OpenCL objects).
+class Device {
+ public:
+  explicit Device(const DeviceInfo& info);
+  Device(const Device&) = delete;
+  Device& operator=(const Device&) = delete;
+
+  // select_device(spec), with spec falling back to WAFT_DEVICE when empty.
+  static std::shared_ptr<Device> open(const std::string& spec = "");
+
+  const DeviceInfo& info() const { return info_; }
+  const cl::Context& context() const { return context_; }
+  cl::CommandQueue& queue() { return queue_; }
+  bool is_cpu() const { return info_.device_class == DeviceClass::CPU; }
+  // Programs built for this device (memory and disk cache, ProgramCache::default_dir()).
+  ProgramCache& programs() { return *programs_; }
+
+ private:
+  DeviceInfo info_;
+  cl::Context context_;
+  cl::CommandQueue queue_;
+  std::unique_ptr<ProgramCache> programs_;
+};
+
+}  // namespace waft

@@ -1,0 +1,301 @@
+#include "host/graph.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <numeric>
+
+namespace waft {
+
+namespace {
+
+size_t align_up(size_t v, size_t a) {
+  return (v + a - 1) / a * a;
+}
+
+}  // namespace
+
+Graph::Graph(std::shared_ptr<Device> device, GraphOptions options)
+    : device_(std::move(device)), options_(options), tuning_(Tuning::for_device(device_->info())) {}
+
+size_t Graph::check(TensorId t) const {
+  if (t < 0 || t >= static_cast<TensorId>(tensors_.size()))
+    throw Error("graph: invalid tensor id " + std::to_string(t));
+  return static_cast<size_t>(t);
+}
+
+TensorId Graph::add_tensor(TensorDesc d) {
+  if (compiled_) throw Error("graph: cannot add tensor '" + d.name + "' after compile()");
+  if (d.shape.n <= 0 || d.shape.h <= 0 || d.shape.w <= 0 || d.shape.c <= 0)
+    throw Error("graph: tensor '" + d.name + "' has an empty shape " + d.shape.str());
+  // Names stay unique so that lookups (and dumps against reference intermediates) are exact.
+  if (by_name_.count(d.name)) {
+    int k = 2;
+    while (by_name_.count(d.name + "#" + std::to_string(k))) ++k;
+    d.name += "#" + std::to_string(k);
+  }
+  const TensorId id = static_cast<TensorId>(tensors_.size());
+  by_name_[d.name] = id;
+  tensors_.push_back(std::move(d));
+  return id;
+}
+
+TensorId Graph::input(const std::string& name, Shape shape) {
+  TensorDesc d;
+  d.name = name;
+  d.shape = shape;
+  d.is_input = true;
+  return add_tensor(std::move(d));
+}
+
+TensorId Graph::tensor(const std::string& name, Shape shape) {
+  TensorDesc d;
+  d.name = name;
+  d.shape = shape;
+  return add_tensor(std::move(d));
+}
+
+TensorId Graph::external(const std::string& name, Shape shape, cl::Buffer buffer) {
+  TensorDesc d;
+  d.name = name;
+  d.shape = shape;
+  d.is_external = true;
+  d.buffer = std::move(buffer);
+  return add_tensor(std::move(d));
+}
+
+TensorId Graph::constant(const std::string& name, Shape shape, const std::vector<float>& data) {
+  if (data.size() != shape.numel())
+    throw Error("graph: constant '" + name + "' has " + std::to_string(data.size()) +
+                " values for shape " + shape.str());
+  cl::Buffer buf = cl_try("allocating constant '" + name + "'", [&] {
+    return cl::Buffer(device_->context(), CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR,
+                      data.size() * sizeof(float), const_cast<float*>(data.data()));
+  });
+  return external(name, shape, std::move(buf));
+}
+
+void Graph::mark_output(TensorId t) {
+  tensors_.at(check(t)).is_output = true;
+}
+
+TensorId Graph::find(const std::string& name) const {
+  auto it = by_name_.find(name);
+  return it == by_name_.end() ? kNoTensor : it->second;
+}
+
+int Graph::add_node(NodeDesc node) {
+  if (compiled_) throw Error("graph: cannot add node '" + node.name + "' after compile()");
+  if (node.global.empty() || node.global.size() > 3)
+    throw Error("graph: node '" + node.name + "' needs 1 to 3 global dimensions");
+  if (!node.local.empty()) {
+    if (node.local.size() != node.global.size())
+      throw Error("graph: node '" + node.name + "' has local and global sizes of different rank");
+    for (size_t d = 0; d < node.global.size(); ++d)
+      if (node.local[d] == 0 || node.global[d] % node.local[d] != 0)
+        throw Error("graph: node '" + node.name + "': global size " +
+                    std::to_string(node.global[d]) + " is not a multiple of local size " +
+                    std::to_string(node.local[d]) + " (OpenCL 1.2 has no partial work-groups)");
+  }
+  const int index = static_cast<int>(nodes_.size());
+  for (const Arg& a : node.args) {
+    if (!a.is_tensor()) continue;
+    TensorDesc& t = tensors_.at(check(a.tensor));
+    if (t.first_use < 0) t.first_use = index;
+    t.last_use = index;
+  }
+  nodes_.push_back(std::move(node));
+  return index;
+}
+
+void Graph::plan_memory() {
+  const int last = std::max(0, static_cast<int>(nodes_.size()) - 1);
+  const size_t align = std::max<size_t>(device_->info().base_addr_align_bytes, 64);
+  std::vector<TensorId> planned;
+  plan_ = MemoryPlan{};
+  for (TensorId id = 0; id < tensor_count(); ++id) {
+    TensorDesc& t = tensors_[id];
+    if (t.is_external) {
+      plan_.external_bytes += t.bytes();
+      continue;
+    }
+    // Inputs live throughout, so that a replay without rewriting them gives the same result.
+    if (t.is_input) t.first_use = 0;
+    if (t.is_input || t.is_output || t.first_use < 0) t.last_use = last;
+    if (t.first_use < 0) t.first_use = 0;  // never used: still allocated, lives throughout
+    planned.push_back(id);
+    plan_.sum_bytes += align_up(t.bytes(), align);
+  }
+  plan_.tensors = static_cast<int>(planned.size());
+  // Greedy by size (largest first): each tensor takes the lowest offset that does not overlap
+  // any already placed tensor whose lifetime intersects its own.
+  std::sort(planned.begin(), planned.end(), [&](TensorId a, TensorId b) {
+    return tensors_[a].bytes() != tensors_[b].bytes() ? tensors_[a].bytes() > tensors_[b].bytes()
+                                                      : a < b;
+  });
+  std::vector<TensorId> placed;
+  size_t next_private = 0;
+  for (TensorId id : planned) {
+    TensorDesc& t = tensors_[id];
+    const size_t size = align_up(t.bytes(), align);
+    if (!options_.reuse_memory) {
+      t.offset = next_private;
+      next_private += size;
+    } else {
+      std::vector<std::pair<size_t, size_t>> busy;  // [begin, end) byte ranges in use
+      for (TensorId o : placed) {
+        const TensorDesc& u = tensors_[o];
+        if (u.first_use <= t.last_use && t.first_use <= u.last_use)
+          busy.emplace_back(u.offset, u.offset + align_up(u.bytes(), align));
+      }
+      std::sort(busy.begin(), busy.end());
+      size_t candidate = 0;
+      for (const auto& [b, e] : busy) {
+        if (candidate + size <= b) break;
+        candidate = std::max(candidate, e);
+      }
+      t.offset = candidate;
+    }
+    placed.push_back(id);
+    plan_.peak_bytes = std::max(plan_.peak_bytes, t.offset + size);
+  }
+}
+
+void Graph::compile() {
+  if (compiled_) return;
+  const auto t0 = std::chrono::steady_clock::now();
+  plan_memory();
+  const DeviceInfo& info = device_->info();
+  if (plan_.peak_bytes > info.max_alloc_bytes)
+    throw Error("graph: activations need " + std::to_string(plan_.peak_bytes >> 20) +
+                " MiB at once but " + info.name + " allows buffers of at most " +
+                std::to_string(info.max_alloc_bytes >> 20) + " MiB");
+  if (plan_.peak_bytes > 0) {
+    arena_ =
+        cl_try("allocating the " + std::to_string(plan_.peak_bytes >> 20) + " MiB activation arena",
+               [&] { return cl::Buffer(device_->context(), CL_MEM_READ_WRITE, plan_.peak_bytes); });
+    for (TensorDesc& t : tensors_) {
+      if (t.is_external) continue;
+      cl_buffer_region region{t.offset, t.bytes()};
+      t.buffer = cl_try("creating the sub-buffer of tensor '" + t.name + "'", [&] {
+        return arena_.createSubBuffer(CL_MEM_READ_WRITE, CL_BUFFER_CREATE_TYPE_REGION, &region);
+      });
+    }
+  }
+  kernels_.clear();
+  kernels_.reserve(nodes_.size());
+  for (const NodeDesc& n : nodes_) {
+    const cl::Program& program = device_->programs().get(n.family, n.options);
+    cl::Kernel k = cl_try("creating kernel " + n.kernel + " of kernels/" + n.family + ".cl",
+                          [&] { return cl::Kernel(program, n.kernel.c_str()); });
+    for (size_t i = 0; i < n.args.size(); ++i) {
+      const Arg& a = n.args[i];
+      const cl_uint idx = static_cast<cl_uint>(i);
+      cl_try(
+          "setting argument " + std::to_string(i) + " of node '" + n.name + "' (" + n.kernel + ")",
+          [&] {
+            switch (a.kind) {
+              case Arg::Kind::In:
+              case Arg::Kind::Out:
+              case Arg::Kind::InOut:
+                k.setArg(idx, tensors_[a.tensor].buffer);
+                break;
+              case Arg::Kind::Int:
+                k.setArg(idx, static_cast<cl_int>(a.i));
+                break;
+              case Arg::Kind::Float:
+                k.setArg(idx, static_cast<cl_float>(a.f));
+                break;
+              case Arg::Kind::Local:
+                k.setArg(idx, cl::Local(a.local_bytes));
+                break;
+            }
+          });
+    }
+    kernels_.push_back(std::move(k));
+  }
+  events_.assign(nodes_.size(), cl::Event());
+  compiled_ = true;
+  compile_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void Graph::write(TensorId t, const std::vector<float>& data) {
+  if (!compiled_) compile();
+  TensorDesc& d = tensors_.at(check(t));
+  if (data.size() != d.shape.numel())
+    throw Error("graph: writing " + std::to_string(data.size()) + " values into tensor '" + d.name +
+                "' of shape " + d.shape.str());
+  cl_try("writing tensor '" + d.name + "'", [&] {
+    device_->queue().enqueueWriteBuffer(d.buffer, CL_TRUE, 0, d.bytes(), data.data());
+  });
+}
+
+std::vector<float> Graph::read(TensorId t) {
+  if (!compiled_) throw Error("graph: read() before compile()");
+  TensorDesc& d = tensors_.at(check(t));
+  std::vector<float> out(d.shape.numel());
+  cl_try("reading tensor '" + d.name + "'",
+         [&] { device_->queue().enqueueReadBuffer(d.buffer, CL_TRUE, 0, d.bytes(), out.data()); });
+  return out;
+}
+
+void Graph::enqueue() {
+  if (!compiled_) compile();
+  cl::CommandQueue& q = device_->queue();
+  for (size_t i = 0; i < nodes_.size(); ++i) {
+    const NodeDesc& n = nodes_[i];
+    auto range = [](const std::vector<size_t>& v) {
+      if (v.empty()) return cl::NullRange;
+      if (v.size() == 1) return cl::NDRange(v[0]);
+      if (v.size() == 2) return cl::NDRange(v[0], v[1]);
+      return cl::NDRange(v[0], v[1], v[2]);
+    };
+    cl_try("enqueueing node '" + n.name + "' (" + n.family + "/" + n.kernel + ")", [&] {
+      q.enqueueNDRangeKernel(kernels_[i], cl::NullRange, range(n.global), range(n.local), nullptr,
+                             options_.profile ? &events_[i] : nullptr);
+    });
+  }
+  ran_ = true;
+}
+
+void Graph::finish() {
+  cl_try("waiting for the graph to finish", [&] { device_->queue().finish(); });
+}
+
+std::vector<NodeTiming> Graph::node_timings() const {
+  std::vector<NodeTiming> out;
+  if (!options_.profile || !ran_) return out;
+  for (size_t i = 0; i < nodes_.size(); ++i) {
+    NodeTiming t{nodes_[i].name, nodes_[i].family, 0, nodes_[i].flops};
+    cl_try("reading the profile of node '" + nodes_[i].name + "'", [&] {
+      const cl_ulong s = events_[i].getProfilingInfo<CL_PROFILING_COMMAND_START>();
+      const cl_ulong e = events_[i].getProfilingInfo<CL_PROFILING_COMMAND_END>();
+      t.ms = static_cast<double>(e - s) * 1e-6;
+    });
+    out.push_back(std::move(t));
+  }
+  return out;
+}
+
+std::vector<FamilyTiming> Graph::family_timings() const {
+  std::map<std::string, FamilyTiming> by;
+  for (const NodeTiming& n : node_timings()) {
+    FamilyTiming& f = by[n.family];
+    f.family = n.family;
+    f.ms += n.ms;
+    f.flops += n.flops;
+    ++f.launches;
+  }
+  std::vector<FamilyTiming> out;
+  for (auto& [k, v] : by) out.push_back(v);
+  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.ms > b.ms; });
+  return out;
+}
+
+bool Graph::share_memory(TensorId a, TensorId b) const {
+  const TensorDesc& x = desc(a);
+  const TensorDesc& y = desc(b);
+  if (x.is_external || y.is_external || !compiled_) return false;
+  return x.offset < y.offset + y.bytes() && y.offset < x.offset + x.bytes();
+}
+
+}  // namespace waft

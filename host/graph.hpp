@@ -1,0 +1,150 @@
+// The host graph: kernel launches over named tensors, built once for a given input size and
+// replayed for every inference. compile() plans memory (tensors whose lifetimes do not overlap
+// share bytes of one arena), builds the programs, creates one cl::Kernel per node and sets its
+// arguments and work sizes; run() only enqueues. Per-node timing comes from OpenCL events.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "host/cl.hpp"
+#include "host/device.hpp"
+#include "host/tensor.hpp"
+#include "host/tuning.hpp"
+
+namespace waft {
+
+// One kernel argument of a node. Tensor arguments say whether the kernel reads or writes them,
+// which is what the memory planner's lifetimes are made of.
+struct Arg {
+  enum class Kind { In, Out, InOut, Int, Float, Local };
+  Kind kind;
+  TensorId tensor = kNoTensor;
+  int i = 0;
+  float f = 0;
+  size_t local_bytes = 0;
+
+  static Arg in(TensorId t) { return {Kind::In, t}; }
+  static Arg out(TensorId t) { return {Kind::Out, t}; }
+  static Arg inout(TensorId t) { return {Kind::InOut, t}; }
+  static Arg integer(int v) { return {Kind::Int, kNoTensor, v}; }
+  static Arg real(float v) { return {Kind::Float, kNoTensor, 0, v}; }
+  static Arg local(size_t bytes) { return {Kind::Local, kNoTensor, 0, 0, bytes}; }
+  bool is_tensor() const { return kind == Kind::In || kind == Kind::Out || kind == Kind::InOut; }
+};
+
+struct NodeDesc {
+  std::string name;     // unique-ish label, e.g. "enc.block3.attn.qkv"
+  std::string family;   // kernel family = kernels/<family>.cl, the unit of per-family timing
+  std::string kernel;   // kernel function name inside the family
+  std::string options;  // build options (-D defines) of the program variant
+  std::vector<Arg> args;
+  std::vector<size_t> global;  // 1 to 3 dims, each a multiple of local
+  std::vector<size_t> local;   // empty: let the driver choose
+  double flops = 0;            // counted arithmetic (2 per multiply-add), for GFLOP/s
+};
+
+struct TensorDesc {
+  std::string name;
+  Shape shape;
+  DType dtype = DType::F32;
+  bool is_input = false, is_output = false, is_external = false;
+  int first_use = -1, last_use = -1;  // node indices; inputs start at 0, outputs end at the last
+  size_t offset = 0;                  // byte offset in the arena (planned tensors)
+  size_t bytes() const { return shape.numel() * dtype_bytes(dtype); }
+  cl::Buffer buffer;
+};
+
+struct GraphOptions {
+  bool reuse_memory = true;  // false: every tensor gets its own bytes (for checking the planner)
+  bool profile = true;       // keep one event per node for timing
+};
+
+struct MemoryPlan {
+  size_t peak_bytes = 0;      // arena size: what the planned tensors need at once
+  size_t sum_bytes = 0;       // every planned tensor with its own bytes
+  size_t external_bytes = 0;  // weights and other tensors outside the arena
+  int tensors = 0;
+};
+
+struct NodeTiming {
+  std::string name, family;
+  double ms = 0;
+  double flops = 0;
+};
+
+struct FamilyTiming {
+  std::string family;
+  double ms = 0;
+  double flops = 0;
+  int launches = 0;
+};
+
+class Graph {
+ public:
+  explicit Graph(std::shared_ptr<Device> device, GraphOptions options = {});
+
+  Device& device() { return *device_; }
+  const Tuning& tuning() const { return tuning_; }
+  void set_tuning(const Tuning& t) { tuning_ = t; }
+
+  // --- building -----------------------------------------------------------------------------
+  TensorId input(const std::string& name, Shape shape);   // written by the host before run()
+  TensorId tensor(const std::string& name, Shape shape);  // an intermediate
+  // A tensor that lives outside the arena in a buffer owned elsewhere (weights shared by the
+  // graphs of several input sizes).
+  TensorId external(const std::string& name, Shape shape, cl::Buffer buffer);
+  // Uploads host data into its own buffer now; data.size() must equal shape.numel().
+  TensorId constant(const std::string& name, Shape shape, const std::vector<float>& data);
+  void mark_output(TensorId t);  // kept until the end of run(), readable afterwards
+  int add_node(NodeDesc node);
+
+  // --- compiling and running ----------------------------------------------------------------
+  void compile();
+  bool compiled() const { return compiled_; }
+  void write(TensorId t, const std::vector<float>& data);
+  std::vector<float> read(TensorId t);
+  void enqueue();  // every node, in order, no host wait
+  void finish();   // the one wait
+  void run() {
+    enqueue();
+    finish();
+  }
+
+  // --- inspection ---------------------------------------------------------------------------
+  const TensorDesc& desc(TensorId t) const { return tensors_.at(check(t)); }
+  const Shape& shape(TensorId t) const { return desc(t).shape; }
+  TensorId find(const std::string& name) const;  // kNoTensor when absent
+  const std::vector<NodeDesc>& nodes() const { return nodes_; }
+  int tensor_count() const { return static_cast<int>(tensors_.size()); }
+  const MemoryPlan& memory_plan() const { return plan_; }
+  // Timings of the last run (requires GraphOptions::profile).
+  std::vector<NodeTiming> node_timings() const;
+  std::vector<FamilyTiming> family_timings() const;
+  // True when a and b were given overlapping bytes of the arena.
+  bool share_memory(TensorId a, TensorId b) const;
+  double compile_seconds() const { return compile_seconds_; }
+
+ private:
+  size_t check(TensorId t) const;
+  TensorId add_tensor(TensorDesc d);
+  void plan_memory();
+
+  std::shared_ptr<Device> device_;
+  GraphOptions options_;
+  Tuning tuning_;
+  std::vector<TensorDesc> tensors_;
+  std::map<std::string, TensorId> by_name_;
+  std::vector<NodeDesc> nodes_;
+  std::vector<cl::Kernel> kernels_;
+  std::vector<cl::Event> events_;
+  cl::Buffer arena_;
+  MemoryPlan plan_;
+  bool compiled_ = false;
+  bool ran_ = false;
+  double compile_seconds_ = 0;
+};
+
+}  // namespace waft

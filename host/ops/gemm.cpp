@@ -1,0 +1,120 @@
+#include "host/ops/gemm.hpp"
+
+#include <algorithm>
+
+namespace waft::ops {
+
+std::vector<float> pack_linear_weight(const std::vector<float>& w_out_in, int out, int in) {
+  if (w_out_in.size() != static_cast<size_t>(out) * in)
+    throw Error("pack_linear_weight: " + std::to_string(w_out_in.size()) + " values for [" +
+                std::to_string(out) + ", " + std::to_string(in) + "]");
+  const int ldb = gemm_ldb(out);
+  std::vector<float> p(static_cast<size_t>(in) * ldb, 0.f);
+  for (int o = 0; o < out; ++o)
+    for (int i = 0; i < in; ++i) p[static_cast<size_t>(i) * ldb + o] = w_out_in[size_t(o) * in + i];
+  return p;
+}
+
+std::vector<float> pack_channel_vector(const std::vector<float>& v, int out) {
+  if (v.size() != static_cast<size_t>(out))
+    throw Error("pack_channel_vector: " + std::to_string(v.size()) + " values for " +
+                std::to_string(out) + " channels");
+  std::vector<float> p(gemm_ldb(out), 0.f);
+  std::copy(v.begin(), v.end(), p.begin());
+  return p;
+}
+
+LinearWeights upload_linear(Graph& g, const std::string& name, const std::vector<float>& w_out_in,
+                            const std::vector<float>& bias, int out, int in) {
+  LinearWeights lw;
+  lw.in = in;
+  lw.out = out;
+  lw.w = g.constant(name + ".weight", Shape{1, 1, in, gemm_ldb(out)},
+                    pack_linear_weight(w_out_in, out, in));
+  if (!bias.empty())
+    lw.bias =
+        g.constant(name + ".bias", Shape{1, 1, 1, gemm_ldb(out)}, pack_channel_vector(bias, out));
+  return lw;
+}
+
+void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, const LinearWeights& w,
+               TensorId out, int out_offset, const GemmEpilogue& e) {
+  const Shape xs = g.shape(x), os = g.shape(out);
+  const int M = static_cast<int>(xs.pixels());
+  const int N = w.out, K = w.in;
+  require(x_offset >= 0 && x_offset + K <= xs.c, "gemm", name,
+          "input channels [" + std::to_string(x_offset) + ", " + std::to_string(x_offset + K) +
+              ") exceed " + xs.str());
+  require(static_cast<int>(os.pixels()) == M, "gemm", name,
+          "output " + os.str() + " and input " + xs.str() + " differ in rows");
+  require(out_offset >= 0 && out_offset + N <= os.c, "gemm", name,
+          "output channels exceed " + os.str());
+  require(g.shape(w.w).w == K && g.shape(w.w).c == gemm_ldb(N), "gemm", name,
+          "weight tensor " + g.shape(w.w).str() + " is not packed for in=" + std::to_string(K) +
+              ", out=" + std::to_string(N));
+  int ldr = 0;
+  if (e.residual != kNoTensor) {
+    const Shape rs = g.shape(e.residual);
+    require(static_cast<int>(rs.pixels()) == M && rs.c >= N, "gemm", name,
+            "residual " + rs.str() + " does not match the output rows/channels");
+    ldr = rs.c;
+  }
+  const Tuning& t = g.tuning();
+  const bool tiled = t.gemm == KernelStyle::Tiled;
+  NodeDesc node;
+  node.name = name;
+  node.family = "gemm";
+  node.options = "-DHAS_BIAS=" + std::to_string(w.bias != kNoTensor) +
+                 " -DHAS_SCALE=" + std::to_string(e.scale != kNoTensor) +
+                 " -DHAS_RES=" + std::to_string(e.residual != kNoTensor) +
+                 " -DACT=" + std::to_string(static_cast<int>(e.act));
+  const TensorId dummy = w.w;  // a valid buffer for operands the variant never reads
+  const bool in_place = e.residual == out;
+  node.args = {Arg::integer(M),
+               Arg::integer(N),
+               Arg::integer(K),
+               Arg::in(x),
+               Arg::integer(x_offset),
+               Arg::integer(xs.c),
+               Arg::in(w.w),
+               Arg::integer(gemm_ldb(N)),
+               Arg::in(w.bias != kNoTensor ? w.bias : dummy),
+               Arg::in(e.scale != kNoTensor ? e.scale : dummy),
+               Arg::in(e.residual != kNoTensor ? e.residual : dummy),
+               Arg::integer(0),
+               Arg::integer(ldr),
+               in_place ? Arg::inout(out) : Arg::out(out),
+               Arg::integer(out_offset),
+               Arg::integer(os.c)};
+  if (tiled) {
+    node.kernel = "gemm_tiled";
+    node.options += " -DTM=" + std::to_string(t.gemm_tm) + " -DTN=" + std::to_string(t.gemm_tn) +
+                    " -DTK=" + std::to_string(t.gemm_tk) + " -DWM=" + std::to_string(t.gemm_wm) +
+                    " -DWN=" + std::to_string(t.gemm_wn);
+    node.local = {size_t(t.gemm_tn / t.gemm_wn), size_t(t.gemm_tm / t.gemm_wm)};
+    node.global = {size_t(ceil_div(N, t.gemm_tn)) * node.local[0],
+                   size_t(ceil_div(M, t.gemm_tm)) * node.local[1]};
+  } else {
+    node.kernel = "gemm_cpu";
+    // Fixed local sizes (PoCL compiles one work-group function per local size); about 16
+    // work-items per group, wide along columns when there are enough.
+    const size_t cols = size_t(ceil_div(N, 32)), rows = size_t(ceil_div(M, 8));
+    const size_t lx = std::min<size_t>(cols, 4);
+    const size_t ly = std::max<size_t>(1, 16 / lx);
+    node.local = {lx, ly};
+    node.global = {round_up(cols, lx), round_up(rows, ly)};
+  }
+  node.flops = 2.0 * M * N * K;
+  g.add_node(std::move(node));
+}
+
+TensorId linear(Graph& g, const std::string& name, TensorId x, const LinearWeights& w,
+                const GemmEpilogue& e) {
+  Shape s = g.shape(x);
+  s.c = w.out;
+  const TensorId y = g.tensor(name, s);
+  gemm_into(g, name, x, 0, w, y, 0, e);
+  return y;
+}
+
+}  // namespace waft::ops

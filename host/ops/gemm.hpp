@@ -1,0 +1,50 @@
+// GEMM for linear layers and 1x1 convolutions (kernels/gemm.cl), with fused epilogues:
+//   out[p, out_off + j] = residual[p, j] + scale[j] * act(sum_k x[p, x_off + k] W[k, j] + bias[j])
+// over the rows p of a channels-last tensor. The variant (CPU-style or local-memory tiles) comes
+// from the graph's Tuning.
+#pragma once
+
+#include <vector>
+
+#include "host/ops/op_util.hpp"
+
+namespace waft::ops {
+
+// Columns of packed weights are padded to a multiple of this (the CPU kernel's column block).
+constexpr int kGemmColumnBlock = 32;
+inline int gemm_ldb(int out) {
+  return static_cast<int>(round_up(out, kGemmColumnBlock));
+}
+
+// PyTorch [out, in] (Linear, or a 1x1 Conv2d's [out, in, 1, 1]) -> [in, gemm_ldb(out)],
+// zero-padded.
+std::vector<float> pack_linear_weight(const std::vector<float>& w_out_in, int out, int in);
+// A per-output-channel vector (bias, layer-scale) zero-padded to gemm_ldb(out).
+std::vector<float> pack_channel_vector(const std::vector<float>& v, int out);
+
+struct LinearWeights {
+  TensorId w = kNoTensor;     // [1, 1, in, gemm_ldb(out)]
+  TensorId bias = kNoTensor;  // [1, 1, 1, gemm_ldb(out)] or none
+  int in = 0, out = 0;
+};
+
+// Packs and uploads (as graph constants) a PyTorch-layout weight and optional bias.
+LinearWeights upload_linear(Graph& g, const std::string& name, const std::vector<float>& w_out_in,
+                            const std::vector<float>& bias, int out, int in);
+
+struct GemmEpilogue {
+  Act act = Act::None;
+  TensorId scale = kNoTensor;     // [.., gemm_ldb(out)] per-channel scale (layer-scale), after act
+  TensorId residual = kNoTensor;  // same rows as x, channels >= out; added last; may be `out`
+};
+
+// Writes into channels [out_offset, out_offset + w.out) of an existing tensor `out` (so a
+// channel concatenation needs no copy). x supplies channels [x_offset, x_offset + w.in).
+void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, const LinearWeights& w,
+               TensorId out, int out_offset, const GemmEpilogue& e = {});
+
+// A new tensor [n, h, w, w.out] = linear(x).
+TensorId linear(Graph& g, const std::string& name, TensorId x, const LinearWeights& w,
+                const GemmEpilogue& e = {});
+
+}  // namespace waft::ops

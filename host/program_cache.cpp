@@ -1,0 +1,146 @@
+#include "host/program_cache.hpp"
+
+#include <chrono>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "host/device.hpp"
+#include "host/kernel_source.hpp"
+
+namespace waft {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+uint64_t fnv1a(const std::string& s, uint64_t h = 1469598103934665603ull) {
+  for (unsigned char c : s) {
+    h ^= c;
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+std::string hex(uint64_t v) {
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(v));
+  return buf;
+}
+
+bool verbose() {
+  const char* v = std::getenv("WAFT_VERBOSE");
+  return v && *v && std::string(v) != "0";
+}
+
+std::string build_log(const cl::Program& p, const cl::Device& d) {
+  try {
+    return p.getBuildInfo<CL_PROGRAM_BUILD_LOG>(d);
+  } catch (const cl::Error&) {
+    return "(no build log available)";
+  }
+}
+
+}  // namespace
+
+std::string base_build_options() {
+  return "-cl-std=CL1.2 -cl-mad-enable";
+}
+
+std::string ProgramCache::default_dir() {
+  if (const char* d = std::getenv("WAFT_CACHE_DIR"); d && *d)
+    return std::string(d) == "off" ? std::string() : std::string(d);
+  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x)
+    return std::string(x) + "/waft-stereo";
+  if (const char* h = std::getenv("HOME"); h && *h) return std::string(h) + "/.cache/waft-stereo";
+  return "";
+}
+
+ProgramCache::ProgramCache(const Device& device, std::string dir)
+    : device_(device), dir_(std::move(dir)) {}
+
+const cl::Program& ProgramCache::get(const std::string& family, const std::string& options) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const std::string opts = base_build_options() + (options.empty() ? "" : " " + options);
+  const std::string mem_key = family + "|" + opts;
+  if (auto it = programs_.find(mem_key); it != programs_.end()) {
+    ++stats_.memory_hits;
+    return it->second;
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::string source = kernel_source(family);
+  const DeviceInfo& di = device_.info();
+  const std::string key_text = di.platform_name + "|" + di.platform_version + "|" + di.name + "|" +
+                               di.version + "|" + di.driver_version + "|" + opts + "|" + source;
+  const std::string file =
+      dir_.empty() ? std::string() : dir_ + "/" + family + "-" + hex(fnv1a(key_text)) + ".bin";
+
+  cl::Program program;
+  bool from_disk = false;
+  if (!file.empty()) {
+    std::ifstream in(file, std::ios::binary);
+    if (in) {
+      std::vector<unsigned char> bin((std::istreambuf_iterator<char>(in)),
+                                     std::istreambuf_iterator<char>());
+      try {
+        cl::Program::Binaries bins{bin};
+        program = cl::Program(device_.context(), {di.device}, bins);
+        program.build({di.device}, opts.c_str());
+        from_disk = true;
+      } catch (const cl::Error&) {
+        from_disk = false;  // stale or foreign binary: fall back to compiling from source
+      }
+    }
+  }
+  if (!from_disk) {
+    try {
+      program = cl::Program(device_.context(), source);
+      program.build({di.device}, opts.c_str());
+    } catch (const cl::BuildError& e) {
+      std::string log;
+      for (const auto& l : e.getBuildLog()) log += l.second;
+      throw Error("building kernels/" + family + ".cl (" + opts + ") for " + di.name +
+                      " failed: " + cl_error_name(e.err()) + "\nbuild log:\n" + log,
+                  e.err());
+    } catch (const cl::Error& e) {
+      throw Error("building kernels/" + family + ".cl (" + opts + ") for " + di.name + " failed: " +
+                      cl_error_name(e.err()) + "\nbuild log:\n" + build_log(program, di.device),
+                  e.err());
+    }
+    ++stats_.builds;
+    if (!file.empty()) {
+      // Write to a temporary name and rename, so a concurrent reader never sees half a file.
+      try {
+        auto bins = program.getInfo<CL_PROGRAM_BINARIES>();
+        if (!bins.empty() && !bins[0].empty()) {
+          fs::create_directories(dir_);
+          const std::string tmp = file + ".tmp" + std::to_string(std::rand());
+          {
+            std::ofstream out(tmp, std::ios::binary);
+            out.write(reinterpret_cast<const char*>(bins[0].data()),
+                      static_cast<std::streamsize>(bins[0].size()));
+          }
+          fs::rename(tmp, file);
+        }
+      } catch (const std::exception& e) {
+        if (verbose())
+          std::cerr << "waft: cannot store program binary " << file << ": " << e.what() << "\n";
+      }
+    }
+  } else {
+    ++stats_.disk_hits;
+  }
+  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  build_seconds_ += secs;
+  if (verbose())
+    std::cerr << "waft: program " << family << " [" << opts << "] "
+              << (from_disk ? "loaded from disk cache" : "compiled") << " in " << secs * 1e3
+              << " ms\n";
+  return programs_.emplace(mem_key, std::move(program)).first->second;
+}
+
+}  // namespace waft

@@ -1,0 +1,53 @@
+// Builds OpenCL programs once per device and option set, and keeps the compiled binaries on
+// disk so that later processes skip the compiler. The disk key covers the device, platform and
+// driver versions, the build options and the source, so any change rebuilds.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "host/cl.hpp"
+
+namespace waft {
+
+class Device;
+
+struct ProgramCacheStats {
+  int memory_hits = 0;  // returned from this process's table
+  int disk_hits = 0;    // loaded from a binary on disk (no compiler run)
+  int builds = 0;       // compiled from source
+};
+
+class ProgramCache {
+ public:
+  // dir: folder for binaries; "" disables the disk cache. default_dir() is the usual choice.
+  // The device owns its cache (Device::programs()); the cache only refers back to it.
+  ProgramCache(const Device& device, std::string dir);
+
+  // The program for kernels/<family>.cl built with `options` (e.g. "-DTILE=8"). Build failures
+  // throw waft::Error carrying the build log.
+  const cl::Program& get(const std::string& family, const std::string& options = "");
+
+  const ProgramCacheStats& stats() const { return stats_; }
+  const std::string& dir() const { return dir_; }
+  double build_seconds() const { return build_seconds_; }  // time spent compiling or loading
+
+  // WAFT_CACHE_DIR when set ("off" disables), else $XDG_CACHE_HOME/waft-stereo, else
+  // ~/.cache/waft-stereo, else "".
+  static std::string default_dir();
+
+ private:
+  const Device& device_;
+  std::string dir_;
+  std::map<std::string, cl::Program> programs_;
+  ProgramCacheStats stats_;
+  double build_seconds_ = 0;
+  std::mutex mutex_;
+};
+
+// The options every program is built with, before the per-family ones.
+std::string base_build_options();
+
+}  // namespace waft

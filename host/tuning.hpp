@@ -1,0 +1,31 @@
+// Per-device kernel variants and their compile-time parameters, chosen once per device (CPU-style
+// kernels for PoCL and other CPU drivers, local-memory tiles for GPUs). The benchmark prints the
+// table; WAFT_GEMM=cpu|tiled overrides the GEMM variant (the tests run both on PoCL).
+#pragma once
+
+#include <string>
+
+namespace waft {
+
+struct DeviceInfo;
+
+enum class KernelStyle { CPU, Tiled };
+
+struct Tuning {
+  // GEMM, 1x1 convolutions and everything built on the same micro-kernel.
+  KernelStyle gemm = KernelStyle::CPU;
+  // Tiled (GPU) GEMM: a work-group computes TM x TN of C, each work-item WM x WN, K step TK.
+  int gemm_tm = 64, gemm_tn = 64, gemm_tk = 16, gemm_wm = 4, gemm_wn = 4;
+  // Direct/implicit-GEMM convolutions follow the GEMM style.
+  KernelStyle conv = KernelStyle::CPU;
+  // Attention: queries per work-group (tiled) and key block length.
+  KernelStyle attention = KernelStyle::CPU;
+  int attn_block_q = 32, attn_block_k = 32;
+
+  static Tuning for_device(const DeviceInfo& info);
+  std::string describe() const;
+};
+
+const char* style_name(KernelStyle s);
+
+}  // namespace waft

@@ -1,0 +1,61 @@
+#include "tests/harness.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <random>
+
+namespace waft::test {
+
+std::shared_ptr<Device> device() {
+  static std::shared_ptr<Device> d = Device::open();
+  return d;
+}
+
+std::vector<float> random_vector(size_t n, unsigned seed, float lo, float hi) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(lo, hi);
+  std::vector<float> v(n);
+  for (float& x : v) x = u(rng);
+  return v;
+}
+
+Diff check_close(const std::vector<float>& got, const std::vector<float>& want, double atol,
+                 double rtol, const std::string& label) {
+  Diff d;
+  REQUIRE_MESSAGE(got.size() == want.size(),
+                  label << ": size " << got.size() << " vs " << want.size());
+  double worst_ratio = -1;
+  for (size_t i = 0; i < got.size(); ++i) {
+    const double e = std::fabs(double(got[i]) - double(want[i]));
+    const double tol = atol + rtol * std::fabs(double(want[i]));
+    if (!(e <= tol)) d.ok = false;  // also catches NaN
+    if (std::isnan(got[i]) && !std::isnan(want[i])) d.ok = false;
+    d.max_abs = std::max(d.max_abs, std::isnan(e) ? INFINITY : e);
+    d.max_rel = std::max(d.max_rel, e / std::max(1.0, std::fabs(double(want[i]))));
+    const double ratio = std::isnan(e) ? INFINITY : e / tol;
+    if (ratio > worst_ratio) {
+      worst_ratio = ratio;
+      d.worst = i;
+    }
+  }
+  MESSAGE(label << ": max abs err " << d.max_abs << ", max rel err " << d.max_rel << " (tolerance "
+                << atol << " + " << rtol << "*|ref|)");
+  if (const char* f = std::getenv("WAFT_ERROR_REPORT"); f && *f) {
+    std::ofstream out(f, std::ios::app);
+    out << label << "\t" << d.max_abs << "\t" << d.max_rel << "\n";
+  }
+  CHECK_MESSAGE(d.ok, label << ": element " << d.worst << " got "
+                            << (got.empty() ? 0.f : got[d.worst]) << ", expected "
+                            << (want.empty() ? 0.f : want[d.worst]));
+  return d;
+}
+
+void run_graph(Graph& g, const std::vector<std::pair<TensorId, std::vector<float>>>& inputs) {
+  g.compile();
+  for (const auto& [id, data] : inputs) g.write(id, data);
+  g.run();
+}
+
+}  // namespace waft::test

@@ -1,0 +1,34 @@
+// kernels/eltwise.cl against plain loops.
+#include <cmath>
+
+#include "host/ops/eltwise.hpp"
+#include "tests/harness.hpp"
+
+using namespace waft;
+
+TEST_CASE("eltwise: unary GELU/SiLU/affine and add") {
+  for (Shape s : {Shape{1, 1, 1, 1}, Shape{2, 7, 5, 3}, Shape{1, 33, 17, 48}}) {
+    Graph g(test::device());
+    const TensorId x = g.input("x", s), b = g.input("b", s);
+    const TensorId ge = ops::gelu(g, "gelu", x), si = ops::silu(g, "silu", x);
+    const TensorId af = ops::unary(g, "affine", x, ops::Act::None, 0.25f, -1.5f);
+    const TensorId ad = ops::add(g, "add", x, b);
+    for (TensorId t : {ge, si, af, ad}) g.mark_output(t);
+    const auto xv = test::random_vector(s.numel(), 1, -6.f, 6.f);
+    const auto bv = test::random_vector(s.numel(), 2);
+    test::run_graph(g, {{x, xv}, {b, bv}});
+    std::vector<float> rg(xv.size()), rs(xv.size()), ra(xv.size()), rd(xv.size());
+    for (size_t i = 0; i < xv.size(); ++i) {
+      const double v = xv[i];
+      rg[i] = float(0.5 * v * (1 + std::erf(v / std::sqrt(2.0))));
+      rs[i] = float(v / (1 + std::exp(-v)));
+      ra[i] = float(v * 0.25 - 1.5);
+      rd[i] = float(v + bv[i]);
+    }
+    const std::string tag = " " + s.str();
+    test::check_close(g.read(ge), rg, 1e-6, 1e-5, "gelu" + tag);
+    test::check_close(g.read(si), rs, 1e-6, 1e-5, "silu" + tag);
+    test::check_close(g.read(af), ra, 1e-6, 1e-6, "affine" + tag);
+    test::check_close(g.read(ad), rd, 0, 0, "add" + tag);
+  }
+}

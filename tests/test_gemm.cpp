@@ -1,0 +1,121 @@
+// kernels/gemm.cl (both variants) against an Eigen reference computed in double.
+#include <Eigen/Dense>
+#include <cmath>
+
+#include "host/ops/gemm.hpp"
+#include "tests/harness.hpp"
+
+using namespace waft;
+
+namespace {
+
+struct Case {
+  int m, k, n;
+  ops::Act act;
+  bool bias, scale, residual;
+};
+
+double act_ref(double v, ops::Act a) {
+  if (a == ops::Act::Gelu) return 0.5 * v * (1 + std::erf(v / std::sqrt(2.0)));
+  if (a == ops::Act::Silu) return v / (1 + std::exp(-v));
+  return v;
+}
+
+void run_case(const Case& c, KernelStyle style) {
+  Graph g(test::device());
+  Tuning t = g.tuning();
+  t.gemm = style;
+  g.set_tuning(t);
+  const auto xv = test::random_vector(size_t(c.m) * c.k, 11);
+  const auto wv = test::random_vector(size_t(c.n) * c.k, 12);  // PyTorch [out, in]
+  const auto bv = test::random_vector(c.n, 13);
+  const auto sv = test::random_vector(c.n, 14, 0.1f, 2.f);
+  const auto rv = test::random_vector(size_t(c.m) * c.n, 15);
+  const TensorId x = g.input("x", Shape{1, 1, c.m, c.k});
+  const ops::LinearWeights w =
+      ops::upload_linear(g, "fc", wv, c.bias ? bv : std::vector<float>{}, c.n, c.k);
+  ops::GemmEpilogue e;
+  e.act = c.act;
+  if (c.scale)
+    e.scale =
+        g.constant("ls", Shape{1, 1, 1, ops::gemm_ldb(c.n)}, ops::pack_channel_vector(sv, c.n));
+  TensorId r = kNoTensor;
+  if (c.residual) {
+    r = g.input("r", Shape{1, 1, c.m, c.n});
+    e.residual = r;
+  }
+  const TensorId y = ops::linear(g, "fc", x, w, e);
+  g.mark_output(y);
+  std::vector<std::pair<TensorId, std::vector<float>>> in{{x, xv}};
+  if (c.residual) in.push_back({r, rv});
+  test::run_graph(g, in);
+
+  Eigen::MatrixXd X =
+      Eigen::Map<const Eigen::Matrix<float, -1, -1, Eigen::RowMajor>>(xv.data(), c.m, c.k)
+          .cast<double>();
+  Eigen::MatrixXd W =
+      Eigen::Map<const Eigen::Matrix<float, -1, -1, Eigen::RowMajor>>(wv.data(), c.n, c.k)
+          .cast<double>();
+  Eigen::MatrixXd Y = X * W.transpose();
+  std::vector<float> ref(size_t(c.m) * c.n);
+  for (int i = 0; i < c.m; ++i)
+    for (int j = 0; j < c.n; ++j) {
+      double v = Y(i, j) + (c.bias ? bv[j] : 0.0);
+      v = act_ref(v, c.act);
+      if (c.scale) v *= sv[j];
+      if (c.residual) v += rv[size_t(i) * c.n + j];
+      ref[size_t(i) * c.n + j] = float(v);
+    }
+  // float32 accumulation over K terms of size ~1: error grows ~ sqrt(K) * eps * |terms|.
+  const double atol = 2e-6 * std::sqrt(double(c.k)) * 4;
+  test::check_close(g.read(y), ref, atol, 1e-5,
+                    std::string("gemm ") + style_name(style) + " " + std::to_string(c.m) + "x" +
+                        std::to_string(c.k) + "x" + std::to_string(c.n) + " act" +
+                        std::to_string(int(c.act)) + (c.bias ? " bias" : "") +
+                        (c.scale ? " scale" : "") + (c.residual ? " res" : ""));
+}
+
+}  // namespace
+
+TEST_CASE("gemm: shapes, tails and fused epilogues, both variants") {
+  const Case cases[] = {
+      {1, 1, 1, ops::Act::None, false, false, false},
+      {8, 32, 32, ops::Act::None, true, false, false},
+      {13, 7, 5, ops::Act::Gelu, true, false, false},
+      {37, 48, 36, ops::Act::Silu, true, false, true},
+      {100, 96, 41, ops::Act::None, true, true, true},
+      {67, 384, 48, ops::Act::Gelu, true, true, false},
+      {129, 64, 100, ops::Act::None, false, true, true},
+  };
+  for (KernelStyle s : {KernelStyle::CPU, KernelStyle::Tiled})
+    for (const Case& c : cases) run_case(c, s);
+}
+
+TEST_CASE("gemm: writes into a channel slice and reads a channel slice") {
+  // out[:, 5:5+12] = x[:, 3:3+10] W ; the rest of out keeps its values (concat without copies).
+  for (KernelStyle s : {KernelStyle::CPU, KernelStyle::Tiled}) {
+    Graph g(test::device());
+    Tuning t = g.tuning();
+    t.gemm = s;
+    g.set_tuning(t);
+    const int m = 19, cx = 20, k = 10, n = 12, co = 30;
+    const auto xv = test::random_vector(size_t(m) * cx, 21);
+    const auto wv = test::random_vector(size_t(n) * k, 22);
+    const auto ov = test::random_vector(size_t(m) * co, 23);
+    const TensorId x = g.input("x", Shape{1, m, 1, cx});
+    const TensorId out = g.input("out", Shape{1, m, 1, co});
+    g.mark_output(out);
+    const auto w = ops::upload_linear(g, "fc", wv, {}, n, k);
+    ops::gemm_into(g, "fc", x, 3, w, out, 5);
+    test::run_graph(g, {{x, xv}, {out, ov}});
+    std::vector<float> ref = ov;
+    for (int i = 0; i < m; ++i)
+      for (int j = 0; j < n; ++j) {
+        double acc = 0;
+        for (int q = 0; q < k; ++q)
+          acc += double(xv[size_t(i) * cx + 3 + q]) * wv[size_t(j) * k + q];
+        ref[size_t(i) * co + 5 + j] = float(acc);
+      }
+    test::check_close(g.read(out), ref, 1e-5, 1e-5, std::string("gemm slice ") + style_name(s));
+  }
+}

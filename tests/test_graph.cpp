@@ -1,0 +1,154 @@
+// The host graph: memory planning (reuse without overlap), replay, profiling, and the program
+// cache (disk hits, build errors carrying the log).
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include "host/ops/eltwise.hpp"
+#include "host/ops/gemm.hpp"
+#include "host/program_cache.hpp"
+#include "tests/harness.hpp"
+
+using namespace waft;
+namespace fs = std::filesystem;
+
+namespace {
+
+// A chain with branches: lifetimes of different lengths so that the planner has choices.
+struct Chain {
+  TensorId x, out;
+  std::vector<TensorId> all;
+};
+
+Chain build_chain(Graph& g) {
+  Chain c;
+  const Shape s{1, 9, 11, 40};
+  c.x = g.input("x", s);
+  TensorId a = ops::gelu(g, "a", c.x);
+  TensorId b = ops::unary(g, "b", a, ops::Act::None, 0.5f, 1.f);
+  TensorId d = ops::silu(g, "d", b);
+  TensorId e = ops::add(g, "e", d, a);  // keeps `a` alive across b and d
+  const auto w = ops::upload_linear(g, "fc", test::random_vector(40 * 40, 5),
+                                    test::random_vector(40, 6), 40, 40);
+  TensorId f = ops::linear(g, "f", e, w, {ops::Act::Gelu});
+  TensorId h = ops::unary(g, "h", f, ops::Act::Silu, 2.f, 0.f);
+  c.out = ops::add(g, "out", h, e);
+  g.mark_output(c.out);
+  c.all = {c.x, a, b, d, e, f, h, c.out};
+  return c;
+}
+
+}  // namespace
+
+TEST_CASE("graph: planner reuses buffers only between disjoint lifetimes") {
+  Graph g(test::device());
+  const Chain c = build_chain(g);
+  g.compile();
+  const MemoryPlan& p = g.memory_plan();
+  CHECK(p.peak_bytes < p.sum_bytes);  // some reuse happened
+  int shared_pairs = 0;
+  for (size_t i = 0; i < c.all.size(); ++i)
+    for (size_t j = i + 1; j < c.all.size(); ++j) {
+      const TensorDesc& a = g.desc(c.all[i]);
+      const TensorDesc& b = g.desc(c.all[j]);
+      if (!g.share_memory(c.all[i], c.all[j])) continue;
+      ++shared_pairs;
+      const bool disjoint = a.last_use < b.first_use || b.last_use < a.first_use;
+      CHECK_MESSAGE(disjoint, a.name << " [" << a.first_use << "," << a.last_use << "] shares with "
+                                     << b.name << " [" << b.first_use << "," << b.last_use << "]");
+    }
+  CHECK(shared_pairs > 0);
+  MESSAGE("chain: peak " << p.peak_bytes << " B, sum " << p.sum_bytes << " B, shared pairs "
+                         << shared_pairs);
+}
+
+TEST_CASE("graph: results with reuse equal results without, and replays are identical") {
+  const auto xv = test::random_vector(9 * 11 * 40, 7, -3.f, 3.f);
+  Graph g1(test::device());
+  const Chain c1 = build_chain(g1);
+  test::run_graph(g1, {{c1.x, xv}});
+  const auto first = g1.read(c1.out);
+  g1.run();  // replay without rewriting the input
+  const auto second = g1.read(c1.out);
+  CHECK(first == second);
+
+  GraphOptions no_reuse;
+  no_reuse.reuse_memory = false;
+  Graph g2(test::device(), no_reuse);
+  const Chain c2 = build_chain(g2);
+  test::run_graph(g2, {{c2.x, xv}});
+  CHECK(g2.memory_plan().peak_bytes == g2.memory_plan().sum_bytes);
+  CHECK(g2.read(c2.out) == first);  // same kernels, same order: bit-identical
+}
+
+TEST_CASE("graph: per-node and per-family timings come from events") {
+  Graph g(test::device());
+  const Chain c = build_chain(g);
+  test::run_graph(g, {{c.x, test::random_vector(9 * 11 * 40, 8)}});
+  const auto nodes = g.node_timings();
+  CHECK(nodes.size() == g.nodes().size());
+  const auto fams = g.family_timings();
+  int launches = 0;
+  for (const auto& f : fams) {
+    CHECK(f.ms >= 0);
+    launches += f.launches;
+  }
+  CHECK(launches == static_cast<int>(g.nodes().size()));
+}
+
+TEST_CASE("graph: misuse is reported, not crashed on") {
+  Graph g(test::device());
+  const TensorId x = g.input("x", Shape{1, 2, 2, 4});
+  CHECK_THROWS_AS(g.read(x), Error);  // before compile
+  CHECK_THROWS_AS(g.tensor("bad", Shape{1, 0, 2, 2}), Error);
+  CHECK_THROWS_AS(ops::add(g, "add", x, g.input("y", Shape{1, 2, 2, 5})), Error);
+  g.compile();
+  CHECK_THROWS_AS(g.write(x, std::vector<float>(3)), Error);
+}
+
+TEST_CASE("program cache: a second cache on the same folder builds nothing") {
+  const fs::path dir =
+      fs::temp_directory_path() / ("waft-cache-test-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  auto dev = test::device();
+  {
+    ProgramCache cache(*dev, dir.string());
+    cache.get("eltwise", "-DWAFT_CACHE_TEST=1");
+    CHECK(cache.stats().builds == 1);
+    cache.get("eltwise", "-DWAFT_CACHE_TEST=1");
+    CHECK(cache.stats().memory_hits == 1);
+  }
+  {
+    ProgramCache cache(*dev, dir.string());
+    const cl::Program& p = cache.get("eltwise", "-DWAFT_CACHE_TEST=1");
+    CHECK(cache.stats().builds == 0);
+    CHECK(cache.stats().disk_hits == 1);
+    cl::Kernel k(p, "add");  // the loaded binary is usable
+    MESSAGE("program cache folder " << dir.string() << ": second cache loaded from disk");
+  }
+  fs::remove_all(dir);
+}
+
+TEST_CASE("program cache: a build failure carries the build log") {
+  const fs::path dir =
+      fs::temp_directory_path() / ("waft-broken-kernels-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  std::ofstream(dir / "common.cl") << "\n";
+  std::ofstream(dir / "broken.cl")
+      << "__kernel void k(__global float* x) { x[0] = undefined_name; }\n";
+  ::setenv("WAFT_KERNELS_DIR", dir.c_str(), 1);
+  ProgramCache cache(*test::device(), "");
+  std::string what;
+  try {
+    cache.get("broken");
+  } catch (const Error& e) {
+    what = e.what();
+  }
+  ::unsetenv("WAFT_KERNELS_DIR");
+  fs::remove_all(dir);
+  CHECK(what.find("kernels/broken.cl") != std::string::npos);
+  CHECK(what.find("CL_BUILD_PROGRAM_FAILURE") != std::string::npos);
+  CHECK(what.find("undefined_name") != std::string::npos);  // the compiler's message is there
+}

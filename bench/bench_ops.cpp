@@ -1,2 +1,196 @@
-// placeholder replaced below
-int main() { return 0; }
+// waft-bench-ops: GFLOP/s of single kernels on one device, measured from OpenCL events (median of
+// --repeat runs after a warm-up), with OpenBLAS in the same process as the GEMM reference when
+// it was found at build time. Figures go to bench/RESULTS.md; nothing here asserts a speed.
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <functional>
+#include <iostream>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "host/device.hpp"
+#include "host/graph.hpp"
+#include "host/ops/gemm.hpp"
+#ifdef WAFT_HAS_CONV2D
+#include "host/ops/conv2d.hpp"
+#endif
+#ifdef WAFT_HAVE_CBLAS
+#include <cblas.h>
+#endif
+
+using namespace waft;
+
+namespace {
+
+const char* kUsage = R"(waft-bench-ops: GFLOP/s of single kernels
+
+Usage:
+  waft-bench-ops gemm M N K [options]        C[M,N] = A[M,K] B[K,N] (+ OpenBLAS side by side)
+  waft-bench-ops conv3x3 H W CIN COUT [options]  3x3 stride-1 convolution over a 1xHxWxCIN map
+  waft-bench-ops suite [options]             the shapes recorded in bench/RESULTS.md
+
+Options:
+  --device SPEC     device index or name substring (default: WAFT_DEVICE, first GPU, first CPU)
+  --repeat N        timed runs (default 5); the median is reported
+  --style cpu|tiled force the kernel style (default: the device's)
+)";
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[v.size() / 2];
+}
+
+struct Options {
+  std::string device;
+  int repeat = 5;
+  std::string style;
+};
+
+// Runs the graph once to warm up, then `repeat` times; returns the median device time of the
+// node at `node` in ms.
+double time_graph(Graph& g, int repeat, size_t node = 0) {
+  g.run();
+  std::vector<double> ms;
+  for (int r = 0; r < repeat; ++r) {
+    g.run();
+    ms.push_back(g.node_timings().at(node).ms);
+  }
+  return median(ms);
+}
+
+void apply_style(Graph& g, const Options& o) {
+  if (o.style.empty()) return;
+  Tuning t = g.tuning();
+  const KernelStyle s = o.style == "tiled" ? KernelStyle::Tiled : KernelStyle::CPU;
+  t.gemm = t.conv = t.attention = s;
+  g.set_tuning(t);
+}
+
+double bench_blas(int M, int N, int K, int repeat) {
+#ifdef WAFT_HAVE_CBLAS
+  std::vector<float> a(size_t(M) * K, 0.5f), b(size_t(K) * N, 0.25f), c(size_t(M) * N);
+  auto once = [&] {
+    cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, M, N, K, 1.f, a.data(), K, b.data(), N,
+                0.f, c.data(), N);
+  };
+  once();
+  std::vector<double> ms;
+  for (int r = 0; r < repeat; ++r) {
+    const auto t0 = std::chrono::steady_clock::now();
+    once();
+    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+  }
+  return median(ms);
+#else
+  (void)M, (void)N, (void)K, (void)repeat;
+  return 0;
+#endif
+}
+
+void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options& o) {
+  Graph g(dev);
+  apply_style(g, o);
+  const TensorId x = g.input("x", Shape{1, 1, M, K});
+  const auto w = ops::upload_linear(g, "w", std::vector<float>(size_t(N) * K, 0.01f),
+                                    std::vector<float>(N, 0.f), N, K);
+  g.mark_output(ops::linear(g, "gemm", x, w));
+  g.compile();
+  g.write(x, std::vector<float>(size_t(M) * K, 1.f));
+  const double ms = time_graph(g, o.repeat);
+  const double flop = 2.0 * M * N * K;
+  std::printf("gemm %dx%dx%d (%s): %.3f ms, %.1f GFLOP/s", M, N, K, style_name(g.tuning().gemm),
+              ms, flop / ms * 1e-6);
+  const double blas = bench_blas(M, N, K, o.repeat);
+  if (blas > 0)
+    std::printf(" | OpenBLAS %.3f ms, %.1f GFLOP/s | ratio %.2fx", blas, flop / blas * 1e-6,
+                blas / ms);
+  std::printf("\n");
+}
+
+#ifdef WAFT_HAS_CONV2D
+void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, const Options& o) {
+  Graph g(dev);
+  apply_style(g, o);
+  const TensorId x = g.input("x", Shape{1, H, W, CI});
+  const auto w = ops::upload_conv2d(g, "w", std::vector<float>(size_t(CO) * CI * 9, 0.01f),
+                                    std::vector<float>(CO, 0.f), CO, CI, 3);
+  g.mark_output(ops::conv2d(g, "conv", x, w, 1, 1));
+  g.compile();
+  g.write(x, std::vector<float>(size_t(H) * W * CI, 1.f));
+  const double ms = time_graph(g, o.repeat);
+  const double flop = 2.0 * H * W * CO * CI * 9;
+  std::printf("conv3x3 %dx%d %d->%d (%s): %.3f ms, %.1f GFLOP/s\n", H, W, CI, CO,
+              style_name(g.tuning().conv), ms, flop / ms * 1e-6);
+}
+#endif
+
+int to_int(const std::string& s) {
+  char* end = nullptr;
+  const long v = std::strtol(s.c_str(), &end, 10);
+  if (s.empty() || *end || v <= 0) throw Error("expected a positive integer, got '" + s + "'");
+  return static_cast<int>(v);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    std::vector<std::string> pos;
+    Options o;
+    for (int i = 1; i < argc; ++i) {
+      const std::string a = argv[i];
+      auto value = [&]() -> std::string {
+        if (i + 1 >= argc) throw Error(a + " needs a value");
+        return argv[++i];
+      };
+      if (a == "--help" || a == "-h") {
+        std::fputs(kUsage, stdout);
+        return 0;
+      } else if (a == "--device") {
+        o.device = value();
+      } else if (a == "--repeat") {
+        o.repeat = to_int(value());
+      } else if (a == "--style") {
+        o.style = value();
+        if (o.style != "cpu" && o.style != "tiled") throw Error("--style expects cpu or tiled");
+      } else if (!a.empty() && a[0] == '-') {
+        throw Error("unknown option '" + a + "'");
+      } else {
+        pos.push_back(a);
+      }
+    }
+    if (pos.empty()) {
+      std::fputs(kUsage, stderr);
+      return 2;
+    }
+    auto dev = Device::open(o.device);
+    std::printf("device: %s | %s | driver %s\n", dev->info().name.c_str(),
+                dev->info().platform_name.c_str(), dev->info().driver_version.c_str());
+    if (pos[0] == "gemm" && pos.size() == 4) {
+      bench_gemm(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), o);
+#ifdef WAFT_HAS_CONV2D
+    } else if (pos[0] == "conv3x3" && pos.size() == 5) {
+      bench_conv3x3(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), to_int(pos[4]), o);
+#endif
+    } else if (pos[0] == "suite") {
+      // ViT-S shapes at 544x960 (2040 tokens) and square sizes.
+      bench_gemm(dev, 2040, 1152, 384, o);
+      bench_gemm(dev, 2040, 1536, 384, o);
+      bench_gemm(dev, 2040, 384, 1536, o);
+      bench_gemm(dev, 1024, 1024, 1024, o);
+#ifdef WAFT_HAS_CONV2D
+      bench_conv3x3(dev, 34, 60, 384, 384, o);   // transformer-sized: the token grid
+      bench_conv3x3(dev, 272, 480, 48, 48, o);   // image-sized: half resolution at 544x960
+#endif
+    } else {
+      throw Error("unknown or incomplete command (see --help)");
+    }
+  } catch (const std::exception& e) {
+    std::cerr << "waft-bench-ops: error: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}

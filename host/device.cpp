@@ -44,6 +44,7 @@ DeviceInfo describe(const cl::Platform& p, const cl::Device& d, int index) {
   i.max_work_group_size = d.getInfo<CL_DEVICE_MAX_WORK_GROUP_SIZE>();
   i.base_addr_align_bytes = std::max<unsigned>(d.getInfo<CL_DEVICE_MEM_BASE_ADDR_ALIGN>() / 8, 4);
   i.local_mem_is_dedicated = d.getInfo<CL_DEVICE_LOCAL_MEM_TYPE>() == CL_LOCAL;
+  i.native_float_width = d.getInfo<CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT>();
   i.fp16 = i.has_extension("cl_khr_fp16");
   i.subgroups = i.has_extension("cl_khr_subgroups") || i.has_extension("cl_intel_subgroups");
   return i;

@@ -51,6 +51,14 @@ std::string base_build_options() {
   return "-cl-std=CL1.2 -cl-mad-enable";
 }
 
+std::string device_build_options(const DeviceInfo& d) {
+  // PoCL on CPUs without AVX-512 warns at every float16 value passed to a builtin ("changes the
+  // ABI", irrelevant inside one kernel), dozens per program, and accepts no -Wno-* option: -w
+  // there only. Kernel warnings still show on every other driver.
+  const bool pocl = d.platform_name.find("Portable Computing Language") != std::string::npos;
+  return pocl && d.native_float_width < 16 ? "-w" : "";
+}
+
 std::string ProgramCache::default_dir() {
   if (const char* d = std::getenv("WAFT_CACHE_DIR"); d && *d)
     return std::string(d) == "off" ? std::string() : std::string(d);
@@ -65,7 +73,9 @@ ProgramCache::ProgramCache(const Device& device, std::string dir)
 
 const cl::Program& ProgramCache::get(const std::string& family, const std::string& options) {
   std::lock_guard<std::mutex> lock(mutex_);
-  const std::string opts = base_build_options() + (options.empty() ? "" : " " + options);
+  std::string opts = base_build_options();
+  for (const std::string& o : {device_build_options(device_.info()), options})
+    if (!o.empty()) opts += " " + o;
   const std::string mem_key = family + "|" + opts;
   if (auto it = programs_.find(mem_key); it != programs_.end()) {
     ++stats_.memory_hits;
@@ -112,6 +122,11 @@ const cl::Program& ProgramCache::get(const std::string& family, const std::strin
                   e.err());
     }
     ++stats_.builds;
+    if (verbose()) {
+      const std::string log = build_log(program, di.device);
+      if (log.find_first_not_of(" \n\r\t") != std::string::npos)
+        std::cerr << "waft: build log of kernels/" << family << ".cl:\n" << log << "\n";
+    }
     if (!file.empty()) {
       // Write to a temporary name and rename, so a concurrent reader never sees half a file.
       try {

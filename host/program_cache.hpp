@@ -13,6 +13,7 @@
 namespace waft {
 
 class Device;
+struct DeviceInfo;
 
 struct ProgramCacheStats {
   int memory_hits = 0;  // returned from this process's table
@@ -49,5 +50,7 @@ class ProgramCache {
 
 // The options every program is built with, before the per-family ones.
 std::string base_build_options();
+// Options for one device (driver quirks), added after the base ones.
+std::string device_build_options(const DeviceInfo& d);
 
 }  // namespace waft

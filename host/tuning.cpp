@@ -31,6 +31,11 @@ Tuning Tuning::for_device(const DeviceInfo& info) {
   Tuning t;
   const bool cpu = info.device_class == DeviceClass::CPU || !info.local_mem_is_dedicated;
   t.gemm = t.conv = t.attention = cpu ? KernelStyle::CPU : KernelStyle::Tiled;
+  if (cpu && info.native_float_width < 16) {
+    // 256-bit vectors (16 registers): 6 rows x 16 columns = 12 accumulator registers.
+    t.gemm_cpu_rows = 6;
+    t.gemm_cpu_col_vectors = 1;
+  }
   if (!cpu) {
     // 64x64 tiles, 4x4 per work-item: 256 work-items, 2 x 64 x 16 floats of local memory (8 KiB).
     // Devices with small work-groups get 32x32 tiles (64 work-items).
@@ -45,6 +50,7 @@ Tuning Tuning::for_device(const DeviceInfo& info) {
 std::string Tuning::describe() const {
   std::ostringstream s;
   s << "gemm=" << style_name(gemm);
+  if (gemm == KernelStyle::CPU) s << "(" << gemm_cpu_rows << "x" << 16 * gemm_cpu_col_vectors << ")";
   if (gemm == KernelStyle::Tiled)
     s << "(TM=" << gemm_tm << ",TN=" << gemm_tn << ",TK=" << gemm_tk << ",WM=" << gemm_wm
       << ",WN=" << gemm_wn << ")";

@@ -14,6 +14,9 @@ enum class KernelStyle { CPU, Tiled };
 struct Tuning {
   // GEMM, 1x1 convolutions and everything built on the same micro-kernel.
   KernelStyle gemm = KernelStyle::CPU;
+  // CPU GEMM micro-tile: rows x (16 * col_vectors) columns per work-item, sized to the vector
+  // register file (AVX2: 6 x 16, AVX-512: 8 x 32).
+  int gemm_cpu_rows = 8, gemm_cpu_col_vectors = 2;
   // Tiled (GPU) GEMM: a work-group computes TM x TN of C, each work-item WM x WN, K step TK.
   int gemm_tm = 64, gemm_tn = 64, gemm_tk = 16, gemm_wm = 4, gemm_wn = 4;
   // Direct/implicit-GEMM convolutions follow the GEMM style.

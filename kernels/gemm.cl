@@ -6,7 +6,7 @@
 // Absent operands are passed as any valid buffer and never read.
 //
 // Two variants of the same contract:
-//  - gemm_cpu: for CPU drivers (PoCL). One work-item computes 8 rows x 32 columns in sixteen
+//  - gemm_cpu: for CPU drivers (PoCL). One work-item computes RM rows x 16*CB columns in
 //    *named* float16 accumulators (arrays of vectors spill to the stack), B rows are read with
 //    vload16, no local memory and no barriers (PoCL splits kernels at barriers and saves live
 //    values to memory).
@@ -81,33 +81,132 @@ inline void store_row32(float16 x, float16 y, int row, int c0, int N,
   }
 }
 
+// The same for 16 columns [c0, c0+16).
+inline void store_row16(float16 x, int row, int c0, int N, __global const float* bias,
+                        __global const float* scale, __global const float* R, int r_off, int ldr,
+                        __global float* C, int c_off, int ldc) {
+  __global float* crow = C + c_off + (size_t)row * ldc + c0;
+  if (c0 + 16 <= N) {
+#if HAS_BIAS
+    x += vload16(0, bias + c0);
+#endif
+    x = apply_act16(x, ACT);
+#if HAS_SCALE
+    x *= vload16(0, scale + c0);
+#endif
+#if HAS_RES
+    x += vload16(0, R + r_off + (size_t)row * ldr + c0);
+#endif
+    vstore16(x, 0, crow);
+  } else {
+    float t[16];
+    vstore16(x, 0, t);
+    for (int j = 0; j < N - c0; ++j) {
+      float v = epilogue1(t[j], c0 + j, bias, scale);
+#if HAS_RES
+      v += R[r_off + (size_t)row * ldr + c0 + j];
+#endif
+      crow[j] = v;
+    }
+  }
+}
+
+
+// CPU micro-tile: RM rows (1..8) x 16*CB columns (CB = 1 or 2 float16 vectors per row), picked
+// per device so that the accumulators fill the vector registers without spilling (AVX2: 16 x
+// 256-bit -> 6 x 16; AVX-512: 32 x 512-bit -> 8 x 32).
+#ifndef RM
+#define RM 8
+#endif
+#ifndef CB
+#define CB 2
+#endif
+#define CN (16 * CB)
+
+#if RM > 0
+#define IF0(x) x
+#else
+#define IF0(x)
+#endif
+#if RM > 1
+#define IF1(x) x
+#else
+#define IF1(x)
+#endif
+#if RM > 2
+#define IF2(x) x
+#else
+#define IF2(x)
+#endif
+#if RM > 3
+#define IF3(x) x
+#else
+#define IF3(x)
+#endif
+#if RM > 4
+#define IF4(x) x
+#else
+#define IF4(x)
+#endif
+#if RM > 5
+#define IF5(x) x
+#else
+#define IF5(x)
+#endif
+#if RM > 6
+#define IF6(x) x
+#else
+#define IF6(x)
+#endif
+#if RM > 7
+#define IF7(x) x
+#else
+#define IF7(x)
+#endif
+#define FOR_ROWS(M_) IF0(M_(0)) IF1(M_(1)) IF2(M_(2)) IF3(M_(3)) IF4(M_(4)) IF5(M_(5)) IF6(M_(6)) IF7(M_(7))
+
 __kernel void gemm_cpu(GEMM_ARGS) {
-  const int c0 = get_global_id(0) * 32;
-  const int r0 = get_global_id(1) * 8;
+  const int c0 = get_global_id(0) * CN;
+  const int r0 = get_global_id(1) * RM;
   if (c0 >= N || r0 >= M) return;
-  // Rows past M are clamped to the last row: they compute garbage that is never stored, which
+  // Rows past M are clamped to the last row: they compute values that are never stored, which
   // keeps the inner loop free of branches.
   __global const float* a = A + a_off;
 #define ROWPTR(i) __global const float* a##i = a + (size_t)min(r0 + i, M - 1) * lda;
-  ROWPTR(0) ROWPTR(1) ROWPTR(2) ROWPTR(3) ROWPTR(4) ROWPTR(5) ROWPTR(6) ROWPTR(7)
+  FOR_ROWS(ROWPTR)
 #define DECL(i) float16 x##i = (float16)(0.0f), y##i = (float16)(0.0f);
-  DECL(0) DECL(1) DECL(2) DECL(3) DECL(4) DECL(5) DECL(6) DECL(7)
+  FOR_ROWS(DECL)
   __global const float* bp = B + c0;
   for (int k = 0; k < K; ++k) {
     const float16 b0 = vload16(0, bp);
+#if CB == 2
     const float16 b1 = vload16(0, bp + 16);
+#endif
     bp += ldb;
-#define STEP(i)                        \
-  {                                    \
+#if CB == 2
+#define STEP(i)                          \
+  {                                      \
     const float16 av = (float16)a##i[k]; \
-    x##i = fma(av, b0, x##i);          \
-    y##i = fma(av, b1, y##i);          \
+    x##i = fma(av, b0, x##i);            \
+    y##i = fma(av, b1, y##i);            \
   }
-    STEP(0) STEP(1) STEP(2) STEP(3) STEP(4) STEP(5) STEP(6) STEP(7)
+#else
+#define STEP(i)                          \
+  {                                      \
+    const float16 av = (float16)a##i[k]; \
+    x##i = fma(av, b0, x##i);            \
   }
+#endif
+    FOR_ROWS(STEP)
+  }
+#if CB == 2
 #define STORE(i) \
   if (r0 + i < M) store_row32(x##i, y##i, r0 + i, c0, N, bias, scale, R, r_off, ldr, C, c_off, ldc);
-  STORE(0) STORE(1) STORE(2) STORE(3) STORE(4) STORE(5) STORE(6) STORE(7)
+#else
+#define STORE(i) \
+  if (r0 + i < M) store_row16(x##i, r0 + i, c0, N, bias, scale, R, r_off, ldr, C, c_off, ldc);
+#endif
+  FOR_ROWS(STORE)
 #undef ROWPTR
 #undef DECL
 #undef STEP

@@ -21,11 +21,33 @@ double act_ref(double v, ops::Act a) {
   return v;
 }
 
-void run_case(const Case& c, KernelStyle style) {
-  Graph g(test::device());
+// A kernel configuration under test: the style and, for the CPU style, the micro-tile.
+struct Variant {
+  KernelStyle style;
+  int rows = 8, col_vectors = 2;
+  std::string label() const {
+    return style == KernelStyle::CPU
+               ? "cpu" + std::to_string(rows) + "x" + std::to_string(16 * col_vectors)
+               : "tiled";
+  }
+};
+
+const Variant kVariants[] = {{KernelStyle::CPU, 8, 2},
+                             {KernelStyle::CPU, 6, 1},
+                             {KernelStyle::CPU, 3, 2},
+                             {KernelStyle::Tiled}};
+
+void set_variant(Graph& g, const Variant& v) {
   Tuning t = g.tuning();
-  t.gemm = style;
+  t.gemm = v.style;
+  t.gemm_cpu_rows = v.rows;
+  t.gemm_cpu_col_vectors = v.col_vectors;
   g.set_tuning(t);
+}
+
+void run_case(const Case& c, const Variant& variant) {
+  Graph g(test::device());
+  set_variant(g, variant);
   const auto xv = test::random_vector(size_t(c.m) * c.k, 11);
   const auto wv = test::random_vector(size_t(c.n) * c.k, 12);  // PyTorch [out, in]
   const auto bv = test::random_vector(c.n, 13);
@@ -69,7 +91,7 @@ void run_case(const Case& c, KernelStyle style) {
   // float32 accumulation over K terms of size ~1: error grows ~ sqrt(K) * eps * |terms|.
   const double atol = 2e-6 * std::sqrt(double(c.k)) * 4;
   test::check_close(g.read(y), ref, atol, 1e-5,
-                    std::string("gemm ") + style_name(style) + " " + std::to_string(c.m) + "x" +
+                    "gemm " + variant.label() + " " + std::to_string(c.m) + "x" +
                         std::to_string(c.k) + "x" + std::to_string(c.n) + " act" +
                         std::to_string(int(c.act)) + (c.bias ? " bias" : "") +
                         (c.scale ? " scale" : "") + (c.residual ? " res" : ""));
@@ -87,17 +109,15 @@ TEST_CASE("gemm: shapes, tails and fused epilogues, both variants") {
       {67, 384, 48, ops::Act::Gelu, true, true, false},
       {129, 64, 100, ops::Act::None, false, true, true},
   };
-  for (KernelStyle s : {KernelStyle::CPU, KernelStyle::Tiled})
-    for (const Case& c : cases) run_case(c, s);
+  for (const Variant& v : kVariants)
+    for (const Case& c : cases) run_case(c, v);
 }
 
 TEST_CASE("gemm: writes into a channel slice and reads a channel slice") {
   // out[:, 5:5+12] = x[:, 3:3+10] W ; the rest of out keeps its values (concat without copies).
-  for (KernelStyle s : {KernelStyle::CPU, KernelStyle::Tiled}) {
+  for (const Variant& v : kVariants) {
     Graph g(test::device());
-    Tuning t = g.tuning();
-    t.gemm = s;
-    g.set_tuning(t);
+    set_variant(g, v);
     const int m = 19, cx = 20, k = 10, n = 12, co = 30;
     const auto xv = test::random_vector(size_t(m) * cx, 21);
     const auto wv = test::random_vector(size_t(n) * k, 22);
@@ -116,6 +136,6 @@ TEST_CASE("gemm: writes into a channel slice and reads a channel slice") {
           acc += double(xv[size_t(i) * cx + 3 + q]) * wv[size_t(j) * k + q];
         ref[size_t(i) * co + 5 + j] = float(acc);
       }
-    test::check_close(g.read(out), ref, 1e-5, 1e-5, std::string("gemm slice ") + style_name(s));
+    test::check_close(g.read(out), ref, 1e-5, 1e-5, "gemm slice " + v.label());
   }
 }

@@ -96,9 +96,11 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
                    size_t(ceil_div(M, t.gemm_tm)) * node.local[1]};
   } else {
     node.kernel = "gemm_cpu";
+    const int rm = t.gemm_cpu_rows, cn = 16 * t.gemm_cpu_col_vectors;
+    node.options += " -DRM=" + std::to_string(rm) + " -DCB=" + std::to_string(t.gemm_cpu_col_vectors);
     // Fixed local sizes (PoCL compiles one work-group function per local size); about 16
     // work-items per group, wide along columns when there are enough.
-    const size_t cols = size_t(ceil_div(N, 32)), rows = size_t(ceil_div(M, 8));
+    const size_t cols = size_t(ceil_div(N, cn)), rows = size_t(ceil_div(M, rm));
     const size_t lx = std::min<size_t>(cols, 4);
     const size_t ly = std::max<size_t>(1, 16 / lx);
     node.local = {lx, ly};

@@ -36,6 +36,7 @@ Options:
   --device SPEC     device index or name substring (default: WAFT_DEVICE, first GPU, first CPU)
   --repeat N        timed runs (default 5); the median is reported
   --style cpu|tiled force the kernel style (default: the device's)
+  --gemm-tile RxC   CPU GEMM micro-tile, R in 1..8 rows, C in {16, 32} columns
 )";
 
 double median(std::vector<double> v) {
@@ -47,6 +48,7 @@ struct Options {
   std::string device;
   int repeat = 5;
   std::string style;
+  int tile_rows = 0, tile_cols = 0;  // CPU GEMM micro-tile override (0: the device's)
 };
 
 // Runs the graph once to warm up, then `repeat` times; returns the median device time of the
@@ -62,8 +64,13 @@ double time_graph(Graph& g, int repeat, size_t node = 0) {
 }
 
 void apply_style(Graph& g, const Options& o) {
-  if (o.style.empty()) return;
   Tuning t = g.tuning();
+  if (o.tile_rows > 0) {
+    t.gemm_cpu_rows = o.tile_rows;
+    t.gemm_cpu_col_vectors = o.tile_cols / 16;
+  }
+  g.set_tuning(t);
+  if (o.style.empty()) return;
   const KernelStyle s = o.style == "tiled" ? KernelStyle::Tiled : KernelStyle::CPU;
   t.gemm = t.conv = t.attention = s;
   g.set_tuning(t);
@@ -101,8 +108,8 @@ void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options&
   g.write(x, std::vector<float>(size_t(M) * K, 1.f));
   const double ms = time_graph(g, o.repeat);
   const double flop = 2.0 * M * N * K;
-  std::printf("gemm %dx%dx%d (%s): %.3f ms, %.1f GFLOP/s", M, N, K, style_name(g.tuning().gemm),
-              ms, flop / ms * 1e-6);
+  std::printf("gemm %dx%dx%d (%s %dx%d): %.3f ms, %.1f GFLOP/s", M, N, K, style_name(g.tuning().gemm),
+              g.tuning().gemm_cpu_rows, 16 * g.tuning().gemm_cpu_col_vectors, ms, flop / ms * 1e-6);
   const double blas = bench_blas(M, N, K, o.repeat);
   if (blas > 0)
     std::printf(" | OpenBLAS %.3f ms, %.1f GFLOP/s | ratio %.2fx", blas, flop / blas * 1e-6,
@@ -156,6 +163,14 @@ int main(int argc, char** argv) {
       } else if (a == "--style") {
         o.style = value();
         if (o.style != "cpu" && o.style != "tiled") throw Error("--style expects cpu or tiled");
+      } else if (a == "--gemm-tile") {
+        const std::string v = value();
+        const auto x = v.find('x');
+        if (x == std::string::npos) throw Error("--gemm-tile expects RxC, e.g. 6x16");
+        o.tile_rows = to_int(v.substr(0, x));
+        o.tile_cols = to_int(v.substr(x + 1));
+        if (o.tile_rows > 8 || (o.tile_cols != 16 && o.tile_cols != 32))
+          throw Error("--gemm-tile: rows 1..8, columns 16 or 32");
       } else if (!a.empty() && a[0] == '-') {
         throw Error("unknown option '" + a + "'");
       } else {

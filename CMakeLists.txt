@@ -15,6 +15,10 @@ option(WAFT_BUILD_BENCH "Build the benchmarks" ON)
 # The project targets OpenCL 1.2 devices; the C++ bindings are told so explicitly.
 find_package(OpenCL REQUIRED)
 find_package(Threads REQUIRED)
+# libzip through pkg-config: Debian's CMake package for it also demands the zipcmp tools.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
+find_package(nlohmann_json REQUIRED)
 
 # --- kernels embedded into the binary -------------------------------------------------------
 file(GLOB WAFT_CL_SOURCES CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/kernels/*.cl")
@@ -34,7 +38,8 @@ target_include_directories(waft PUBLIC ${CMAKE_SOURCE_DIR})
 target_compile_definitions(waft PUBLIC CL_HPP_TARGET_OPENCL_VERSION=120
                                        CL_HPP_MINIMUM_OPENCL_VERSION=120 CL_HPP_ENABLE_EXCEPTIONS
                                        WAFT_SOURCE_KERNELS_DIR="${CMAKE_SOURCE_DIR}/kernels")
-target_link_libraries(waft PUBLIC OpenCL::OpenCL Threads::Threads)
+target_link_libraries(waft PUBLIC OpenCL::OpenCL Threads::Threads PRIVATE PkgConfig::LIBZIP
+                                                                         nlohmann_json::nlohmann_json)
 target_compile_options(waft PRIVATE -Wall -Wextra)
 
 add_executable(waft-stereo tools/waft_stereo.cpp)
@@ -48,7 +53,11 @@ if(WAFT_BUILD_TESTS)
   find_package(Eigen3 REQUIRED NO_MODULE)
   file(GLOB WAFT_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/tests/*.cpp")
   add_executable(waft-tests ${WAFT_TEST_SOURCES})
-  target_link_libraries(waft-tests PRIVATE waft doctest::doctest Eigen3::Eigen)
+  find_package(OpenSSL REQUIRED)  # SHA-256 of the fixture's state dict (the digest it records)
+  target_link_libraries(waft-tests PRIVATE waft doctest::doctest Eigen3::Eigen PkgConfig::LIBZIP
+                                           OpenSSL::Crypto)
+  target_compile_definitions(waft-tests PRIVATE WAFT_TEST_DATA="${CMAKE_SOURCE_DIR}/tests/data"
+                                                WAFT_SHARED_DIR="${CMAKE_SOURCE_DIR}/../shared")
   target_compile_options(waft-tests PRIVATE -Wall -Wextra)
   # One CTest entry per test file (doctest's --source-file filter), so failures are located and
   # ctest -j can spread them.

@@ -1,0 +1,63 @@
+// A restricted unpickler for PyTorch checkpoints. It understands the opcodes torch.save emits
+// (protocols 2 to 5) and builds plain values; it never runs code. Globals are resolved against
+// an allow-list (OrderedDict, torch's tensor/parameter rebuild functions and storage types);
+// any other global is refused with an error that names it.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace waft {
+
+struct PyValue;
+using PyRef = std::shared_ptr<PyValue>;
+
+// A tensor as described by the pickle: which storage, its element type, and the view into it.
+struct PickledTensor {
+  std::string storage_key;   // file name under <archive>/data/
+  std::string storage_type;  // "FloatStorage", "HalfStorage", "BFloat16Storage", ...
+  int64_t storage_numel = 0;
+  int64_t offset = 0;  // in elements
+  std::vector<int64_t> shape, stride;
+};
+
+struct PyValue {
+  enum class Kind {
+    None,
+    Bool,
+    Int,
+    Float,
+    String,
+    Bytes,
+    Tuple,
+    List,
+    Dict,
+    Global,
+    Storage,
+    Tensor
+  };
+  Kind kind = Kind::None;
+  int64_t i = 0;
+  double f = 0;
+  std::string s;                              // String, Bytes; Global: "module.name"
+  std::vector<PyRef> items;                   // Tuple, List
+  std::vector<std::pair<PyRef, PyRef>> dict;  // Dict, in insertion order
+  PickledTensor tensor;                       // Storage (key/type/numel) and Tensor
+
+  const char* kind_name() const;
+  // Dict lookup by string key; nullptr when absent or not a dict.
+  const PyValue* get(const std::string& key) const;
+};
+
+// Parses a pickle. Throws waft::Error naming the offending opcode or global and its offset.
+PyRef unpickle(const uint8_t* data, size_t size);
+
+// The globals the unpickler accepts, as "module.name".
+const std::vector<std::string>& pickle_allowed_globals();
+
+}  // namespace waft

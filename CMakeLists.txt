@@ -19,6 +19,7 @@ find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 find_package(nlohmann_json REQUIRED)
+find_package(yaml-cpp REQUIRED)
 
 # --- kernels embedded into the binary -------------------------------------------------------
 file(GLOB WAFT_CL_SOURCES CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/kernels/*.cl")
@@ -39,7 +40,7 @@ target_compile_definitions(waft PUBLIC CL_HPP_TARGET_OPENCL_VERSION=120
                                        CL_HPP_MINIMUM_OPENCL_VERSION=120 CL_HPP_ENABLE_EXCEPTIONS
                                        WAFT_SOURCE_KERNELS_DIR="${CMAKE_SOURCE_DIR}/kernels")
 target_link_libraries(waft PUBLIC OpenCL::OpenCL Threads::Threads PRIVATE PkgConfig::LIBZIP
-                                                                         nlohmann_json::nlohmann_json)
+                                                                         nlohmann_json::nlohmann_json yaml-cpp)
 target_compile_options(waft PRIVATE -Wall -Wextra)
 
 add_executable(waft-stereo tools/waft_stereo.cpp)

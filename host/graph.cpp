@@ -14,6 +14,17 @@ size_t align_up(size_t v, size_t a) {
 
 }  // namespace
 
+cl::Buffer ConstantPool::find(const std::string& name, const Shape& shape) const {
+  auto it = buffers_.find(name);
+  if (it == buffers_.end() || it->second.first != shape) return cl::Buffer();
+  return it->second.second;
+}
+
+void ConstantPool::add(const std::string& name, const Shape& shape, cl::Buffer buffer) {
+  bytes_ += shape.numel() * sizeof(float);
+  buffers_[name] = {shape, std::move(buffer)};
+}
+
 Graph::Graph(std::shared_ptr<Device> device, GraphOptions options)
     : device_(std::move(device)), options_(options), tuning_(Tuning::for_device(device_->info())) {}
 
@@ -67,10 +78,14 @@ TensorId Graph::constant(const std::string& name, Shape shape, const std::vector
   if (data.size() != shape.numel())
     throw Error("graph: constant '" + name + "' has " + std::to_string(data.size()) +
                 " values for shape " + shape.str());
+  if (options_.constants) {
+    if (cl::Buffer b = options_.constants->find(name, shape); b()) return external(name, shape, b);
+  }
   cl::Buffer buf = cl_try("allocating constant '" + name + "'", [&] {
     return cl::Buffer(device_->context(), CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR,
                       data.size() * sizeof(float), const_cast<float*>(data.data()));
   });
+  if (options_.constants) options_.constants->add(name, shape, buf);
   return external(name, shape, std::move(buf));
 }
 

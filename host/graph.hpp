@@ -57,9 +57,24 @@ struct TensorDesc {
   cl::Buffer buffer;
 };
 
+// Device buffers of constants (packed weights) shared by the graphs of one model, so that a
+// graph built for a new input size uploads nothing twice. Keyed by constant name and shape.
+class ConstantPool {
+ public:
+  // The buffer stored under (name, shape), or a null buffer.
+  cl::Buffer find(const std::string& name, const Shape& shape) const;
+  void add(const std::string& name, const Shape& shape, cl::Buffer buffer);
+  size_t bytes() const { return bytes_; }
+
+ private:
+  std::map<std::string, std::pair<Shape, cl::Buffer>> buffers_;
+  size_t bytes_ = 0;
+};
+
 struct GraphOptions {
   bool reuse_memory = true;  // false: every tensor gets its own bytes (for checking the planner)
   bool profile = true;       // keep one event per node for timing
+  std::shared_ptr<ConstantPool> constants;  // optional: share constant buffers across graphs
 };
 
 struct MemoryPlan {
@@ -96,7 +111,8 @@ class Graph {
   // A tensor that lives outside the arena in a buffer owned elsewhere (weights shared by the
   // graphs of several input sizes).
   TensorId external(const std::string& name, Shape shape, cl::Buffer buffer);
-  // Uploads host data into its own buffer now; data.size() must equal shape.numel().
+  // Uploads host data into its own buffer now (or reuses the pool's buffer of the same name and
+  // shape); data.size() must equal shape.numel().
   TensorId constant(const std::string& name, Shape shape, const std::vector<float>& data);
   void mark_output(TensorId t);  // kept until the end of run(), readable afterwards
   int add_node(NodeDesc node);

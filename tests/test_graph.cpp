@@ -152,3 +152,26 @@ TEST_CASE("program cache: a build failure carries the build log") {
   CHECK(what.find("CL_BUILD_PROGRAM_FAILURE") != std::string::npos);
   CHECK(what.find("undefined_name") != std::string::npos);  // the compiler's message is there
 }
+
+TEST_CASE("graph: a constant pool shares weight buffers between graphs of different sizes") {
+  auto pool = std::make_shared<ConstantPool>();
+  GraphOptions o;
+  o.constants = pool;
+  const auto wv = test::random_vector(16 * 24, 31);
+  std::vector<std::vector<float>> outs;
+  size_t bytes_after_first = 0;
+  for (int rows : {5, 9}) {
+    Graph g(test::device(), o);
+    const TensorId x = g.input("x", Shape{1, 1, rows, 24});
+    const auto w = ops::upload_linear(g, "fc", wv, {}, 16, 24);
+    const TensorId y = ops::linear(g, "fc", x, w);
+    g.mark_output(y);
+    test::run_graph(g, {{x, std::vector<float>(size_t(rows) * 24, 1.f)}});
+    outs.push_back(g.read(y));
+    if (!bytes_after_first) bytes_after_first = pool->bytes();
+  }
+  CHECK(bytes_after_first > 0);
+  CHECK(pool->bytes() == bytes_after_first);  // the second graph uploaded nothing
+  // Every row of x is ones: each output row is the column sums of W^T, the same in both graphs.
+  for (int j = 0; j < 16; ++j) CHECK(outs[0][j] == outs[1][16 * 8 + j]);
+}

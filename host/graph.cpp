@@ -89,6 +89,24 @@ TensorId Graph::constant(const std::string& name, Shape shape, const std::vector
   return external(name, shape, std::move(buf));
 }
 
+TensorId Graph::view(const std::string& name, TensorId base, Shape shape, size_t byte_offset) {
+  TensorId root = base;
+  while (tensors_.at(check(root)).view_of != kNoTensor) {
+    byte_offset += tensors_[root].view_offset;
+    root = tensors_[root].view_of;
+  }
+  TensorDesc d;
+  d.name = name;
+  d.shape = shape;
+  d.view_of = root;
+  d.view_offset = byte_offset;
+  if (byte_offset + d.bytes() > tensors_[root].bytes())
+    throw Error("graph: view '" + name + "' " + shape.str() + " at byte " +
+                std::to_string(byte_offset) + " exceeds tensor '" + tensors_[root].name + "' " +
+                tensors_[root].shape.str());
+  return add_tensor(std::move(d));
+}
+
 void Graph::mark_output(TensorId t) {
   tensors_.at(check(t)).is_output = true;
 }
@@ -127,8 +145,20 @@ void Graph::plan_memory() {
   const size_t align = std::max<size_t>(device_->info().base_addr_align_bytes, 64);
   std::vector<TensorId> planned;
   plan_ = MemoryPlan{};
+  // A view's uses (and its input/output marks) are its base's.
+  for (TensorDesc& v : tensors_) {
+    if (v.view_of == kNoTensor) continue;
+    TensorDesc& r = tensors_[v.view_of];
+    if (v.first_use >= 0) {
+      r.first_use = r.first_use < 0 ? v.first_use : std::min(r.first_use, v.first_use);
+      r.last_use = std::max(r.last_use, v.last_use);
+    }
+    r.is_output = r.is_output || v.is_output;
+    r.is_input = r.is_input || v.is_input;
+  }
   for (TensorId id = 0; id < tensor_count(); ++id) {
     TensorDesc& t = tensors_[id];
+    if (t.view_of != kNoTensor) continue;
     if (t.is_external) {
       plan_.external_bytes += t.bytes();
       continue;
@@ -189,12 +219,37 @@ void Graph::compile() {
         cl_try("allocating the " + std::to_string(plan_.peak_bytes >> 20) + " MiB activation arena",
                [&] { return cl::Buffer(device_->context(), CL_MEM_READ_WRITE, plan_.peak_bytes); });
     for (TensorDesc& t : tensors_) {
-      if (t.is_external) continue;
+      if (t.is_external || t.view_of != kNoTensor) continue;
       cl_buffer_region region{t.offset, t.bytes()};
       t.buffer = cl_try("creating the sub-buffer of tensor '" + t.name + "'", [&] {
         return arena_.createSubBuffer(CL_MEM_READ_WRITE, CL_BUFFER_CREATE_TYPE_REGION, &region);
       });
     }
+  }
+  for (TensorDesc& v : tensors_) {
+    if (v.view_of == kNoTensor) continue;
+    const TensorDesc& r = tensors_[v.view_of];
+    v.first_use = r.first_use;
+    v.last_use = r.last_use;
+    v.offset = r.offset + v.view_offset;
+    if (v.view_offset == 0 && v.bytes() == r.bytes()) {
+      v.buffer = r.buffer;
+      continue;
+    }
+    if (v.view_offset % info.base_addr_align_bytes)
+      throw Error("graph: view '" + v.name + "' starts at byte " + std::to_string(v.view_offset) +
+                  " of '" + r.name + "', not a multiple of the " +
+                  std::to_string(info.base_addr_align_bytes) + "-byte alignment of " + info.name);
+    cl_buffer_region region{v.view_offset, v.bytes()};
+    cl::Buffer base = r.buffer;
+    v.buffer = cl_try("creating the view '" + v.name + "'", [&] {
+      // Sub-buffers of sub-buffers are not allowed: views of arena tensors cut the arena.
+      if (!r.is_external) {
+        cl_buffer_region full{r.offset + v.view_offset, v.bytes()};
+        return arena_.createSubBuffer(CL_MEM_READ_WRITE, CL_BUFFER_CREATE_TYPE_REGION, &full);
+      }
+      return base.createSubBuffer(CL_MEM_READ_WRITE, CL_BUFFER_CREATE_TYPE_REGION, &region);
+    });
   }
   kernels_.clear();
   kernels_.reserve(nodes_.size());
@@ -310,6 +365,8 @@ bool Graph::share_memory(TensorId a, TensorId b) const {
   const TensorDesc& x = desc(a);
   const TensorDesc& y = desc(b);
   if (x.is_external || y.is_external || !compiled_) return false;
+  if (x.view_of == b || y.view_of == a || (x.view_of != kNoTensor && x.view_of == y.view_of))
+    return false;  // a view and its base share bytes by construction
   return x.offset < y.offset + y.bytes() && y.offset < x.offset + x.bytes();
 }
 

@@ -51,6 +51,8 @@ struct TensorDesc {
   Shape shape;
   DType dtype = DType::F32;
   bool is_input = false, is_output = false, is_external = false;
+  TensorId view_of = kNoTensor;  // a view shares the bytes of another tensor
+  size_t view_offset = 0;        // byte offset of the view in that tensor
   int first_use = -1, last_use = -1;  // node indices; inputs start at 0, outputs end at the last
   size_t offset = 0;                  // byte offset in the arena (planned tensors)
   size_t bytes() const { return shape.numel() * dtype_bytes(dtype); }
@@ -114,6 +116,10 @@ class Graph {
   // Uploads host data into its own buffer now (or reuses the pool's buffer of the same name and
   // shape); data.size() must equal shape.numel().
   TensorId constant(const std::string& name, Shape shape, const std::vector<float>& data);
+  // A tensor of another shape over bytes [byte_offset, byte_offset + shape bytes) of `base`
+  // (a reshape, or one image of a batch). Its uses keep `base` alive. byte_offset must be a
+  // multiple of the device's sub-buffer alignment (checked at compile()).
+  TensorId view(const std::string& name, TensorId base, Shape shape, size_t byte_offset = 0);
   void mark_output(TensorId t);  // kept until the end of run(), readable afterwards
   int add_node(NodeDesc node);
 

@@ -2,6 +2,7 @@
 // cache (disk hits, build errors carrying the log).
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -174,4 +175,31 @@ TEST_CASE("graph: a constant pool shares weight buffers between graphs of differ
   CHECK(pool->bytes() == bytes_after_first);  // the second graph uploaded nothing
   // Every row of x is ones: each output row is the column sums of W^T, the same in both graphs.
   for (int j = 0; j < 16; ++j) CHECK(outs[0][j] == outs[1][16 * 8 + j]);
+}
+
+TEST_CASE("graph: views reshape and slice batches, and keep their base alive") {
+  Graph g(test::device());
+  const Shape s{2, 3, 4, 8};  // one image = 96 floats = 384 bytes, a multiple of PoCL's alignment
+  const TensorId x = g.input("x", s);
+  const TensorId a = ops::gelu(g, "a", x);
+  const TensorId flat = g.view("a.flat", a, Shape{1, 1, 1, 192});
+  // Unrelated work in between: without the view's use at the end, the planner could give a's
+  // bytes to these.
+  TensorId t = ops::silu(g, "t0", x);
+  for (int i = 1; i < 4; ++i) t = ops::silu(g, "t" + std::to_string(i), t);
+  const TensorId late = ops::unary(g, "late", flat, ops::Act::None, 2.f, 0.f);
+  const TensorId second = g.view("x.b1", x, Shape{1, 3, 4, 8}, 96 * sizeof(float));
+  const TensorId sec = ops::unary(g, "sec", second, ops::Act::None, -1.f, 0.f);
+  g.mark_output(late);
+  g.mark_output(sec);
+  g.mark_output(t);
+  const auto xv = test::random_vector(s.numel(), 41, -2.f, 2.f);
+  test::run_graph(g, {{x, xv}});
+  std::vector<float> want_late(192), want_sec(96);
+  for (size_t i = 0; i < 192; ++i)
+    want_late[i] = float(2.0 * 0.5 * xv[i] * (1 + std::erf(xv[i] / std::sqrt(2.0))));
+  for (size_t i = 0; i < 96; ++i) want_sec[i] = -xv[96 + i];
+  test::check_close(g.read(late), want_late, 1e-6, 1e-5, "view reshape");
+  test::check_close(g.read(sec), want_sec, 0, 0, "view batch slice");
+  CHECK_THROWS_AS(g.view("bad", x, Shape{1, 1, 1, 193}), Error);
 }

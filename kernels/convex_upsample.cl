@@ -1,0 +1,115 @@
+// Convex x2 upsampling fused with its softmax (RAFT-style, as in WAFT's convex_upsample):
+//   out[n, 2y+a, 2x+b, c] = mult * sum_k softmax_k(scale * mask[n, y, x, 4k + 2a + b])
+//                                  * x_pad[n, y + ky - 1, x + kx - 1, c],   k = 3 ky + kx,
+// x_pad zero-padded by one pixel. The padded zeros keep their share of the softmax (the weights
+// are normalised over all nine neighbours, then the missing ones contribute nothing), which is
+// what pulls values at the border towards 0 in the official code.
+// Inputs: x channels [x_off, x_off + C) of a tensor with x_ld channels, mask channels
+// [m_off, m_off + 36) of a tensor with m_ld channels, both at H x W; output at channel offset
+// y_off of a [N, 2H, 2W, y_ld] tensor.
+//  - convex_upsample_cpu: a work-item per low-resolution pixel. The 36 weights are computed once
+//    (max-subtracted softmaxes, four at a time in float4), then each channel chunk (float16,
+//    float4, scalar) of the nine neighbours is loaded once and blended into the four outputs.
+//  - convex_upsample_gpu: a work-item per output element, channel fastest; each recomputes its
+//    sub-pixel's nine-way softmax (the mask values are shared by neighbouring work-items and hit
+//    the cache).
+
+#define CONVEX_ARGS                                                                           \
+  __global const float *x, int x_off, int x_ld, int C, __global const float *mask, int m_off, \
+      int m_ld, int N, int H, int W, float scale, float mult, __global float *y, int y_off,   \
+      int y_ld
+
+__kernel void convex_upsample_cpu(CONVEX_ARGS) {
+  const int p = get_global_id(0);
+  if (p >= N * H * W) return;
+  const int xx = p % W, t = p / W, yy = t % H, n = t / H;
+  __global const float* mp = mask + (size_t)p * m_ld + m_off;
+
+  // Mask channel 4k + s holds neighbour k, sub-pixel s = 2a + b, so one float4 per neighbour
+  // carries the four sub-pixels and the nine-way softmaxes run as float4 operations (named
+  // variables, no arrays of vectors).
+#define LOGIT(k) const float4 l##k = scale * vload4(k, mp);
+  LOGIT(0)
+  LOGIT(1)
+  LOGIT(2) LOGIT(3) LOGIT(4) LOGIT(5) LOGIT(6) LOGIT(7) LOGIT(8) const float4 mx =
+      fmax(fmax(fmax(fmax(l0, l1), fmax(l2, l3)), fmax(fmax(l4, l5), fmax(l6, l7))), l8);
+#define EXPO(k) float4 w##k = exp(l##k - mx);
+  EXPO(0)
+  EXPO(1)
+  EXPO(2) EXPO(3) EXPO(4) EXPO(5) EXPO(6) EXPO(7) EXPO(8) const float4 norm =
+      mult / ((((w0 + w1) + (w2 + w3)) + ((w4 + w5) + (w6 + w7))) + w8);
+
+  // Neighbours outside the map: weight 0 after the normalisation (the padded zeros keep their
+  // share of the denominator) and a clamped, valid address.
+  const float rv0 = yy > 0 ? 1.f : 0.f, rv2 = yy < H - 1 ? 1.f : 0.f;
+  const float cv0 = xx > 0 ? 1.f : 0.f, cv2 = xx < W - 1 ? 1.f : 0.f;
+  w0 *= norm * (rv0 * cv0);
+  w1 *= norm * rv0;
+  w2 *= norm * (rv0 * cv2);
+  w3 *= norm * cv0;
+  w4 *= norm;
+  w5 *= norm * cv2;
+  w6 *= norm * (rv2 * cv0);
+  w7 *= norm * rv2;
+  w8 *= norm * (rv2 * cv2);
+  const int ya = max(yy - 1, 0), yb = min(yy + 1, H - 1);
+  const int xa = max(xx - 1, 0), xb = min(xx + 1, W - 1);
+  __global const float* img = x + (size_t)n * H * W * x_ld + x_off;
+#define NB(k, r, q) __global const float* nb##k = img + ((size_t)(r)*W + (q)) * x_ld;
+  NB(0, ya, xa)
+  NB(1, ya, xx)
+  NB(2, ya, xb) NB(3, yy, xa) NB(4, yy, xx) NB(5, yy, xb) NB(6, yb, xa) NB(7, yb, xx) NB(8, yb, xb)
+
+      const size_t row = (size_t)2 * W * y_ld;  // one output row
+  __global float* d0 = y + (((size_t)n * 2 * H + 2 * yy) * 2 * W + 2 * xx) * y_ld + y_off;
+  __global float* d1 = d0 + y_ld;
+  __global float* d2 = d0 + row;
+  __global float* d3 = d2 + y_ld;
+
+#define TAP(k, VT, LOAD)             \
+  {                                  \
+    const VT v = LOAD(0, nb##k + c); \
+    o0 += w##k.s0 * v;               \
+    o1 += w##k.s1 * v;               \
+    o2 += w##k.s2 * v;               \
+    o3 += w##k.s3 * v;               \
+  }
+#define CONVEX_BLEND(VT, LOAD, STORE)                                                    \
+  {                                                                                      \
+    VT o0 = (VT)0.f, o1 = (VT)0.f, o2 = (VT)0.f, o3 = (VT)0.f;                           \
+    TAP(0, VT, LOAD)                                                                     \
+    TAP(1, VT, LOAD)                                                                     \
+    TAP(2, VT, LOAD) TAP(3, VT, LOAD) TAP(4, VT, LOAD) TAP(5, VT, LOAD) TAP(6, VT, LOAD) \
+        TAP(7, VT, LOAD) TAP(8, VT, LOAD) STORE(o0, 0, d0 + c);                          \
+    STORE(o1, 0, d1 + c);                                                                \
+    STORE(o2, 0, d2 + c);                                                                \
+    STORE(o3, 0, d3 + c);                                                                \
+  }
+#define LOAD1(z, ptr) (*(ptr))
+#define STORE1(v, z, ptr) (*(ptr) = (v))
+  int c = 0;
+  for (; c + 16 <= C; c += 16) CONVEX_BLEND(float16, vload16, vstore16)
+  for (; c + 4 <= C; c += 4) CONVEX_BLEND(float4, vload4, vstore4)
+  for (; c < C; ++c) CONVEX_BLEND(float, LOAD1, STORE1)
+}
+
+__kernel void convex_upsample_gpu(CONVEX_ARGS) {
+  const int e = get_global_id(0);
+  const int Wo = 2 * W;
+  if (e >= N * 4 * H * W * C) return;
+  const int c = e % C, q = e / C;
+  const int ox = q % Wo, t = q / Wo, oy = t % (2 * H), n = t / (2 * H);
+  const int yy = oy >> 1, xx = ox >> 1, s = ((oy & 1) << 1) | (ox & 1);
+  __global const float* mp = mask + (((size_t)n * H + yy) * W + xx) * m_ld + m_off + s;
+  float m = scale * mp[0];
+  for (int k = 1; k < 9; ++k) m = fmax(m, scale * mp[4 * k]);
+  float sum = 0.f, acc = 0.f;
+  for (int k = 0; k < 9; ++k) {
+    const float w = exp(scale * mp[4 * k] - m);
+    sum += w;
+    const int sy = yy + k / 3 - 1, sx = xx + k % 3 - 1;
+    if (sy >= 0 && sy < H && sx >= 0 && sx < W)
+      acc += w * x[(((size_t)n * H + sy) * W + sx) * x_ld + x_off + c];
+  }
+  y[(size_t)q * y_ld + y_off + c] = mult * acc / sum;
+}

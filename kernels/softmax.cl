@@ -1,0 +1,107 @@
+// Softmax over a channel range of each pixel of a channels-last tensor, max-subtracted (logits
+// of +-100 would overflow or underflow exp otherwise), and its reductions:
+//  - softmax_range: y[p, y_off + j] = softmax(x[p, x_off .. x_off + n))[j], j < n;
+//  - softmax_pick:  y[p, y_off] = softmax(x[p, x_off .. x_off + n))[pick] (the uncertainty
+//    output: softmax over info[0:2], channel 0);
+//  - soft_argmax:   y[p, y_off] = sum_j softmax(...)[j] * j * step (the classification step's
+//    disparity, step = (MAX_DISP/2)/(bins-1)).
+// One work-item per pixel; the range is walked in float16 and float4 chunks with a scalar tail
+// (41 bins = 2 x 16 + 2 x 4 + 1), so that exp runs vectorised on CPU drivers (scalar exp in a
+// per-work-item loop cost ~7 ns each on PoCL). The same kernels serve GPUs: the ranges are
+// short and each pixel's values share cache lines.
+
+inline float hmax16(float16 v) {
+  float8 a = fmax(v.lo, v.hi);
+  float4 b = fmax(a.lo, a.hi);
+  float2 c = fmax(b.lo, b.hi);
+  return fmax(c.x, c.y);
+}
+inline float hsum16(float16 v) {
+  float8 a = v.lo + v.hi;
+  float4 b = a.lo + a.hi;
+  float2 c = b.lo + b.hi;
+  return c.x + c.y;
+}
+inline float hsum4(float4 v) {
+  return (v.x + v.y) + (v.z + v.w);
+}
+
+inline float range_max(__global const float* x, int n) {
+  float16 m16 = (float16)(-INFINITY);
+  float4 m4 = (float4)(-INFINITY);
+  float m = -INFINITY;
+  int j = 0;
+  for (; j + 16 <= n; j += 16) m16 = fmax(m16, vload16(0, x + j));
+  for (; j + 4 <= n; j += 4) m4 = fmax(m4, vload4(0, x + j));
+  for (; j < n; ++j) m = fmax(m, x[j]);
+  return fmax(fmax(hmax16(m16), fmax(fmax(m4.x, m4.y), fmax(m4.z, m4.w))), m);
+}
+
+// sum_j exp(x[j] - m), and *t = sum_j exp(x[j] - m) * j when WEIGHTED. Vector accumulators,
+// reduced once at the end.
+#define RANGE_SUM_EXP(NAME, WEIGHTED)                                                              \
+  inline float NAME(__global const float* x, int n, float m, float* t) {                           \
+    const float16 iota16 = (float16)(0.f, 1.f, 2.f, 3.f, 4.f, 5.f, 6.f, 7.f, 8.f, 9.f, 10.f, 11.f, \
+                                     12.f, 13.f, 14.f, 15.f);                                      \
+    const float4 iota4 = (float4)(0.f, 1.f, 2.f, 3.f);                                             \
+    float16 s16 = (float16)0.f, t16 = (float16)0.f;                                                \
+    float4 s4 = (float4)0.f, t4 = (float4)0.f;                                                     \
+    float s = 0.f, tw = 0.f;                                                                       \
+    int j = 0;                                                                                     \
+    for (; j + 16 <= n; j += 16) {                                                                 \
+      const float16 e = exp(vload16(0, x + j) - m);                                                \
+      s16 += e;                                                                                    \
+      if (WEIGHTED) t16 += e * (iota16 + (float)j);                                                \
+    }                                                                                              \
+    for (; j + 4 <= n; j += 4) {                                                                   \
+      const float4 e = exp(vload4(0, x + j) - m);                                                  \
+      s4 += e;                                                                                     \
+      if (WEIGHTED) t4 += e * (iota4 + (float)j);                                                  \
+    }                                                                                              \
+    for (; j < n; ++j) {                                                                           \
+      const float e = exp(x[j] - m);                                                               \
+      s += e;                                                                                      \
+      if (WEIGHTED) tw += e * (float)j;                                                            \
+    }                                                                                              \
+    *t = WEIGHTED ? hsum16(t16) + hsum4(t4) + tw : 0.f;                                            \
+    return hsum16(s16) + hsum4(s4) + s;                                                            \
+  }
+RANGE_SUM_EXP(range_sum_exp, 0)
+RANGE_SUM_EXP(range_sum_exp_weighted, 1)
+
+__kernel void softmax_range(__global const float* x, int x_off, int x_ld, int n, __global float* y,
+                            int y_off, int y_ld, int pixels) {
+  const int p = get_global_id(0);
+  if (p >= pixels) return;
+  __global const float* xp = x + (size_t)p * x_ld + x_off;
+  __global float* yp = y + (size_t)p * y_ld + y_off;
+  const float m = range_max(xp, n);
+  float unused;
+  const float inv = 1.f / range_sum_exp(xp, n, m, &unused);
+  int j = 0;
+  for (; j + 16 <= n; j += 16) vstore16(exp(vload16(0, xp + j) - m) * inv, 0, yp + j);
+  for (; j + 4 <= n; j += 4) vstore4(exp(vload4(0, xp + j) - m) * inv, 0, yp + j);
+  for (; j < n; ++j) yp[j] = exp(xp[j] - m) * inv;
+}
+
+__kernel void softmax_pick(__global const float* x, int x_off, int x_ld, int n, int pick,
+                           __global float* y, int y_off, int y_ld, int pixels) {
+  const int p = get_global_id(0);
+  if (p >= pixels) return;
+  __global const float* xp = x + (size_t)p * x_ld + x_off;
+  const float m = range_max(xp, n);
+  float unused;
+  const float s = range_sum_exp(xp, n, m, &unused);
+  y[(size_t)p * y_ld + y_off] = exp(xp[pick] - m) / s;
+}
+
+__kernel void soft_argmax(__global const float* x, int x_off, int x_ld, int n, float step,
+                          __global float* y, int y_off, int y_ld, int pixels) {
+  const int p = get_global_id(0);
+  if (p >= pixels) return;
+  __global const float* xp = x + (size_t)p * x_ld + x_off;
+  const float m = range_max(xp, n);
+  float t;
+  const float s = range_sum_exp_weighted(xp, n, m, &t);
+  y[(size_t)p * y_ld + y_off] = t / s * step;
+}

@@ -1,0 +1,74 @@
+// disp_warp: bilinear sampling of a channels-last feature map f [N, H, W, C] at positions shifted
+// by a disparity map at the same resolution, with the official code's coordinate convention
+// (its grid is normalised with align_corners=True but sampled with align_corners=False):
+//   x_s = (j - d[n, i, j]) * W / (W - 1) - 0.5,   y_s = i * H / (H - 1) - 0.5
+// (sx = W/(W-1) and sy = H/(H-1) come from the host). Zero padding: taps outside the map
+// contribute 0 and the weights are not renormalised. Out-of-range taps read a clamped, valid
+// address with weight 0 (no branches in the channel loop); x_s is clamped to [-2, W + 1] first,
+// which changes nothing (every tap is outside either way) but keeps the integer conversion
+// defined for huge or non-finite disparities.
+//  - warp_cpu: a work-item per pixel, vectorised over channels;
+//  - warp_gpu: a work-item per element, channel fastest.
+// The output is written at channel offset y_off of a tensor with y_ld channels (the network
+// concatenates [fmap1, warped, net, disp]); the disparity is channel d_off of a tensor with d_ld
+// channels.
+
+#define WARP_ARGS                                                                             \
+  __global const float *f, int N, int H, int W, int C, __global const float *disp, int d_off, \
+      int d_ld, float sx, float sy, __global float *y, int y_off, int y_ld
+
+// The four taps of pixel p: offsets (in pixels, inside image n) and weights, zero when outside.
+inline void warp_taps(int p, int H, int W, __global const float* disp, int d_off, int d_ld,
+                      float sx, float sy, int4* idx, float4* wt) {
+  const int j = p % W, i = (p / W) % H;
+  const float xs =
+      clamp(((float)j - disp[(size_t)p * d_ld + d_off]) * sx - 0.5f, -2.f, (float)W + 1.f);
+  const float ys = (float)i * sy - 0.5f;
+  const float fx = floor(xs), fy = floor(ys);
+  const float lx = xs - fx, ly = ys - fy;
+  const int x0 = (int)fx, y0 = (int)fy, x1 = x0 + 1, y1 = y0 + 1;
+  const float vx0 = (x0 >= 0 && x0 < W) ? 1.f : 0.f, vx1 = (x1 >= 0 && x1 < W) ? 1.f : 0.f;
+  const float vy0 = (y0 >= 0 && y0 < H) ? 1.f : 0.f, vy1 = (y1 >= 0 && y1 < H) ? 1.f : 0.f;
+  const int cx0 = clamp(x0, 0, W - 1), cx1 = clamp(x1, 0, W - 1);
+  const int cy0 = clamp(y0, 0, H - 1), cy1 = clamp(y1, 0, H - 1);
+  *idx = (int4)(cy0 * W + cx0, cy0 * W + cx1, cy1 * W + cx0, cy1 * W + cx1);
+  *wt = (float4)((1.f - ly) * (1.f - lx) * vy0 * vx0, (1.f - ly) * lx * vy0 * vx1,
+                 ly * (1.f - lx) * vy1 * vx0, ly * lx * vy1 * vx1);
+}
+
+__kernel void warp_cpu(WARP_ARGS) {
+  const int p = get_global_id(0);
+  if (p >= N * H * W) return;
+  int4 idx;
+  float4 w;
+  warp_taps(p, H, W, disp, d_off, d_ld, sx, sy, &idx, &w);
+  __global const float* base = f + (size_t)(p / (H * W)) * H * W * C;
+  __global const float* p0 = base + (size_t)idx.s0 * C;
+  __global const float* p1 = base + (size_t)idx.s1 * C;
+  __global const float* p2 = base + (size_t)idx.s2 * C;
+  __global const float* p3 = base + (size_t)idx.s3 * C;
+  __global float* d = y + (size_t)p * y_ld + y_off;
+  int c = 0;
+  for (; c + 16 <= C; c += 16)
+    vstore16(w.s0 * vload16(0, p0 + c) + w.s1 * vload16(0, p1 + c) + w.s2 * vload16(0, p2 + c) +
+                 w.s3 * vload16(0, p3 + c),
+             0, d + c);
+  for (; c + 4 <= C; c += 4)
+    vstore4(w.s0 * vload4(0, p0 + c) + w.s1 * vload4(0, p1 + c) + w.s2 * vload4(0, p2 + c) +
+                w.s3 * vload4(0, p3 + c),
+            0, d + c);
+  for (; c < C; ++c) d[c] = w.s0 * p0[c] + w.s1 * p1[c] + w.s2 * p2[c] + w.s3 * p3[c];
+}
+
+__kernel void warp_gpu(WARP_ARGS) {
+  const int e = get_global_id(0);
+  if (e >= N * H * W * C) return;
+  const int c = e % C, p = e / C;
+  int4 idx;
+  float4 w;
+  warp_taps(p, H, W, disp, d_off, d_ld, sx, sy, &idx, &w);
+  __global const float* base = f + (size_t)(p / (H * W)) * H * W * C + c;
+  y[(size_t)p * y_ld + y_off + c] =
+      w.s0 * base[(size_t)idx.s0 * C] + w.s1 * base[(size_t)idx.s1 * C] +
+      w.s2 * base[(size_t)idx.s2 * C] + w.s3 * base[(size_t)idx.s3 * C];
+}

@@ -1,0 +1,112 @@
+// kernels/softmax.cl against plain-loop references in double, with logits far outside exp's
+// float range (the kernels subtract the per-pixel maximum).
+#include <algorithm>
+#include <cmath>
+
+#include "host/ops/softmax.hpp"
+#include "tests/harness.hpp"
+
+using namespace waft;
+
+namespace {
+
+// softmax over x[p, off .. off + n) in double.
+std::vector<double> softmax_ref(const std::vector<float>& x, size_t p, int ld, int off, int n) {
+  std::vector<double> e(n);
+  double m = -INFINITY, s = 0;
+  for (int j = 0; j < n; ++j) m = std::max(m, double(x[p * ld + off + j]));
+  for (int j = 0; j < n; ++j) s += e[j] = std::exp(double(x[p * ld + off + j]) - m);
+  for (double& v : e) v /= s;
+  return e;
+}
+
+struct Logits {
+  const char* what;
+  float lo, hi;
+};
+// [-80, 80]: nearly one-hot; [60, 100]: exp overflows float without the max subtraction;
+// [-130, -100]: exp underflows to 0 without it.
+const Logits kRanges[] = {{"[-4,4]", -4.f, 4.f},
+                          {"[-80,80]", -80.f, 80.f},
+                          {"[60,100]", 60.f, 100.f},
+                          {"[-130,-100]", -130.f, -100.f}};
+
+}  // namespace
+
+TEST_CASE("softmax: over all channels and over a channel range") {
+  for (const Logits& lg : kRanges)
+    for (Shape s : {Shape{1, 1, 1, 1}, Shape{2, 7, 9, 41}, Shape{1, 5, 3, 64}}) {
+      Graph g(test::device());
+      const TensorId x = g.input("x", s);
+      const TensorId all = ops::softmax_channels(g, "sm", x);
+      // A sub-range written into the middle of a wider tensor.
+      const int off = s.c > 4 ? 3 : 0, n = s.c > 4 ? s.c - 5 : s.c;
+      Shape ws = s;
+      ws.c = n + 7;
+      const TensorId wide = g.input("wide", ws);
+      ops::softmax_channels_into(g, "sm_range", x, {off, n}, wide, 4);
+      g.mark_output(all);
+      g.mark_output(wide);
+      const auto xv = test::random_vector(s.numel(), 61, lg.lo, lg.hi);
+      auto ref_wide = test::random_vector(ws.numel(), 62);
+      test::run_graph(g, {{x, xv}, {wide, ref_wide}});
+      std::vector<float> ref(s.numel());
+      for (size_t p = 0; p < s.pixels(); ++p) {
+        const auto e = softmax_ref(xv, p, s.c, 0, s.c);
+        for (int j = 0; j < s.c; ++j) ref[p * s.c + j] = float(e[j]);
+        const auto r = softmax_ref(xv, p, s.c, off, n);
+        for (int j = 0; j < n; ++j) ref_wide[p * ws.c + 4 + j] = float(r[j]);
+      }
+      const std::string tag = " " + s.str() + " logits " + lg.what;
+      test::check_close(g.read(all), ref, 1e-6, 1e-5, "softmax" + tag);
+      test::check_close(g.read(wide), ref_wide, 1e-6, 1e-5, "softmax range into offset" + tag);
+    }
+}
+
+TEST_CASE("softmax: in place") {
+  const Shape s{1, 6, 5, 41};
+  Graph g(test::device());
+  const TensorId x = g.input("x", s);
+  ops::softmax_channels_into(g, "sm", x, {}, x, 0);
+  g.mark_output(x);
+  const auto xv = test::random_vector(s.numel(), 63, -80.f, 80.f);
+  test::run_graph(g, {{x, xv}});
+  std::vector<float> ref(s.numel());
+  for (size_t p = 0; p < s.pixels(); ++p) {
+    const auto e = softmax_ref(xv, p, s.c, 0, s.c);
+    for (int j = 0; j < s.c; ++j) ref[p * s.c + j] = float(e[j]);
+  }
+  test::check_close(g.read(x), ref, 1e-6, 1e-5, "softmax in place [1,6,5,41]");
+}
+
+TEST_CASE("softmax: soft-argmax over 41 bins and the uncertainty pick") {
+  const int bins = 41;
+  const float step = ops::soft_argmax_step(800.0 / 2, bins);  // MAX_DISP/2 at half resolution
+  for (const Logits& lg : kRanges)
+    for (Shape s : {Shape{1, 1, 1, bins}, Shape{2, 9, 7, bins}, Shape{1, 17, 31, bins}}) {
+      Graph g(test::device());
+      const TensorId x = g.input("x", s);
+      const TensorId d = ops::soft_argmax(g, "disp", x, step);
+      // The uncertainty: softmax over channels [0, 2) of a 4-channel info tensor, channel 0,
+      // here taken from channels [5, 9) of the logits tensor as if it were the info tensor.
+      const TensorId u = ops::softmax_pick(g, "unc", x, {5, 2}, 0);
+      const TensorId u1 = ops::softmax_pick(g, "unc1", x, {5, 4}, 3);
+      for (TensorId t : {d, u, u1}) g.mark_output(t);
+      const auto xv = test::random_vector(s.numel(), 64, lg.lo, lg.hi);
+      test::run_graph(g, {{x, xv}});
+      std::vector<float> rd(s.pixels()), ru(s.pixels()), ru1(s.pixels());
+      for (size_t p = 0; p < s.pixels(); ++p) {
+        const auto e = softmax_ref(xv, p, s.c, 0, s.c);
+        double acc = 0;
+        for (int j = 0; j < bins; ++j) acc += e[j] * j * double(step);
+        rd[p] = float(acc);
+        ru[p] = float(softmax_ref(xv, p, s.c, 5, 2)[0]);
+        ru1[p] = float(softmax_ref(xv, p, s.c, 5, 4)[3]);
+      }
+      const std::string tag = " " + s.str() + " logits " + lg.what;
+      // d in [0, 400]: a few float roundings of the 41-term sums.
+      test::check_close(g.read(d), rd, 2e-5, 2e-6, "soft-argmax" + tag);
+      test::check_close(g.read(u), ru, 1e-6, 1e-5, "softmax pick 0 of [5,7)" + tag);
+      test::check_close(g.read(u1), ru1, 1e-6, 1e-5, "softmax pick 3 of [5,9)" + tag);
+    }
+}

@@ -1,0 +1,17 @@
+// Multi-head self-attention (kernels/attention.cl): softmax(q k^T / sqrt(64)) v per head, with
+// the online (flash) softmax, so the T x T scores are never stored. The variant (CPU-style or
+// local-memory tiles) comes from the graph's Tuning (attention, attn_block_q, attn_block_k).
+#pragma once
+
+#include "host/ops/op_util.hpp"
+
+namespace waft::ops {
+
+constexpr int kAttentionHeadDim = 64;
+
+// qkv: the fused projection [b, h, w, 3D] (T = h*w tokens per sample) with channels
+// [q | k | v], each holding D / 64 heads of 64 contiguous channels, D a multiple of 64.
+// Returns a new tensor [b, h, w, D] with head h at channels h*64..h*64+63.
+TensorId attention(Graph& g, const std::string& name, TensorId qkv);
+
+}  // namespace waft::ops

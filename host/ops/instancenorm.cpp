@@ -1,0 +1,90 @@
+#include "host/ops/instancenorm.hpp"
+
+namespace waft::ops {
+
+namespace {
+constexpr int kChunk = 16;        // channels per work-item (one float16)
+constexpr int kApplyPixels = 16;  // APPLY_PIXELS in kernels/instancenorm.cl
+constexpr size_t kBlocksPerGroup = 4;
+constexpr size_t kCombineGroup = 16;
+constexpr size_t kApplyGroup = 8;
+
+int hw_of(const Shape& s) {
+  return s.h * s.w;
+}
+}  // namespace
+
+TensorId instance_norm_stats(Graph& g, const std::string& name, TensorId x, float eps) {
+  const Shape s = g.shape(x);
+  require(eps > 0, "instance_norm", name, "eps must be positive");
+  const int HW = hw_of(s), C = s.c;
+  const int nblocks = ceil_div(HW, kInstanceNormBlock);
+  const size_t chunks = size_t(ceil_div(C, kChunk));
+  const TensorId stats = g.tensor(name + ".stats", Shape{s.n, 1, 1, 2 * C});
+  // A map that fits one block writes the final statistics from the first kernel.
+  const bool single = nblocks == 1;
+  const TensorId partial =
+      single ? stats : g.tensor(name + ".partial", Shape{s.n, 1, nblocks, 2 * C});
+
+  NodeDesc part;
+  part.name = name + (single ? ".stats" : ".partial");
+  part.family = "instancenorm";
+  part.kernel = "instnorm_partial";
+  part.args = {Arg::in(x),
+               Arg::out(partial),
+               Arg::integer(HW),
+               Arg::integer(C),
+               Arg::integer(kInstanceNormBlock),
+               Arg::integer(single),
+               Arg::real(eps)};
+  part.local = {1, kBlocksPerGroup, 1};
+  part.global = {chunks, round_up(nblocks, kBlocksPerGroup), size_t(s.n)};
+  part.flops = 5.0 * s.numel();
+  g.add_node(std::move(part));
+
+  if (!single) {
+    NodeDesc comb;
+    comb.name = name + ".stats";
+    comb.family = "instancenorm";
+    comb.kernel = "instnorm_combine";
+    comb.args = {Arg::in(partial),
+                 Arg::out(stats),
+                 Arg::integer(HW),
+                 Arg::integer(C),
+                 Arg::integer(kInstanceNormBlock),
+                 Arg::real(eps)};
+    comb.local = {kCombineGroup, 1};
+    comb.global = {round_up(C, kCombineGroup), size_t(s.n)};
+    comb.flops = 6.0 * nblocks * C * s.n;
+    g.add_node(std::move(comb));
+  }
+  return stats;
+}
+
+TensorId instance_norm_apply(Graph& g, const std::string& name, TensorId x, TensorId stats,
+                             Act act) {
+  const Shape s = g.shape(x), ss = g.shape(stats);
+  require(ss == (Shape{s.n, 1, 1, 2 * s.c}), "instance_norm", name,
+          "statistics " + ss.str() + " do not match input " + s.str() + " (expected [" +
+              std::to_string(s.n) + ",1,1," + std::to_string(2 * s.c) + "])");
+  const int HW = hw_of(s);
+  const TensorId y = g.tensor(name, s);
+  NodeDesc node;
+  node.name = name;
+  node.family = "instancenorm";
+  node.kernel = "instnorm_apply";
+  node.options = "-DACT=" + std::to_string(static_cast<int>(act));
+  node.args = {Arg::in(x), Arg::in(stats), Arg::out(y), Arg::integer(HW), Arg::integer(s.c)};
+  node.local = {1, kApplyGroup, 1};
+  node.global = {size_t(ceil_div(s.c, kChunk)), round_up(ceil_div(HW, kApplyPixels), kApplyGroup),
+                 size_t(s.n)};
+  node.flops = (act == Act::None ? 2.0 : 6.0) * s.numel();
+  g.add_node(std::move(node));
+  return y;
+}
+
+TensorId instance_norm(Graph& g, const std::string& name, TensorId x, float eps, Act act) {
+  return instance_norm_apply(g, name, x, instance_norm_stats(g, name, x, eps), act);
+}
+
+}  // namespace waft::ops

@@ -1,0 +1,234 @@
+// Multi-head self-attention, softmax(q k^T / 8) v with head dimension 64, flash-style: the
+// T x T scores never reach global memory; each query keeps a running maximum m, a running sum
+// l of exp(s - m) and an output accumulator rescaled by exp(m_old - m_new) when m grows.
+//
+// qkv is the fused projection [B, T, 3D] (channels-last rows): channels [0, D) are q,
+// [D, 2D) k, [2D, 3D) v, each holding heads = D / 64 contiguous 64-wide chunks. The output
+// [B, T, D] is head-major (head h at channels h*64..h*64+63), ready for the proj GEMM.
+// The 1/8 scale is a power of two, so scaling q or the scores rounds identically.
+//
+// Two variants of the same contract:
+//  - attention_pack + attention_cpu: for CPU drivers (PoCL). attention_pack copies each head's
+//    keys, transposed in blocks of 16 (16 keys' d-th components are one vload16), and values
+//    into contiguous per-head arrays, so that the attention proper streams them sequentially
+//    (reading them in place, 64 d-rows or 4.6 KB-strided rows at once, defeated the hardware
+//    prefetchers: 1.7x slower). attention_cpu is described above it. No local memory, no
+//    No local memory, no barriers, a few named vector accumulators.
+//  - attention_tiled: for GPUs. A work-group of BQ work-items (one query each) per (query
+//    block, head, sample); blocks of BK keys and values are staged in local memory and read by
+//    every work-item at the same address (broadcast).
+
+#define HEAD_DIM 64
+#define SCALE 0.125f
+
+// Per-head copies that attention_cpu streams sequentially (Tp = T rounded up to a multiple of
+// 16; entries past T are zeros):
+//   kt[bh][j / 16][d][j % 16] = k[b, j, h*64 + d]   (16 keys' d-th components contiguous)
+//   vp[bh][j][d]              = v[b, j, h*64 + d]
+// with bh = b * heads + h. One work-item per (16 keys, d, bh).
+__kernel void attention_pack(int T, int Tp, int D, int heads, __global const float* qkv,
+                             __global float* kt, __global float* vp) {
+  const int j0 = get_global_id(0) * 16;
+  const int d = get_global_id(1);
+  const int bh = get_global_id(2);
+  if (j0 >= Tp) return;
+  const int b = bh / heads, h = bh % heads;
+  const size_t ld = 3 * (size_t)D;
+  __global const float* ksrc = qkv + (size_t)b * T * ld + D + h * HEAD_DIM + d;
+  __global const float* vsrc = ksrc + D;
+  __global float* vdst = vp + ((size_t)bh * Tp + j0) * HEAD_DIM + d;
+  float t[16];
+  for (int jj = 0; jj < 16; ++jj) {
+    const int j = j0 + jj;
+    t[jj] = j < T ? ksrc[j * ld] : 0.0f;
+    vdst[jj * HEAD_DIM] = j < T ? vsrc[j * ld] : 0.0f;
+  }
+  vstore16(vload16(0, t), 0, kt + (((size_t)bh * (Tp / 16) + j0 / 16) * HEAD_DIM + d) * 16);
+}
+
+inline float hmax16(float16 v) {
+  const float8 a = fmax(v.lo, v.hi);
+  const float4 b = fmax(a.lo, a.hi);
+  const float2 c = fmax(b.lo, b.hi);
+  return fmax(c.x, c.y);
+}
+
+inline float hsum16(float16 v) {
+  const float8 a = v.lo + v.hi;
+  const float4 b = a.lo + a.hi;
+  const float2 c = b.lo + b.hi;
+  return c.x + c.y;
+}
+
+// attention_cpu: QB queries (4 or 8, a build option) of one head per work-item, keys in blocks
+// of KB = 128 (64 was 3 % slower), each block in two phases so that only about a dozen vector
+// registers are live (AVX2 has 16, AVX-512 32; named accumulators beyond that spill):
+//  A. scores of QB queries x KB keys, 16 keys at a time in QB float16 accumulators (q entries
+//     broadcast from memory, 16 keys' d-th components one vload16 of kt); scaled, masked, and
+//     turned into probabilities with the block's new running maxima, into the private array p.
+//  B. o = o * alpha + p @ v, 16 output channels at a time: QB float16 accumulators loaded from
+//     the private array o, one vload16 of v per key.
+#ifndef QB
+#define QB 4
+#endif
+#define KB 128
+
+#if QB == 4
+#define FOR_Q(X) X(0) X(1) X(2) X(3)
+#elif QB == 8
+#define FOR_Q(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7)
+#else
+#error "QB must be 4 or 8"
+#endif
+
+__kernel void attention_cpu(int T, int Tp, int D, int heads, __global const float* qkv,
+                            __global const float* kt, __global const float* vp,
+                            __global float* out) {
+  const int i0 = get_global_id(0) * QB;
+  const int h = get_global_id(1);
+  const int b = get_global_id(2);
+  if (i0 >= T) return;
+  const size_t ld = 3 * (size_t)D;
+  __global const float* rows = qkv + (size_t)b * T * ld;
+  // Queries past T repeat the last one; their results are not stored.
+#define QPTR(i) __global const float* q##i = rows + min(i0 + i, T - 1) * ld + h * HEAD_DIM;
+  FOR_Q(QPTR)
+#define MDECL(i) float m##i = -INFINITY, l##i = 0.0f, alpha##i = 0.0f;
+  FOR_Q(MDECL)
+  __global const float* kth = kt + (size_t)(b * heads + h) * HEAD_DIM * Tp;
+  __global const float* vh = vp + (size_t)(b * heads + h) * HEAD_DIM * Tp;
+  float p[QB * KB];        // probabilities of the current key block, [query][key]
+  float o[QB * HEAD_DIM];  // output accumulators, [query][channel]
+  const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+
+  for (int j0 = 0; j0 < T; j0 += KB) {
+    const int nk = min(KB, T - j0);
+    // Phase A: raw scores into p, block maxima in bm.
+#define BMDECL(i) float16 bm##i = (float16)(-INFINITY);
+    FOR_Q(BMDECL)
+    for (int jb = 0; jb < nk; jb += 16) {
+#define SDECL(i) float16 s##i = (float16)(0.0f);
+      FOR_Q(SDECL)
+      __global const float* kp = kth + (j0 + jb) * HEAD_DIM;
+      for (int d = 0; d < HEAD_DIM; ++d) {
+        const float16 k = vload16(d, kp);
+#define SFMA(i) s##i = fma((float16)q##i[d], k, s##i);
+        FOR_Q(SFMA)
+      }
+      // Keys past T (zero padding of kt) get -inf, so probability exactly 0.
+      const int16 valid = lane + (j0 + jb) < T;
+#define SSTORE(i)                                           \
+  s##i = select((float16)(-INFINITY), s##i * SCALE, valid); \
+  bm##i = fmax(bm##i, s##i);                                \
+  vstore16(s##i, 0, p + i * KB + jb);
+      FOR_Q(SSTORE)
+    }
+    // Online softmax: new maxima, rescale factors, probabilities in place.
+#define SOFTMAX(i)                                             \
+  {                                                            \
+    const float mn = fmax(m##i, hmax16(bm##i));                \
+    alpha##i = exp(m##i - mn);                                 \
+    float16 sum = (float16)(0.0f);                             \
+    for (int jb = 0; jb < nk; jb += 16) {                      \
+      const float16 e = exp(vload16(0, p + i * KB + jb) - mn); \
+      sum += e;                                                \
+      vstore16(e, 0, p + i * KB + jb);                         \
+    }                                                          \
+    l##i = fma(l##i, alpha##i, hsum16(sum));                   \
+    m##i = mn;                                                 \
+  }
+    FOR_Q(SOFTMAX)
+    // Phase B: o = o * alpha + p @ v, 16 channels at a time.
+    for (int c = 0; c < HEAD_DIM; c += 16) {
+#define ALOAD(i) \
+  float16 a##i = j0 == 0 ? (float16)(0.0f) : vload16(0, o + i * HEAD_DIM + c) * alpha##i;
+      FOR_Q(ALOAD)
+      __global const float* vc = vh + c;
+      for (int jj = 0; jj < nk; ++jj) {
+        const float16 v = vload16(0, vc + (j0 + jj) * HEAD_DIM);
+#define AFMA(i) a##i = fma((float16)p[i * KB + jj], v, a##i);
+        FOR_Q(AFMA)
+      }
+#define ASTORE(i) vstore16(a##i, 0, o + i * HEAD_DIM + c);
+      FOR_Q(ASTORE)
+    }
+  }
+#define OSTORE(i)                                                             \
+  if (i0 + i < T) {                                                           \
+    __global float* orow = out + ((size_t)b * T + i0 + i) * D + h * HEAD_DIM; \
+    const float r = 1.0f / l##i;                                              \
+    for (int c = 0; c < HEAD_DIM; c += 16)                                    \
+      vstore16(vload16(0, o + i * HEAD_DIM + c) * r, 0, orow + c);            \
+  }
+  FOR_Q(OSTORE)
+#undef QPTR
+#undef MDECL
+#undef BMDECL
+#undef SDECL
+#undef SFMA
+#undef SSTORE
+#undef SOFTMAX
+#undef ALOAD
+#undef AFMA
+#undef ASTORE
+#undef OSTORE
+}
+
+#ifdef BQ
+// Local size must be (BQ, 1, 1); global (round_up(T, BQ), heads, B).
+__kernel __attribute__((reqd_work_group_size(BQ, 1, 1))) void attention_tiled(
+    int T, int D, __global const float* qkv, __global float* out) {
+  __local float Ks[BK][HEAD_DIM];
+  __local float Vs[BK][HEAD_DIM];
+  const int lid = get_local_id(0);
+  const int qi = get_group_id(0) * BQ + lid;
+  const int h = get_group_id(1), b = get_group_id(2);
+  const size_t ld = 3 * (size_t)D;
+  __global const float* rows = qkv + (size_t)b * T * ld;
+  __global const float* qr = rows + min(qi, T - 1) * ld + h * HEAD_DIM;
+  float q[HEAD_DIM], o[HEAD_DIM];
+  for (int d = 0; d < HEAD_DIM; ++d) {
+    q[d] = qr[d] * SCALE;
+    o[d] = 0.0f;
+  }
+  float m = -INFINITY, l = 0.0f;
+  for (int j0 = 0; j0 < T; j0 += BK) {
+    barrier(CLK_LOCAL_MEM_FENCE);  // every work-item is done with the previous block
+    // Consecutive work-items load consecutive channels of a row (coalesced).
+    for (int e = lid; e < BK * HEAD_DIM; e += BQ) {
+      const int jj = e / HEAD_DIM, d = e % HEAD_DIM, j = j0 + jj;
+      float kv = 0.0f, vv = 0.0f;
+      if (j < T) {
+        kv = rows[j * ld + D + h * HEAD_DIM + d];
+        vv = rows[j * ld + 2 * D + h * HEAD_DIM + d];
+      }
+      Ks[jj][d] = kv;
+      Vs[jj][d] = vv;
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    const int nk = min(BK, T - j0);
+    float s[BK];
+    float mn = m;
+    for (int jj = 0; jj < BK; ++jj) {
+      float acc = 0.0f;
+      for (int d = 0; d < HEAD_DIM; ++d) acc = fma(q[d], Ks[jj][d], acc);
+      s[jj] = jj < nk ? acc : -INFINITY;
+      mn = fmax(mn, s[jj]);
+    }
+    const float alpha = exp(m - mn);
+    l *= alpha;
+    for (int d = 0; d < HEAD_DIM; ++d) o[d] *= alpha;
+    for (int jj = 0; jj < BK; ++jj) {
+      const float p = exp(s[jj] - mn);
+      l += p;
+      for (int d = 0; d < HEAD_DIM; ++d) o[d] = fma(p, Vs[jj][d], o[d]);
+    }
+    m = mn;
+  }
+  if (qi < T) {
+    __global float* orow = out + ((size_t)b * T + qi) * D + h * HEAD_DIM;
+    const float r = 1.0f / l;
+    for (int d = 0; d < HEAD_DIM; ++d) orow[d] = o[d] * r;
+  }
+}
+#endif

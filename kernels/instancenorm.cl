@@ -1,0 +1,121 @@
+// InstanceNorm2d without affine parameters over channels-last [N, H, W, C] data: each (sample,
+// channel) is normalised with its own mean and biased variance over the H*W pixels,
+//   y = act((x - mean) / sqrt(var + eps)),
+// in three steps so that large maps reduce in parallel and a later consumer can read the
+// statistics:
+//  - instnorm_partial: one work-item per (16-channel chunk, block of pixels, sample) computes the
+//    block's mean and M2 = sum((x - mean)^2) in two passes over the block (which stays in cache).
+//    The second pass also sums d = x - m, the part of the mean that m's rounding lost
+//    (corrected two-pass), so mean and M2 stay accurate when the spread is tiny against the
+//    mean (channels around 3.0 with a variance of 2e-5 occur in the network).
+//    With a single block it writes the final statistics directly (FINAL mode, no combine step).
+//  - instnorm_combine: one work-item per (channel, sample) merges the blocks, again in two
+//    passes: first the mean of the block means relative to block 0's mean (differences of
+//    nearby floats are exact), then M2 = sum(M2_b + n_b * (mean_b - mean)^2). This is Chan's
+//    pairwise formula written as one exact sum instead of a chain of roundings.
+//  - instnorm_apply: one work-item per (16-channel chunk, 16 pixels, sample), vectorised over
+//    channels, optionally fused with an activation (ACT, a build option).
+//
+// Statistics tensor [N, 1, 1, 2C]: mean[0..C) then rstd[0..C) per sample.
+// Partial tensor [N, 1, nblocks, 2C]: block mean[0..C) then block M2[0..C).
+
+#ifndef ACT
+#define ACT ACT_NONE
+#endif
+
+// Pixels per work-item of the apply kernel (a launcher constant too).
+#define APPLY_PIXELS 16
+
+__kernel void instnorm_partial(__global const float* x, __global float* out, int HW, int C,
+                               int block, int final_stats, float eps) {
+  const int c0 = get_global_id(0) * 16;
+  const int b = get_global_id(1);
+  const int n = get_global_id(2);
+  const int p0 = b * block;
+  if (p0 >= HW) return;
+  const int cnt = min(block, HW - p0);
+  const int nblocks = (HW + block - 1) / block;
+  __global const float* xb = x + ((size_t)n * HW + p0) * C;
+  __global float* o = out + ((size_t)n * nblocks + b) * 2 * C;
+  if (c0 + 16 <= C) {
+    float16 s = (float16)(0.0f);
+    for (int p = 0; p < cnt; ++p) s += vload16(0, xb + (size_t)p * C + c0);
+    const float16 m = s / (float)cnt;
+    float16 s1 = (float16)(0.0f), s2 = (float16)(0.0f);
+    for (int p = 0; p < cnt; ++p) {
+      const float16 d = vload16(0, xb + (size_t)p * C + c0) - m;
+      s1 += d;
+      s2 = fma(d, d, s2);
+    }
+    // sum((d - s1/n)^2) = sum(d^2) - s1^2/n
+    const float16 m2 = fmax(s2 - s1 * (s1 / (float)cnt), 0.0f);
+    const float16 mean = m + s1 / (float)cnt;
+    vstore16(mean, 0, o + c0);
+    vstore16(final_stats ? 1.0f / sqrt(m2 / (float)cnt + eps) : m2, 0, o + C + c0);
+  } else {
+    for (int c = c0; c < C; ++c) {
+      float s = 0.0f;
+      for (int p = 0; p < cnt; ++p) s += xb[(size_t)p * C + c];
+      const float m = s / cnt;
+      float s1 = 0.0f, s2 = 0.0f;
+      for (int p = 0; p < cnt; ++p) {
+        const float d = xb[(size_t)p * C + c] - m;
+        s1 += d;
+        s2 = fma(d, d, s2);
+      }
+      const float m2 = fmax(s2 - s1 * (s1 / cnt), 0.0f);
+      o[c] = m + s1 / cnt;
+      o[C + c] = final_stats ? 1.0f / sqrt(m2 / cnt + eps) : m2;
+    }
+  }
+}
+
+__kernel void instnorm_combine(__global const float* partial, __global float* stats, int HW, int C,
+                               int block, float eps) {
+  const int c = get_global_id(0);
+  const int n = get_global_id(1);
+  if (c >= C) return;
+  const int nblocks = (HW + block - 1) / block;
+  __global const float* pp = partial + (size_t)n * nblocks * 2 * C;
+  const float ref = pp[c];
+  float acc = 0.0f;
+  for (int b = 0; b < nblocks; ++b) {
+    const int cnt = min(block, HW - b * block);
+    acc = fma((float)cnt, pp[(size_t)b * 2 * C + c] - ref, acc);
+  }
+  const float dbar = acc / HW;
+  float m2 = 0.0f;
+  for (int b = 0; b < nblocks; ++b) {
+    const int cnt = min(block, HW - b * block);
+    const float e = (pp[(size_t)b * 2 * C + c] - ref) - dbar;
+    m2 += fma((float)cnt * e, e, pp[(size_t)b * 2 * C + C + c]);
+  }
+  stats[(size_t)n * 2 * C + c] = ref + dbar;
+  stats[(size_t)n * 2 * C + C + c] = 1.0f / sqrt(m2 / HW + eps);
+}
+
+__kernel void instnorm_apply(__global const float* x, __global const float* stats,
+                             __global float* y, int HW, int C) {
+  const int c0 = get_global_id(0) * 16;
+  const int p0 = get_global_id(1) * APPLY_PIXELS;
+  const int n = get_global_id(2);
+  if (p0 >= HW) return;
+  const int cnt = min(APPLY_PIXELS, HW - p0);
+  __global const float* st = stats + (size_t)n * 2 * C;
+  const size_t base = ((size_t)n * HW + p0) * C;
+  __global const float* xb = x + base;
+  __global float* yb = y + base;
+  if (c0 + 16 <= C) {
+    const float16 mean = vload16(0, st + c0), rstd = vload16(0, st + C + c0);
+    for (int p = 0; p < cnt; ++p) {
+      const float16 v = (vload16(0, xb + (size_t)p * C + c0) - mean) * rstd;
+      vstore16(apply_act16(v, ACT), 0, yb + (size_t)p * C + c0);
+    }
+  } else {
+    for (int p = 0; p < cnt; ++p)
+      for (int c = c0; c < C; ++c) {
+        const float v = (xb[(size_t)p * C + c] - st[c]) * st[C + c];
+        yb[(size_t)p * C + c] = apply_act(v, ACT);
+      }
+  }
+}

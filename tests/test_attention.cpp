@@ -1,0 +1,97 @@
+// kernels/attention.cl (both variants) against a double-precision reference that materialises
+// the scores and runs a plain max-subtracted softmax.
+#include <cmath>
+
+#include "host/ops/attention.hpp"
+#include "tests/harness.hpp"
+
+using namespace waft;
+
+namespace {
+
+std::vector<float> attention_ref(const std::vector<float>& qkv, int B, int T, int D) {
+  const int heads = D / 64, ld = 3 * D;
+  std::vector<float> out(size_t(B) * T * D);
+  std::vector<double> s(T);
+  for (int b = 0; b < B; ++b)
+    for (int h = 0; h < heads; ++h)
+      for (int i = 0; i < T; ++i) {
+        const float* q = &qkv[(size_t(b) * T + i) * ld + h * 64];
+        double mx = -INFINITY;
+        for (int j = 0; j < T; ++j) {
+          const float* k = &qkv[(size_t(b) * T + j) * ld + D + h * 64];
+          double acc = 0;
+          for (int d = 0; d < 64; ++d) acc += double(q[d]) * k[d];
+          s[j] = acc / 8;
+          mx = std::max(mx, s[j]);
+        }
+        double sum = 0;
+        for (int j = 0; j < T; ++j) sum += (s[j] = std::exp(s[j] - mx));
+        for (int d = 0; d < 64; ++d) {
+          double acc = 0;
+          for (int j = 0; j < T; ++j)
+            acc += s[j] * qkv[(size_t(b) * T + j) * ld + 2 * D + h * 64 + d];
+          out[(size_t(b) * T + i) * D + h * 64 + d] = float(acc / sum);
+        }
+      }
+  return out;
+}
+
+struct Case {
+  int b, t, d;
+  float range;  // inputs uniform in [-range, range): 4 makes the softmax peaky (scores ~ +-20)
+  int bq = 0, bk = 0;  // tiled block sizes; 0 keeps the tuning's
+  int rows = 1;        // tokens laid out as a [rows, t / rows] map (same memory as [1, t])
+};
+
+void run_case(const Case& c, KernelStyle style) {
+  Graph g(test::device());
+  Tuning t = g.tuning();
+  t.attention = style;
+  if (c.bq) t.attn_block_q = c.bq;
+  if (c.bk) t.attn_block_k = c.bk;
+  g.set_tuning(t);
+  const TensorId qkv = g.input("qkv", Shape{c.b, c.rows, c.t / c.rows, 3 * c.d});
+  const TensorId y = ops::attention(g, "attn", qkv);
+  g.mark_output(y);
+  const auto xv =
+      test::random_vector(size_t(c.b) * c.t * 3 * c.d, 400 + c.t + c.d, -c.range, c.range);
+  test::run_graph(g, {{qkv, xv}});
+  const auto ref = attention_ref(xv, c.b, c.t, c.d);
+  // Outputs are convex combinations of v (|v| < range). The float32 scores carry an error
+  // ~ 64 * ulp * range^2, which moves each probability by that much relative, times |v|: the
+  // error grows as range^3 (about 1e-7 at range 1, 1.3e-5 at range 4).
+  const double atol = 1e-6 * c.range * c.range * c.range;
+  std::string label = std::string("attention ") + style_name(style) + " B=" + std::to_string(c.b) +
+                      " T=" + std::to_string(c.t) + " D=" + std::to_string(c.d) +
+                      " range=" + std::to_string(int(c.range));
+  if (c.rows > 1) label += " as " + g.shape(qkv).str();
+  if (style == KernelStyle::Tiled)
+    label += " BQ=" + std::to_string(t.attn_block_q) + " BK=" + std::to_string(t.attn_block_k);
+  test::check_close(g.read(y), ref, atol, 1e-5, label);
+}
+
+const Case kCases[] = {
+    {1, 1, 64, 1},  {2, 37, 128, 1},  {1, 130, 384, 1},         {1, 257, 64, 1},
+    {2, 19, 64, 4}, {1, 300, 128, 4}, {2, 35, 192, 1, 0, 0, 5},
+};
+
+}  // namespace
+
+TEST_CASE("attention: CPU-style variant") {
+  for (const Case& c : kCases) run_case(c, KernelStyle::CPU);
+  run_case({1, 1025, 64, 1}, KernelStyle::CPU);
+}
+
+TEST_CASE("attention: tiled variant") {
+  for (const Case& c : kCases) run_case(c, KernelStyle::Tiled);
+  // Other block sizes; T a multiple of neither.
+  run_case({1, 45, 128, 1, 16, 8}, KernelStyle::Tiled);
+  run_case({2, 33, 64, 4, 64, 64}, KernelStyle::Tiled);  // one key block, partial query block
+}
+
+TEST_CASE("attention: shape errors are reported") {
+  Graph g(test::device());
+  const TensorId qkv = g.input("qkv", Shape{1, 1, 4, 3 * 48});
+  CHECK_THROWS_WITH_AS(ops::attention(g, "attn", qkv), doctest::Contains("multiple of 64"), Error);
+}

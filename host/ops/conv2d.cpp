@@ -1,0 +1,184 @@
+#include "host/ops/conv2d.hpp"
+
+#include <algorithm>
+
+namespace waft::ops {
+
+int conv_cpu_pixels(int vectors) {
+  return vectors == 1 ? 8 : 4;
+}
+
+int conv2d_vectors(int cout) {
+  const int vecs = ceil_div(cout, 16);
+  if (vecs <= 3) return vecs;
+  // Wider channels: blocks of 2 vectors (x 4 pixels) measured faster on PoCL than 3 (x 4) at
+  // 96 and 192 channels; 3 only where it pads less.
+  const int waste3 = static_cast<int>(round_up(vecs, 3)) - vecs;
+  const int waste2 = static_cast<int>(round_up(vecs, 2)) - vecs;
+  return waste3 < waste2 ? 3 : 2;
+}
+
+int conv2d_ldw(int cout) {
+  return static_cast<int>(round_up(cout, 16 * conv2d_vectors(cout)));
+}
+
+int conv2d_out_size(int in, int k, int stride, int pad) {
+  if (k < 1 || stride < 1 || pad < 0 || in + 2 * pad < k)
+    throw Error("conv2d: kernel " + std::to_string(k) + " stride " + std::to_string(stride) +
+                " pad " + std::to_string(pad) + " does not fit an input of " + std::to_string(in));
+  return (in + 2 * pad - k) / stride + 1;
+}
+
+std::vector<float> pack_conv2d_weight(const std::vector<float>& w, int cout, int cin, int k) {
+  const size_t taps = static_cast<size_t>(k) * k;
+  if (w.size() != static_cast<size_t>(cout) * cin * taps)
+    throw Error("pack_conv2d_weight: " + std::to_string(w.size()) + " values for [" +
+                std::to_string(cout) + ", " + std::to_string(cin) + ", " + std::to_string(k) +
+                ", " + std::to_string(k) + "]");
+  const size_t ldw = conv2d_ldw(cout), bw = 16 * conv2d_vectors(cout), rows = taps * cin;
+  std::vector<float> p(rows * ldw, 0.f);
+  for (int o = 0; o < cout; ++o)
+    for (int i = 0; i < cin; ++i)
+      for (size_t t = 0; t < taps; ++t) {
+        const size_t r = t * cin + i;  // reduction index (ky*k + kx)*cin + ci
+        p[((o / bw) * rows + r) * bw + o % bw] = w[(static_cast<size_t>(o) * cin + i) * taps + t];
+      }
+  return p;
+}
+
+std::vector<float> pack_conv2d_channel_vector(const std::vector<float>& v, int cout) {
+  if (v.size() != static_cast<size_t>(cout))
+    throw Error("pack_conv2d_channel_vector: " + std::to_string(v.size()) + " values for " +
+                std::to_string(cout) + " channels");
+  std::vector<float> p(conv2d_ldw(cout), 0.f);
+  std::copy(v.begin(), v.end(), p.begin());
+  return p;
+}
+
+Conv2dWeights upload_conv2d(Graph& g, const std::string& name, const std::vector<float>& w,
+                            const std::vector<float>& bias, int cout, int cin, int k) {
+  if (cout < 1 || cin < 1 || k < 1)
+    throw Error("upload_conv2d '" + name + "': bad sizes cout=" + std::to_string(cout) +
+                " cin=" + std::to_string(cin) + " k=" + std::to_string(k));
+  Conv2dWeights cw;
+  cw.cout = cout;
+  cw.cin = cin;
+  cw.k = k;
+  cw.w = g.constant(name + ".weight", Shape{1, 1, k * k * cin, conv2d_ldw(cout)},
+                    pack_conv2d_weight(w, cout, cin, k));
+  if (!bias.empty())
+    cw.bias = g.constant(name + ".bias", Shape{1, 1, 1, conv2d_ldw(cout)},
+                         pack_conv2d_channel_vector(bias, cout));
+  cw.zeros = g.constant(name + ".zeros", Shape{1, 1, 1, cin}, std::vector<float>(cin, 0.f));
+  return cw;
+}
+
+void conv2d_into(Graph& g, const std::string& name, TensorId x, int x_offset,
+                 const Conv2dWeights& w, int stride, int pad, TensorId out, int out_offset,
+                 const ConvEpilogue& e) {
+  const Shape xs = g.shape(x), os = g.shape(out);
+  const int K = w.k, Cin = w.cin, Cout = w.cout;
+  require(x != out, "conv2d", name, "input and output are the same tensor");
+  require(x_offset >= 0 && x_offset + Cin <= xs.c, "conv2d", name,
+          "input channels [" + std::to_string(x_offset) + ", " + std::to_string(x_offset + Cin) +
+              ") exceed " + xs.str());
+  require(stride >= 1 && pad >= 0 && xs.h + 2 * pad >= K && xs.w + 2 * pad >= K, "conv2d", name,
+          "kernel " + std::to_string(K) + " stride " + std::to_string(stride) + " pad " +
+              std::to_string(pad) + " does not fit input " + xs.str());
+  const int Ho = conv2d_out_size(xs.h, K, stride, pad), Wo = conv2d_out_size(xs.w, K, stride, pad);
+  require(os.n == xs.n && os.h == Ho && os.w == Wo, "conv2d", name,
+          "output " + os.str() + " should be [" + std::to_string(xs.n) + "," + std::to_string(Ho) +
+              "," + std::to_string(Wo) + ",*] for input " + xs.str());
+  require(out_offset >= 0 && out_offset + Cout <= os.c, "conv2d", name,
+          "output channels [" + std::to_string(out_offset) + ", " +
+              std::to_string(out_offset + Cout) + ") exceed " + os.str());
+  const int ldw = conv2d_ldw(Cout);
+  require(g.shape(w.w).w == K * K * Cin && g.shape(w.w).c == ldw, "conv2d", name,
+          "weight tensor " + g.shape(w.w).str() + " is not packed for cout=" +
+              std::to_string(Cout) + ", cin=" + std::to_string(Cin) + ", k=" + std::to_string(K));
+  require(w.zeros != kNoTensor && g.shape(w.zeros).numel() >= static_cast<size_t>(Cin), "conv2d",
+          name, "weights lack their zero row (use upload_conv2d)");
+  int ldr = 0;
+  if (e.residual != kNoTensor) {
+    const Shape rs = g.shape(e.residual);
+    require(rs.n == os.n && rs.h == Ho && rs.w == Wo && e.residual_offset >= 0 &&
+                e.residual_offset + Cout <= rs.c,
+            "conv2d", name,
+            "residual " + rs.str() + " (offset " + std::to_string(e.residual_offset) +
+                ") does not match the output " + os.str());
+    require(e.residual != x, "conv2d", name, "the residual may not be the input");
+    ldr = rs.c;
+  }
+  const Tuning& t = g.tuning();
+  const bool tiled = t.conv == KernelStyle::Tiled;
+  const int nv = conv2d_vectors(Cout), px = conv_cpu_pixels(nv);
+  NodeDesc node;
+  node.name = name;
+  node.family = "conv2d";
+  node.options = "-DHAS_BIAS=" + std::to_string(w.bias != kNoTensor) +
+                 " -DHAS_RES=" + std::to_string(e.residual != kNoTensor) +
+                 " -DACT=" + std::to_string(static_cast<int>(e.act)) +
+                 " -DNV=" + std::to_string(nv) + " -DPX=" + std::to_string(px);
+  const TensorId dummy = w.w;  // a valid buffer for operands the variant never reads
+  const bool in_place = e.residual == out;
+  node.args = {Arg::integer(xs.n),
+               Arg::integer(xs.h),
+               Arg::integer(xs.w),
+               Arg::integer(Cin),
+               Arg::integer(Ho),
+               Arg::integer(Wo),
+               Arg::integer(Cout),
+               Arg::integer(K),
+               Arg::integer(stride),
+               Arg::integer(pad),
+               Arg::in(x),
+               Arg::integer(x_offset),
+               Arg::integer(xs.c),
+               Arg::in(w.w),
+               Arg::integer(ldw),
+               Arg::in(w.bias != kNoTensor ? w.bias : dummy),
+               Arg::in(w.zeros),
+               Arg::in(e.residual != kNoTensor ? e.residual : dummy),
+               Arg::integer(e.residual_offset),
+               Arg::integer(ldr),
+               in_place ? Arg::inout(out) : Arg::out(out),
+               Arg::integer(out_offset),
+               Arg::integer(os.c)};
+  const size_t M = static_cast<size_t>(xs.n) * Ho * Wo;
+  if (tiled) {
+    const int threads = (t.gemm_tn / t.gemm_wn) * (t.gemm_tm / t.gemm_wm);
+    require(threads % t.gemm_tk == 0 && t.gemm_tm % (threads / t.gemm_tk) == 0, "conv2d", name,
+            "tile TM=" + std::to_string(t.gemm_tm) + " TK=" + std::to_string(t.gemm_tk) +
+                " does not split over " + std::to_string(threads) + " work-items");
+    node.kernel = "conv2d_tiled";
+    node.options += " -DTM=" + std::to_string(t.gemm_tm) + " -DTN=" + std::to_string(t.gemm_tn) +
+                    " -DTK=" + std::to_string(t.gemm_tk) + " -DWM=" + std::to_string(t.gemm_wm) +
+                    " -DWN=" + std::to_string(t.gemm_wn);
+    node.local = {size_t(t.gemm_tn / t.gemm_wn), size_t(t.gemm_tm / t.gemm_wm)};
+    node.global = {size_t(ceil_div(Cout, t.gemm_tn)) * node.local[0],
+                   (M + t.gemm_tm - 1) / t.gemm_tm * node.local[1]};
+  } else {
+    node.kernel = "conv2d_cpu";
+    // Pixel blocks innermost: neighbouring work-items share the weight columns (cache) and
+    // overlapping input rows. Fixed local sizes (PoCL compiles one function per local size).
+    const size_t xblocks = size_t(ceil_div(Wo, px));
+    const size_t cblocks = size_t(ceil_div(Cout, 16 * nv));
+    const size_t rows = size_t(xs.n) * Ho;
+    node.local = {kConvCpuGroup, 1, 1};
+    node.global = {round_up(xblocks, kConvCpuGroup), cblocks, rows};
+  }
+  node.flops = 2.0 * M * Cout * Cin * K * K;
+  g.add_node(std::move(node));
+}
+
+TensorId conv2d(Graph& g, const std::string& name, TensorId x, const Conv2dWeights& w, int stride,
+                int pad, const ConvEpilogue& e) {
+  const Shape xs = g.shape(x);
+  const Shape s{xs.n, conv2d_out_size(xs.h, w.k, stride, pad),
+                conv2d_out_size(xs.w, w.k, stride, pad), w.cout};
+  const TensorId y = g.tensor(name, s);
+  conv2d_into(g, name, x, 0, w, stride, pad, y, 0, e);
+  return y;
+}
+
+}  // namespace waft::ops

@@ -1,0 +1,68 @@
+// Square-kernel 2-D convolution (kernels/conv2d.cl) over channels-last tensors, as an implicit
+// GEMM with a fused epilogue:
+//   out[n, oy, ox, out_off + o] = residual[n, oy, ox, res_off + o]
+//                                 + act(bias[o] + sum_{ky,kx,ci} x[n, oy*s-p+ky, ox*s-p+kx,
+//                                 x_off+ci]
+//                                                                 * W[o, ci, ky, kx])
+// with zero padding p, stride s, output size (in + 2p - k)/s + 1. The variant (CPU-style or
+// local-memory tiles) comes from the graph's Tuning (`conv`).
+#pragma once
+
+#include <vector>
+
+#include "host/ops/op_util.hpp"
+
+namespace waft::ops {
+
+// float16 vectors of output channels per work-item in the CPU kernels (1 to 3), chosen from the
+// channel count so that little of the last block is padding (48 channels: 3 vectors, one block;
+// 96 and 192: 2).
+int conv2d_vectors(int cout);
+// Output pixels per work-item in the CPU kernels (4 or 8) for a block of `vectors` float16s.
+int conv_cpu_pixels(int vectors);
+// Work-items per group of the CPU kernels, along the pixel blocks (shared with conv_transpose).
+// One fixed size: PoCL compiles a work-group function per local size, and idle work-items at
+// the end of a row return at once.
+constexpr size_t kConvCpuGroup = 8;
+// Columns of the packed weight: cout rounded up to the CPU kernel's channel block.
+int conv2d_ldw(int cout);
+// Output size of one spatial dimension; throws when the kernel does not fit.
+int conv2d_out_size(int in, int k, int stride, int pad);
+
+// PyTorch [cout, cin, k, k] -> the matrix [r = (ky*k + kx)*cin + ci, o] with conv2d_ldw(cout)
+// zero-padded columns, stored in column panels of b = 16*conv2d_vectors(cout) columns: element
+// (r, o) at ((o / b)*k*k*cin + r)*b + o % b (one CPU work-item's weights are contiguous).
+std::vector<float> pack_conv2d_weight(const std::vector<float>& w, int cout, int cin, int k);
+// A per-output-channel vector (bias) zero-padded to conv2d_ldw(cout).
+std::vector<float> pack_conv2d_channel_vector(const std::vector<float>& v, int cout);
+
+struct Conv2dWeights {
+  TensorId w = kNoTensor;      // [1, 1, k*k*cin, conv2d_ldw(cout)] as panels (see above)
+  TensorId bias = kNoTensor;   // [1, 1, 1, conv2d_ldw(cout)] or none
+  TensorId zeros = kNoTensor;  // [1, 1, 1, cin] zeros, read by taps outside the image
+  int cout = 0, cin = 0, k = 1;
+};
+
+// Packs and uploads (as graph constants) a PyTorch-layout weight [cout, cin, k, k] and optional
+// bias (empty: none).
+Conv2dWeights upload_conv2d(Graph& g, const std::string& name, const std::vector<float>& w,
+                            const std::vector<float>& bias, int cout, int cin, int k);
+
+struct ConvEpilogue {
+  Act act = Act::None;            // after the bias, before the residual
+  TensorId residual = kNoTensor;  // same n, h, w as the output; added last; may be `out`
+  int residual_offset = 0;        // its channels [residual_offset, residual_offset + cout)
+};
+
+// Writes channels [out_offset, out_offset + w.cout) of an existing tensor `out` of size
+// [n, conv2d_out_size(h), conv2d_out_size(w), >= out_offset + w.cout] (so a channel
+// concatenation needs no copy). x supplies channels [x_offset, x_offset + w.cin).
+void conv2d_into(Graph& g, const std::string& name, TensorId x, int x_offset,
+                 const Conv2dWeights& w, int stride, int pad, TensorId out, int out_offset,
+                 const ConvEpilogue& e = {});
+
+// A new tensor [n, ho, wo, w.cout] = conv2d(x).
+TensorId conv2d(Graph& g, const std::string& name, TensorId x, const Conv2dWeights& w, int stride,
+                int pad, const ConvEpilogue& e = {});
+
+}  // namespace waft::ops

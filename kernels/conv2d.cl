@@ -1,0 +1,283 @@
+// Square-kernel 2-D convolution over channels-last activations as an implicit GEMM (no im2col
+// buffer): the reduction index is r = (ky*K + kx)*Cin + ci, so for one tap the reduction over
+// input channels is contiguous both in the input pixel and in the packed weight, and with
+// Cin == ldx (the input is not a channel slice) a whole kernel row (kx, ci) is one contiguous run.
+//
+//   Y[n, oy, ox, y_off + o] = R[n, oy, ox, r_off + o] + act(bias[o] +
+//       sum_{ky, kx, ci} X[n, oy*S - P + ky, ox*S - P + kx, x_off + ci] * Wt[(ky*K + kx)*Cin + ci,
+//       o])
+//
+// with zero padding outside the image. The [K*K*Cin, ldw] weight matrix (repacked on the host
+// from PyTorch's [Cout, Cin, K, K], columns zero-padded to ldw, a multiple of BW = 16*NV) is
+// stored in column panels of BW: element (r, o) at ((o / BW)*K*K*Cin + r)*BW + o % BW, so one
+// work-item's weights are one contiguous stream. bias is zero-padded to ldw.
+// The epilogue is chosen at build time: HAS_BIAS, HAS_RES (0/1), ACT (ACT_*). Absent operands
+// are passed as any valid buffer and never read.
+//
+// Two variants of the same contract:
+//  - conv2d_cpu: for CPU drivers (PoCL). One work-item computes PX (4 or 8) neighbouring output
+//    pixels of one row times 16*NV output channels in PX*NV *named* float16 accumulators (arrays
+//    of vectors spill). Taps whose row is outside the image are skipped; taps whose column is
+//    outside point that pixel at `zeros` (Cin zeros), so the inner loop has no branches. No local
+//    memory, no barriers.
+//  - conv2d_tiled: for GPUs, the GEMM tiling of kernels/gemm.cl with the A tile gathered from the
+//    input (zero outside the image): a work-group computes TM pixels x TN channels through local
+//    tiles of TK reduction steps; each work-item owns WM x WN results.
+
+#ifndef HAS_BIAS
+#define HAS_BIAS 0
+#endif
+#ifndef HAS_RES
+#define HAS_RES 0
+#endif
+#ifndef ACT
+#define ACT ACT_NONE
+#endif
+#ifndef NV
+#define NV 1
+#endif
+#ifndef PX
+#define PX 8
+#endif
+
+#define BW (16 * NV)
+
+#define CONV_ARGS                                                                                  \
+  int N, int H, int W, int Cin, int Ho, int Wo, int Cout, int K, int S, int P,                     \
+      __global const float *X, int x_off, int ldx, __global const float *Wt, int ldw,              \
+      __global const float *bias, __global const float *zeros, __global const float *R, int r_off, \
+      int ldr, __global float *Y, int y_off, int ldy
+
+// Finishes 16 channels [c, c+16) of output pixel `pix` (flat n*Ho*Wo index). Vector path when
+// all 16 are inside Cout, scalar tail otherwise.
+inline void store16(float16 v, int c, size_t pix, int Cout, __global const float* bias,
+                    __global const float* R, int r_off, int ldr, __global float* Y, int y_off,
+                    int ldy) {
+  if (c >= Cout) return;
+  __global float* y = Y + y_off + pix * ldy + c;
+#if HAS_RES
+  __global const float* rr = R + r_off + pix * ldr + c;
+#endif
+  if (c + 16 <= Cout) {
+#if HAS_BIAS
+    v += vload16(0, bias + c);
+#endif
+    v = apply_act16(v, ACT);
+#if HAS_RES
+    v += vload16(0, rr);
+#endif
+    vstore16(v, 0, y);
+  } else {
+    float t[16];
+    vstore16(v, 0, t);
+    for (int j = 0; j < Cout - c; ++j) {
+      float s = t[j];
+#if HAS_BIAS
+      s += bias[c + j];
+#endif
+      s = apply_act(s, ACT);
+#if HAS_RES
+      s += rr[j];
+#endif
+      y[j] = s;
+    }
+  }
+}
+
+// Expands M(i) for the PX pixels of a work-item (4 or 8); IX_LAST is the last one's column.
+#if PX == 4
+#define FOR_PX(M) M(0) M(1) M(2) M(3)
+#define IX_LAST ix3
+#elif PX == 8
+#define FOR_PX(M) M(0) M(1) M(2) M(3) M(4) M(5) M(6) M(7)
+#define IX_LAST ix7
+#else
+#error "PX must be 4 or 8"
+#endif
+
+#if NV == 1
+#define DECL(i) float16 a0_##i = (float16)(0.0f);
+#define LOADW const float16 w0 = vload16(0, wp);
+#define STEP(i)                           \
+  {                                       \
+    const float16 v = (float16)(p##i[r]); \
+    a0_##i = fma(v, w0, a0_##i);          \
+  }
+#define STORE_PX(i)                                                     \
+  if (ox0 + i < Wo) {                                                   \
+    const size_t pix = (size_t)row * Wo + ox0 + i;                      \
+    store16(a0_##i, c0, pix, Cout, bias, R, r_off, ldr, Y, y_off, ldy); \
+  }
+#elif NV == 2
+#define DECL(i) float16 a0_##i = (float16)(0.0f), a1_##i = a0_##i;
+#define LOADW                        \
+  const float16 w0 = vload16(0, wp); \
+  const float16 w1 = vload16(0, wp + 16);
+#define STEP(i)                           \
+  {                                       \
+    const float16 v = (float16)(p##i[r]); \
+    a0_##i = fma(v, w0, a0_##i);          \
+    a1_##i = fma(v, w1, a1_##i);          \
+  }
+#define STORE_PX(i)                                                          \
+  if (ox0 + i < Wo) {                                                        \
+    const size_t pix = (size_t)row * Wo + ox0 + i;                           \
+    store16(a0_##i, c0, pix, Cout, bias, R, r_off, ldr, Y, y_off, ldy);      \
+    store16(a1_##i, c0 + 16, pix, Cout, bias, R, r_off, ldr, Y, y_off, ldy); \
+  }
+#elif NV == 3
+#define DECL(i) float16 a0_##i = (float16)(0.0f), a1_##i = a0_##i, a2_##i = a0_##i;
+#define LOADW                             \
+  const float16 w0 = vload16(0, wp);      \
+  const float16 w1 = vload16(0, wp + 16); \
+  const float16 w2 = vload16(0, wp + 32);
+#define STEP(i)                           \
+  {                                       \
+    const float16 v = (float16)(p##i[r]); \
+    a0_##i = fma(v, w0, a0_##i);          \
+    a1_##i = fma(v, w1, a1_##i);          \
+    a2_##i = fma(v, w2, a2_##i);          \
+  }
+#define STORE_PX(i)                                                          \
+  if (ox0 + i < Wo) {                                                        \
+    const size_t pix = (size_t)row * Wo + ox0 + i;                           \
+    store16(a0_##i, c0, pix, Cout, bias, R, r_off, ldr, Y, y_off, ldy);      \
+    store16(a1_##i, c0 + 16, pix, Cout, bias, R, r_off, ldr, Y, y_off, ldy); \
+    store16(a2_##i, c0 + 32, pix, Cout, bias, R, r_off, ldr, Y, y_off, ldy); \
+  }
+#else
+#error "NV must be 1, 2 or 3"
+#endif
+
+// Global size (x blocks of PX pixels, channel blocks of 16*NV, N*Ho rows), padded to the local
+// size; work-items past the end return at once.
+__kernel void conv2d_cpu(CONV_ARGS) {
+  const int ox0 = get_global_id(0) * PX;
+  const int c0 = get_global_id(1) * (16 * NV);
+  const int row = get_global_id(2);  // n*Ho + oy
+  if (ox0 >= Wo || c0 >= Cout || row >= N * Ho) return;
+  (void)ldw;  // the panel layout steps by BW
+  const int n = row / Ho, oy = row - n * Ho;
+  // First input column of each pixel. Pixels past Wo repeat the last one: they compute values
+  // that are never stored, which keeps the loops free of per-pixel branches.
+#define IX(i) const int ix##i = min(ox0 + i, Wo - 1) * S - P;
+  FOR_PX(IX)
+  FOR_PX(DECL)
+  // When every pixel's whole kernel row lies inside the image and the input is not a channel
+  // slice, the K taps of a kernel row are one contiguous run of K*Cin values.
+  const int merged = ldx == Cin && ix0 >= 0 && IX_LAST + K <= W;
+  const int chunks = merged ? 1 : K;
+  const int run = merged ? K * Cin : Cin;
+  __global const float* wpanel = Wt + (size_t)(c0 / BW) * K * K * Cin * BW;
+  for (int ky = 0; ky < K; ++ky) {
+    const int iy = oy * S - P + ky;
+    if (iy < 0 || iy >= H) continue;  // a padding row: contributes nothing
+    __global const float* xrow = X + x_off + (size_t)(n * H + iy) * W * ldx;
+    for (int kx = 0; kx < chunks; ++kx) {
+#define PTR(i)                 \
+  __global const float* p##i = \
+      (ix##i + kx >= 0 && ix##i + kx < W) ? xrow + (size_t)(ix##i + kx) * ldx : zeros;
+      FOR_PX(PTR)
+      __global const float* wp = wpanel + (size_t)((ky * K + kx) * Cin) * BW;
+      for (int r = 0; r < run; ++r) {
+        LOADW
+        wp += BW;
+        FOR_PX(STEP)
+      }
+    }
+  }
+  FOR_PX(STORE_PX)
+}
+#undef IX
+#undef PTR
+
+#ifdef TM
+// Local size must be (TN / WN, TM / WM); the host checks that the work-group size is a multiple
+// of TK and that TM is a multiple of (work-group size / TK).
+#define THREADS ((TN / WN) * (TM / WM))
+#define A_LOADS (TM * TK / THREADS)  // A-tile elements each work-item gathers per step
+__kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void conv2d_tiled(CONV_ARGS) {
+  __local float As[TK][TM + 1];  // +1: the gather stores along kk, this avoids bank conflicts
+  __local float Bs[TK][TN];
+  (void)zeros;  // the gather tests bounds instead
+  const int tx = get_local_id(0), ty = get_local_id(1);
+  const int tid = ty * (TN / WN) + tx;
+  const int M = N * Ho * Wo, Kred = K * K * Cin;
+  const int row0 = get_group_id(1) * TM, col0 = get_group_id(0) * TN;
+  // Each work-item gathers a fixed reduction lane kk for A_LOADS pixels of the tile: decode
+  // those pixels once. Pixels past M get a row far outside the image, so they read zeros.
+  const int kk = tid % TK;
+  int pbase[A_LOADS], piy[A_LOADS], pix[A_LOADS];
+  for (int i = 0; i < A_LOADS; ++i) {
+    const int gm = row0 + tid / TK + i * (THREADS / TK);
+    const int g = min(gm, M - 1);
+    const int n = g / (Ho * Wo), rem = g - n * (Ho * Wo);
+    const int oy = rem / Wo, ox = rem - oy * Wo;
+    pbase[i] = n * H;
+    piy[i] = gm < M ? oy * S - P : -(1 << 29);
+    pix[i] = ox * S - P;
+  }
+  // (ky, kx, ci) of reduction index k0 + kk, advanced by TK per step without divisions.
+  int ci = kk, kx = 0, ky = 0;
+  while (ci >= Cin) {
+    ci -= Cin;
+    if (++kx == K) {
+      kx = 0;
+      ++ky;
+    }
+  }
+  float acc[WM][WN];
+  for (int i = 0; i < WM; ++i)
+    for (int j = 0; j < WN; ++j) acc[i][j] = 0.0f;
+  for (int k0 = 0; k0 < Kred; k0 += TK) {
+    const int rvalid = k0 + kk < Kred;
+    for (int i = 0; i < A_LOADS; ++i) {
+      const int iy = piy[i] + ky, ix = pix[i] + kx;
+      float v = 0.0f;
+      if (rvalid && iy >= 0 && iy < H && ix >= 0 && ix < W)
+        v = X[x_off + ((size_t)(pbase[i] + iy) * W + ix) * ldx + ci];
+      As[kk][tid / TK + i * (THREADS / TK)] = v;
+    }
+    for (int l = tid; l < TK * TN; l += THREADS) {
+      const int kb = l / TN, nb = l % TN;
+      const int gk = k0 + kb, gc = col0 + nb;
+      Bs[kb][nb] =
+          (gk < Kred && gc < ldw) ? Wt[((size_t)(gc / BW) * Kred + gk) * BW + gc % BW] : 0.0f;
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (int q = 0; q < TK; ++q) {
+      float av[WM], bv[WN];
+      for (int i = 0; i < WM; ++i) av[i] = As[q][ty + i * (TM / WM)];
+      for (int j = 0; j < WN; ++j) bv[j] = Bs[q][tx + j * (TN / WN)];
+      for (int i = 0; i < WM; ++i)
+        for (int j = 0; j < WN; ++j) acc[i][j] = fma(av[i], bv[j], acc[i][j]);
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    ci += TK;
+    while (ci >= Cin) {
+      ci -= Cin;
+      if (++kx == K) {
+        kx = 0;
+        ++ky;
+      }
+    }
+  }
+  for (int i = 0; i < WM; ++i) {
+    const int m = row0 + ty + i * (TM / WM);
+    if (m >= M) continue;
+    for (int j = 0; j < WN; ++j) {
+      const int o = col0 + tx + j * (TN / WN);
+      if (o >= Cout) continue;
+      float v = acc[i][j];
+#if HAS_BIAS
+      v += bias[o];
+#endif
+      v = apply_act(v, ACT);
+#if HAS_RES
+      v += R[r_off + (size_t)m * ldr + o];
+#endif
+      Y[y_off + (size_t)m * ldy + o] = v;
+    }
+  }
+}
+#endif

@@ -1,0 +1,206 @@
+// Transposed 2-D convolution with kernel = stride = K (no overlap) over channels-last tensors:
+//   Y[n, y*K + a, x*K + b, y_off + o] = act(bias[o] + sum_i X[n, y, x, x_off + i] * W[i, o, a, b])
+// i.e. a GEMM [N*H*W, Cin] x [Cin, K*K*Cout] whose columns scatter to the K*K output pixels of
+// each input pixel. Column j = (a*K + b)*ldt + o holds W[i, o, a, b] (each sub-pixel's Cout
+// columns zero-padded to ldt, a multiple of BW = 16*NV, so a block never straddles two
+// sub-pixels). Wt stores the [Cin, K*K*ldt] matrix in column panels of BW: element (i, j) at
+// ((j / BW)*Cin + i)*BW + j % BW, so one work-item's weights are one contiguous stream (rows of
+// K*K*ldt floats, 12 KiB at K = 8, cost a TLB miss per row). Repacked on the host from PyTorch's
+// [Cin, Cout, K, K]. bias is padded to ldt.
+// Build options: HAS_BIAS (0/1), ACT (ACT_*). Absent operands are any valid buffer, never read.
+//
+// Two variants of the same contract:
+//  - conv_transpose_cpu: for CPU drivers (PoCL). One work-item computes PX consecutive input
+//    pixels times 16*NV channels of one sub-pixel in PX*NV *named* float16 accumulators; no local
+//    memory, no barriers.
+//  - conv_transpose_tiled: for GPUs, the local-memory GEMM tiling of kernels/gemm.cl with the
+//    scattered store.
+
+#ifndef HAS_BIAS
+#define HAS_BIAS 0
+#endif
+#ifndef ACT
+#define ACT ACT_NONE
+#endif
+#ifndef NV
+#define NV 1
+#endif
+#ifndef PX
+#define PX 8
+#endif
+
+#define BW (16 * NV)
+
+#define CONVT_ARGS                                                                                 \
+  int M, int H, int W, int Cin, int Cout, int K, __global const float *X, int x_off, int ldx,      \
+      __global const float *Wt, int ldt, __global const float *bias, __global float *Y, int y_off, \
+      int ldy
+
+// Output pixel (flat over [N, H*K, W*K]) of input pixel p (flat over [N, H, W]), sub-pixel a, b.
+inline size_t out_pixel(int p, int a, int b, int H, int W, int K) {
+  const int n = p / (H * W), rem = p - n * (H * W);
+  const int y = rem / W, x = rem - y * W;
+  return ((size_t)(n * H + y) * K + a) * ((size_t)W * K) + (size_t)x * K + b;
+}
+
+// Finishes 16 channels [c, c+16) of one output pixel: vector path when all are inside Cout.
+inline void store16(float16 v, int c, size_t opix, int Cout, __global const float* bias,
+                    __global float* Y, int y_off, int ldy) {
+  if (c >= Cout) return;
+  __global float* y = Y + y_off + opix * ldy + c;
+  if (c + 16 <= Cout) {
+#if HAS_BIAS
+    v += vload16(0, bias + c);
+#endif
+    vstore16(apply_act16(v, ACT), 0, y);
+  } else {
+    float t[16];
+    vstore16(v, 0, t);
+    for (int j = 0; j < Cout - c; ++j) {
+      float s = t[j];
+#if HAS_BIAS
+      s += bias[c + j];
+#endif
+      y[j] = apply_act(s, ACT);
+    }
+  }
+}
+
+#if PX == 4
+#define FOR_PX(M) M(0) M(1) M(2) M(3)
+#elif PX == 8
+#define FOR_PX(M) M(0) M(1) M(2) M(3) M(4) M(5) M(6) M(7)
+#else
+#error "PX must be 4 or 8"
+#endif
+
+#if NV == 1
+#define DECL(i) float16 a0_##i = (float16)(0.0f);
+#define LOADW const float16 w0 = vload16(0, wp);
+#define STEP(i)                           \
+  {                                       \
+    const float16 v = (float16)(p##i[r]); \
+    a0_##i = fma(v, w0, a0_##i);          \
+  }
+#define STORE_PX(i)                                         \
+  if (q0 + i < M) {                                         \
+    const size_t opix = out_pixel(q0 + i, sa, sb, H, W, K); \
+    store16(a0_##i, c0, opix, Cout, bias, Y, y_off, ldy);   \
+  }
+#elif NV == 2
+#define DECL(i) float16 a0_##i = (float16)(0.0f), a1_##i = a0_##i;
+#define LOADW                        \
+  const float16 w0 = vload16(0, wp); \
+  const float16 w1 = vload16(0, wp + 16);
+#define STEP(i)                           \
+  {                                       \
+    const float16 v = (float16)(p##i[r]); \
+    a0_##i = fma(v, w0, a0_##i);          \
+    a1_##i = fma(v, w1, a1_##i);          \
+  }
+#define STORE_PX(i)                                            \
+  if (q0 + i < M) {                                            \
+    const size_t opix = out_pixel(q0 + i, sa, sb, H, W, K);    \
+    store16(a0_##i, c0, opix, Cout, bias, Y, y_off, ldy);      \
+    store16(a1_##i, c0 + 16, opix, Cout, bias, Y, y_off, ldy); \
+  }
+#elif NV == 3
+#define DECL(i) float16 a0_##i = (float16)(0.0f), a1_##i = a0_##i, a2_##i = a0_##i;
+#define LOADW                             \
+  const float16 w0 = vload16(0, wp);      \
+  const float16 w1 = vload16(0, wp + 16); \
+  const float16 w2 = vload16(0, wp + 32);
+#define STEP(i)                           \
+  {                                       \
+    const float16 v = (float16)(p##i[r]); \
+    a0_##i = fma(v, w0, a0_##i);          \
+    a1_##i = fma(v, w1, a1_##i);          \
+    a2_##i = fma(v, w2, a2_##i);          \
+  }
+#define STORE_PX(i)                                            \
+  if (q0 + i < M) {                                            \
+    const size_t opix = out_pixel(q0 + i, sa, sb, H, W, K);    \
+    store16(a0_##i, c0, opix, Cout, bias, Y, y_off, ldy);      \
+    store16(a1_##i, c0 + 16, opix, Cout, bias, Y, y_off, ldy); \
+    store16(a2_##i, c0 + 32, opix, Cout, bias, Y, y_off, ldy); \
+  }
+#else
+#error "NV must be 1, 2 or 3"
+#endif
+
+// Global size (pixel blocks of PX, K*K*ceil(Cout / (16*NV)) column blocks), padded to the local
+// size; work-items past the end return at once.
+__kernel void conv_transpose_cpu(CONVT_ARGS) {
+  const int q0 = get_global_id(0) * PX;
+  const int blocks = (Cout + 16 * NV - 1) / (16 * NV);  // column blocks per sub-pixel
+  const int sub = get_global_id(1) / blocks;
+  const int c0 = (get_global_id(1) - sub * blocks) * (16 * NV);
+  if (q0 >= M || sub >= K * K) return;
+  const int sa = sub / K, sb = sub - sa * K;
+  // Pixels past M repeat the last one: computed, never stored (no branches in the loop).
+#define PTR(i) __global const float* p##i = X + x_off + (size_t)min(q0 + i, M - 1) * ldx;
+  FOR_PX(PTR)
+  FOR_PX(DECL)
+  __global const float* wp = Wt + (size_t)((sub * ldt + c0) / BW) * Cin * BW;
+  for (int r = 0; r < Cin; ++r) {
+    LOADW
+    wp += BW;
+    FOR_PX(STEP)
+  }
+  FOR_PX(STORE_PX)
+}
+#undef PTR
+
+#ifdef TM
+// Local size must be (TN / WN, TM / WM).
+__kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void conv_transpose_tiled(
+    CONVT_ARGS) {
+  __local float As[TK][TM + 1];  // +1: stores run along kk, this avoids bank conflicts
+  __local float Bs[TK][TN];
+  const int tx = get_local_id(0), ty = get_local_id(1);
+  const int tid = ty * (TN / WN) + tx;
+  const int threads = (TN / WN) * (TM / WM);
+  const int ldb = K * K * ldt;
+  const int row0 = get_group_id(1) * TM, col0 = get_group_id(0) * TN;
+  __global const float* a = X + x_off;
+  float acc[WM][WN];
+  for (int i = 0; i < WM; ++i)
+    for (int j = 0; j < WN; ++j) acc[i][j] = 0.0f;
+  for (int k0 = 0; k0 < Cin; k0 += TK) {
+    for (int l = tid; l < TM * TK; l += threads) {
+      const int m = l / TK, kk = l % TK;
+      const int gr = row0 + m, gk = k0 + kk;
+      As[kk][m] = (gr < M && gk < Cin) ? a[(size_t)gr * ldx + gk] : 0.0f;
+    }
+    for (int l = tid; l < TK * TN; l += threads) {
+      const int kk = l / TN, n = l % TN;
+      const int gk = k0 + kk, gc = col0 + n;
+      Bs[kk][n] = (gk < Cin && gc < ldb) ? Wt[((size_t)(gc / BW) * Cin + gk) * BW + gc % BW] : 0.0f;
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    for (int q = 0; q < TK; ++q) {
+      float av[WM], bv[WN];
+      for (int i = 0; i < WM; ++i) av[i] = As[q][ty + i * (TM / WM)];
+      for (int j = 0; j < WN; ++j) bv[j] = Bs[q][tx + j * (TN / WN)];
+      for (int i = 0; i < WM; ++i)
+        for (int j = 0; j < WN; ++j) acc[i][j] = fma(av[i], bv[j], acc[i][j]);
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+  }
+  for (int j = 0; j < WN; ++j) {
+    const int col = col0 + tx + j * (TN / WN);
+    const int sub = col / ldt, o = col - sub * ldt;
+    if (sub >= K * K || o >= Cout) continue;
+    const int sa = sub / K, sb = sub - sa * K;
+    for (int i = 0; i < WM; ++i) {
+      const int p = row0 + ty + i * (TM / WM);
+      if (p >= M) continue;
+      float v = acc[i][j];
+#if HAS_BIAS
+      v += bias[o];
+#endif
+      Y[y_off + out_pixel(p, sa, sb, H, W, K) * ldy + o] = apply_act(v, ACT);
+    }
+  }
+}
+#endif

@@ -20,6 +20,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 find_package(nlohmann_json REQUIRED)
 find_package(yaml-cpp REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 
 # --- kernels embedded into the binary -------------------------------------------------------
 file(GLOB WAFT_CL_SOURCES CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/kernels/*.cl")
@@ -44,7 +45,7 @@ target_link_libraries(waft PUBLIC OpenCL::OpenCL Threads::Threads PRIVATE PkgCon
 target_compile_options(waft PRIVATE -Wall -Wextra)
 
 add_executable(waft-stereo tools/waft_stereo.cpp)
-target_link_libraries(waft-stereo PRIVATE waft)
+target_link_libraries(waft-stereo PRIVATE waft ${OpenCV_LIBS})
 target_compile_options(waft-stereo PRIVATE -Wall -Wextra)
 
 # --- tests ----------------------------------------------------------------------------------
@@ -56,7 +57,7 @@ if(WAFT_BUILD_TESTS)
   add_executable(waft-tests ${WAFT_TEST_SOURCES})
   find_package(OpenSSL REQUIRED)  # SHA-256 of the fixture's state dict (the digest it records)
   target_link_libraries(waft-tests PRIVATE waft doctest::doctest Eigen3::Eigen PkgConfig::LIBZIP
-                                           OpenSSL::Crypto)
+                                           OpenSSL::Crypto ${OpenCV_LIBS})
   target_compile_definitions(waft-tests PRIVATE WAFT_TEST_DATA="${CMAKE_SOURCE_DIR}/tests/data"
                                                 WAFT_SHARED_DIR="${CMAKE_SOURCE_DIR}/../shared")
   target_compile_options(waft-tests PRIVATE -Wall -Wextra)

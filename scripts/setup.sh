@@ -9,4 +9,4 @@ $SUDO apt-get update
 $SUDO apt-get install -y --no-install-recommends \
   build-essential cmake pkg-config \
   ocl-icd-opencl-dev opencl-c-headers opencl-clhpp-headers pocl-opencl-icd clinfo \
-  libeigen3-dev doctest-dev libopenblas-dev libzip-dev nlohmann-json3-dev libyaml-cpp-dev libssl-dev
+  libeigen3-dev doctest-dev libopenblas-dev libzip-dev nlohmann-json3-dev libyaml-cpp-dev libssl-dev libopencv-dev

@@ -1,0 +1,429 @@
+#include "model/waft.hpp"
+
+#include <cmath>
+
+#include "host/ops/attention.hpp"
+#include "host/ops/channels.hpp"
+#include "host/ops/conv2d.hpp"
+#include "host/ops/conv_transpose.hpp"
+#include "host/ops/convex_upsample.hpp"
+#include "host/ops/eltwise.hpp"
+#include "host/ops/gemm.hpp"
+#include "host/ops/image.hpp"
+#include "host/ops/instancenorm.hpp"
+#include "host/ops/layernorm.hpp"
+#include "host/ops/layout.hpp"
+#include "host/ops/resize.hpp"
+#include "host/ops/softmax.hpp"
+#include "host/ops/warp.hpp"
+
+namespace waft {
+
+namespace {
+
+constexpr float kLayerNormEps = 1e-6f;     // DINOv2 and timm blocks
+constexpr float kInstanceNormEps = 1e-5f;  // nn.InstanceNorm2d default
+
+std::string dims_str(const std::vector<int64_t>& d) {
+  HostTensor t;
+  t.shape = d;
+  return t.shape_str();
+}
+
+}  // namespace
+
+std::shared_ptr<WaftModel> WaftModel::load(std::shared_ptr<Device> device, const std::string& path,
+                                           const LoadOptions& options) {
+  LoadedWeights w = load_weights(path);
+  std::optional<YamlConfig> yaml;
+  if (!options.config_path.empty()) yaml = read_yaml_config(options.config_path);
+  const double alpha = resolve_lora_alpha(yaml ? &*yaml : nullptr, options.overrides, w.metadata);
+  const LoraMergeReport rep = merge_lora(w.tensors, alpha);
+  ModelConfig cfg;
+  try {
+    cfg =
+        resolve_config(w.tensors, yaml ? &*yaml : nullptr, options.overrides, w.metadata, rep.rank);
+  } catch (const Error& e) {
+    throw Error(path + ": " + e.what());
+  }
+  // The tensors must hold finite numbers: a NaN in a weight gives a silently wrong disparity.
+  for (const auto& [name, t] : w.tensors)
+    for (float v : t.data)
+      if (!std::isfinite(v)) throw Error(path + ": tensor '" + name + "' holds NaN or Inf");
+  return std::make_shared<WaftModel>(std::move(device), std::move(w.tensors), std::move(cfg));
+}
+
+WaftModel::WaftModel(std::shared_ptr<Device> device, TensorMap merged, ModelConfig config)
+    : device_(std::move(device)), weights_(std::move(merged)), config_(std::move(config)) {}
+
+const HostTensor& WaftModel::weight(const std::string& name,
+                                    const std::vector<int64_t>& dims) const {
+  auto it = weights_.find(name);
+  if (it == weights_.end()) throw Error("checkpoint is missing tensor '" + name + "'");
+  if (it->second.data.empty() && it->second.numel() != 0)
+    throw Error("tensor '" + name + "' has dtype " + it->second.dtype + ", expected float");
+  if (!dims.empty() && it->second.shape != dims)
+    throw Error("tensor '" + name + "' has shape " + it->second.shape_str() + ", expected " +
+                dims_str(dims));
+  return it->second;
+}
+
+// Builds the graph of one input size from the weights, layer by layer as MODEL.md describes.
+class WaftBuilder {
+ public:
+  WaftBuilder(WaftGraph& out, WaftModel& m) : o_(out), m_(m), g_(out.graph_), c_(m.config()) {}
+
+  void build();
+
+ private:
+  // --- weights --------------------------------------------------------------------------
+  const std::vector<float>& values(const std::string& n, const std::vector<int64_t>& d = {}) {
+    return m_.weight(n, d).data;
+  }
+  int64_t dim0(const std::string& n) { return m_.weight(n).shape.at(0); }
+  // A Linear or 1x1 Conv2d: weight [out, in] or [out, in, 1, 1], bias [out].
+  ops::LinearWeights linear_w(const std::string& p, int in, int out, bool bias = true) {
+    const HostTensor& w = m_.weight(p + ".weight");
+    if (w.numel() != size_t(in) * out || w.shape.at(0) != out)
+      throw Error("tensor '" + p + ".weight' has shape " + w.shape_str() + ", expected (" +
+                  std::to_string(out) + ", " + std::to_string(in) + "[, 1, 1])");
+    return ops::upload_linear(g_, p, w.data,
+                              bias ? values(p + ".bias", {out}) : std::vector<float>{}, out, in);
+  }
+  ops::Conv2dWeights conv_w(const std::string& p, int cin, int cout, int k, bool bias = true) {
+    return ops::upload_conv2d(g_, p, values(p + ".weight", {cout, cin, k, k}),
+                              bias ? values(p + ".bias", {cout}) : std::vector<float>{}, cout, cin,
+                              k);
+  }
+  TensorId channel_vector(const std::string& n, int c) {
+    return g_.constant(n, Shape{1, 1, 1, ops::gemm_ldb(c)},
+                       ops::pack_channel_vector(values(n, {c}), c));
+  }
+  ops::LayerNormWeights ln_w(const std::string& p, int c) {
+    return ops::upload_layer_norm(g_, p, values(p + ".weight", {c}), values(p + ".bias", {c}));
+  }
+
+  // --- layers ---------------------------------------------------------------------------
+  void stage(const std::string& s) { stage_ = s; }
+  void mark_stages() {
+    while (o_.stages_.size() < g_.nodes().size()) o_.stages_.push_back(stage_);
+  }
+  void name(const std::string& n, TensorId t) {
+    o_.named_[n] = t;
+    if (o_.options_.keep_intermediates) g_.mark_output(t);
+  }
+
+  // timm Mlp with 1x1 convolutions: fc2(GELU(fc1(x))).
+  TensorId mlp(const std::string& p, TensorId x, TensorId out = kNoTensor, int out_offset = 0) {
+    const int in = g_.shape(x).c;
+    const int hid = static_cast<int>(dim0(p + ".fc1.weight"));
+    const int outc = static_cast<int>(dim0(p + ".fc2.weight"));
+    const TensorId h =
+        ops::linear(g_, p + ".fc1", x, linear_w(p + ".fc1", in, hid), {ops::Act::Gelu});
+    const auto w2 = linear_w(p + ".fc2", hid, outc);
+    if (out == kNoTensor) return ops::linear(g_, p + ".fc2", h, w2);
+    ops::gemm_into(g_, p + ".fc2", h, 0, w2, out, out_offset);
+    return out;
+  }
+
+  // resconv: IN -> SiLU -> conv3x3(s) -> IN -> SiLU -> conv3x3 + skip(x) (+ extra).
+  TensorId resconv(const std::string& p, TensorId x, int cout, int stride,
+                   TensorId extra = kNoTensor) {
+    const int cin = g_.shape(x).c;
+    const TensorId a = ops::instance_norm(g_, p + ".in0", x, kInstanceNormEps, ops::Act::Silu);
+    const TensorId b =
+        ops::conv2d(g_, p + ".conv.2", a, conv_w(p + ".conv.2", cin, cout, 3), stride, 1);
+    const TensorId c = ops::instance_norm(g_, p + ".in3", b, kInstanceNormEps, ops::Act::Silu);
+    TensorId skip = x;
+    if (cin != cout || stride != 1)
+      skip =
+          ops::conv2d(g_, p + ".skip_conv", x, conv_w(p + ".skip_conv", cin, cout, 1), stride, 0);
+    if (extra != kNoTensor) skip = ops::add(g_, p + ".skip_plus", skip, extra);
+    ops::ConvEpilogue e;
+    e.residual = skip;
+    return ops::conv2d(g_, p + ".conv.5", c, conv_w(p + ".conv.5", cout, cout, 3), 1, 1, e);
+  }
+
+  // A pre-norm ViT block on tokens [N, ., ., dim]; layer-scale when the encoder has it.
+  TensorId vit_block(const std::string& p, TensorId x, int dim, bool layer_scale) {
+    const int hid = static_cast<int>(dim0(p + ".mlp.fc1.weight"));
+    const TensorId n1 =
+        ops::layer_norm(g_, p + ".norm1", x, ln_w(p + ".norm1", dim), kLayerNormEps);
+    const TensorId qkv =
+        ops::linear(g_, p + ".attn.qkv", n1, linear_w(p + ".attn.qkv", dim, 3 * dim));
+    const TensorId att = ops::attention(g_, p + ".attn", qkv);
+    ops::GemmEpilogue e1;
+    e1.residual = x;
+    if (layer_scale) e1.scale = channel_vector(p + ".ls1.gamma", dim);
+    const TensorId x1 =
+        ops::linear(g_, p + ".attn.proj", att, linear_w(p + ".attn.proj", dim, dim), e1);
+    const TensorId n2 =
+        ops::layer_norm(g_, p + ".norm2", x1, ln_w(p + ".norm2", dim), kLayerNormEps);
+    const TensorId h =
+        ops::linear(g_, p + ".mlp.fc1", n2, linear_w(p + ".mlp.fc1", dim, hid), {ops::Act::Gelu});
+    ops::GemmEpilogue e2;
+    e2.residual = x1;
+    if (layer_scale) e2.scale = channel_vector(p + ".ls2.gamma", dim);
+    return ops::linear(g_, p + ".mlp.fc2", h, linear_w(p + ".mlp.fc2", hid, dim), e2);
+  }
+
+  // ProjFeats(lvl = -3): per level a 1x1 conv, then a transposed conv (k = s = 8, 4, 2) or, at
+  // the last level, a 1x1 conv.
+  std::vector<TensorId> proj_feats(const std::string& p, const std::vector<TensorId>& feats,
+                                   const std::vector<int>& out_c) {
+    std::vector<TensorId> out;
+    const int levels = static_cast<int>(feats.size());
+    for (int i = 0; i < levels; ++i) {
+      const std::string pi = p + ".projects." + std::to_string(i);
+      const std::string ri = p + ".resize_layers." + std::to_string(i);
+      const int oc = out_c[i];
+      const TensorId x = ops::linear(g_, pi, feats[i], linear_w(pi, g_.shape(feats[i]).c, oc));
+      const int k = 1 << (levels - 1 - i);
+      if (k > 1) {
+        const auto w = ops::upload_conv_transpose(g_, ri, values(ri + ".weight", {oc, oc, k, k}),
+                                                  values(ri + ".bias", {oc}), oc, oc, k);
+        out.push_back(ops::conv_transpose(g_, ri, x, w));
+      } else {
+        out.push_back(ops::linear(g_, ri, x, linear_w(ri, oc, oc)));
+      }
+    }
+    return out;
+  }
+
+  // UpsampleFeats: 3x3 scratch convs to F channels, then fusion from coarse to fine.
+  TensorId upsample_feats(const std::string& p, const std::vector<TensorId>& maps, int F,
+                          TensorId out = kNoTensor, int out_offset = 0) {
+    const int levels = static_cast<int>(maps.size());
+    std::vector<TensorId> s(levels);
+    for (int i = 0; i < levels; ++i) {
+      const std::string si = p + ".scratch." + std::to_string(i);
+      s[i] = ops::conv2d(g_, si, maps[i], conv_w(si, g_.shape(maps[i]).c, F, 3, false), 1, 1);
+    }
+    TensorId y = kNoTensor;
+    for (int i = levels - 1; i >= 0; --i) {
+      const std::string ri = p + ".refine." + std::to_string(i);
+      TensorId t = s[i];
+      if (y != kNoTensor) {
+        const Shape si = g_.shape(s[i]);
+        const TensorId up = ops::resize_bilinear(g_, ri + ".up", y, si.h, si.w);
+        t = resconv(ri + ".resConfUnit1", up, F, 1, s[i]);  // lateral + RCU1(top-down)
+      }
+      t = resconv(ri + ".resConfUnit2", t, F, 1);
+      // The block's resize to its own size is an identity (align_corners=True).
+      const auto w = linear_w(ri + ".out_conv", F, F);
+      if (i == 0 && out != kNoTensor) {
+        ops::gemm_into(g_, ri + ".out_conv", t, 0, w, out, out_offset);
+        y = out;
+      } else {
+        y = ops::linear(g_, ri + ".out_conv", t, w);
+      }
+    }
+    return y;
+  }
+
+  // VitIter on a half-resolution map inp [1, Hh, Wh, Cin] -> [1, Hh, Wh, Cin].
+  TensorId vit_iter(const std::string& p, TensorId inp, const VitShape& v,
+                    const std::vector<int>& out_c) {
+    const Shape is = g_.shape(inp);
+    const TensorId x0 = mlp(p + ".init", inp);
+    TensorId t = x0;
+    const int stages = static_cast<int>(out_c.size()) - 1;
+    for (int s = 0; s < stages; ++s)
+      t = resconv(p + ".patch_embed." + std::to_string(s), t, out_c[s + 1], 2);
+    // [1, h, w, dim] is already the token sequence (row-major tokens, channels last).
+    std::vector<TensorId> feats;
+    for (int b = 0; b < v.depth; ++b) {
+      t = vit_block(p + ".blks." + std::to_string(b), t, v.dim, false);
+      for (int tap : v.taps)
+        if (tap == b) feats.push_back(t);
+    }
+    const auto maps = proj_feats(p + ".proj", feats, out_c);
+    // final_mlp(cat[dpt, res, inp]): the DPT output and the high-resolution branch write
+    // straight into their channel ranges of the concatenation.
+    const int c0 = out_c[0];
+    const TensorId cat = g_.tensor(p + ".final_in", Shape{is.n, is.h, is.w, 2 * c0 + is.c});
+    upsample_feats(p + ".upsample", maps, c0, cat, 0);
+    TensorId r = x0;
+    for (int k = 0; k < c_.res_layers; ++k)
+      r = resconv(p + ".res_convs." + std::to_string(k), r, c0, 1);
+    ops::copy_channels(g_, p + ".res_x", r, {}, cat, c0);
+    ops::copy_channels(g_, p + ".inp", inp, {}, cat, 2 * c0);
+    return mlp(p + ".final_mlp", cat);
+  }
+
+  WaftGraph& o_;
+  WaftModel& m_;
+  Graph& g_;
+  const ModelConfig& c_;
+  std::string stage_ = "input";
+};
+
+void WaftBuilder::build() {
+  const int H = o_.height_, W = o_.width_;
+  const ops::Padding pad = ops::pad_to_multiple(H, W, 16);
+  const int Hp = pad.padded_h(H), Wp = pad.padded_w(W);
+  const int h = Hp / 16, w = Wp / 16, Hh = Hp / 2, Wh = Wp / 2;
+  const int D = c_.encoder.dim, F = c_.hidden, T = 1 + h * w;
+  const std::string enc = "encoder.encoder";
+
+  // 1. Normalise and pad both images into one batch of 2 (left, right).
+  stage("encoder");
+  o_.left_ = g_.input("left", Shape{1, H, W, 3});
+  o_.right_ = g_.input("right", Shape{1, H, W, 3});
+  const TensorId imgs = g_.tensor("images", Shape{2, Hp, Wp, 3});
+  ops::normalize_pad_into(g_, "normalize.left", o_.left_, pad, imgs, 0, 2);
+  ops::normalize_pad_into(g_, "normalize.right", o_.right_, pad, imgs, 1, 2);
+
+  // 2. DINOv2: resize to the 14-pixel grid, patchify (LoRA merged), tokens + positional embedding.
+  const TensorId r14 = ops::resize_bilinear(g_, "resize14", imgs, 14 * h, 14 * w);
+  const auto pw = conv_w(enc + ".patch_embed.proj", 3, D, c_.patch);
+  const TensorId patches = ops::conv2d(g_, enc + ".patch_embed", r14, pw, c_.patch, 0);
+  const HostTensor& pos =
+      m_.weight(enc + ".pos_embed", {1, int64_t(c_.pos_grid) * c_.pos_grid + 1, D});
+  const TensorId pos_all =
+      g_.constant(enc + ".pos_embed", Shape{1, 1, 1 + c_.pos_grid * c_.pos_grid, D}, pos.data);
+  const TensorId pos_t = g_.tensor("pos_embed", Shape{1, 1, T, D});
+  ops::copy3d(g_, "pos_embed.cls", pos_all, {0, 0, D}, pos_t, {0, 0, D}, 1, 1, D);
+  if (h == c_.pos_grid && w == c_.pos_grid) {
+    ops::copy3d(g_, "pos_embed.grid", pos_all, {D, 0, D}, pos_t, {D, 0, D}, 1, h * w, D);
+  } else {
+    // The official code passes a scale factor ((h + 0.1)/37, (w + 0.1)/37): PyTorch then takes
+    // the source coordinate from that factor, not from the size ratio.
+    ops::resize_bicubic_into(g_, "pos_embed.grid", pos_all, pos_t,
+                             ops::pos_embed_ratio(h, c_.pos_grid),
+                             ops::pos_embed_ratio(w, c_.pos_grid),
+                             ops::PixelGrid{c_.pos_grid, c_.pos_grid, 1}, ops::PixelGrid{h, w, 1});
+  }
+  name("pos_embed", pos_t);
+  const TensorId cls =
+      g_.constant(enc + ".cls_token", Shape{1, 1, 1, D}, values(enc + ".cls_token", {1, 1, D}));
+  TensorId x = ops::assemble_tokens(g_, "tokens", cls, patches, pos_t);
+  std::vector<TensorId> fm_feats, hid_feats;
+  const auto final_norm = ln_w(enc + ".norm", D);
+  for (int b = 0; b < c_.encoder.depth; ++b) {
+    x = vit_block(enc + ".blocks." + std::to_string(b), x, D, c_.layer_scale);
+    for (size_t i = 0; i < c_.encoder.taps.size(); ++i) {
+      if (c_.encoder.taps[i] != b) continue;
+      const std::string tn = "enc_feat" + std::to_string(i);
+      const TensorId n = ops::layer_norm(g_, tn + ".norm", x, final_norm, kLayerNormEps);
+      // Drop the class token: per image [h, w, D], and both images side by side [h, w, 2D]
+      // (left channels first) for the hidden branch.
+      const TensorId fm = g_.tensor(tn, Shape{2, h, w, D});
+      ops::copy3d(g_, tn + ".tokens", n, {D, T * D, D}, fm, {0, h * w * D, D}, 2, h * w, D);
+      const TensorId hid = g_.tensor(tn + ".pair", Shape{1, h, w, 2 * D});
+      ops::copy3d(g_, tn + ".pair", n, {D, T * D, D}, hid, {0, D, 2 * D}, 2, h * w, D);
+      name(tn, fm);
+      fm_feats.push_back(fm);
+      hid_feats.push_back(hid);
+    }
+  }
+  if (fm_feats.size() != 4) throw Error("encoder taps do not give four feature maps");
+
+  // 3. The two DPT branches: fmap (per image) and hidden (the pair on channels).
+  const TensorId fmap = upsample_feats("encoder.fmap_upsample",
+                                       proj_feats("encoder.fmap_proj", fm_feats, c_.out_c), F);
+  const size_t image_bytes = size_t(Hh) * Wh * F * sizeof(float);
+  const TensorId fmap1 = g_.view("fmap1", fmap, Shape{1, Hh, Wh, F}, 0);
+  const TensorId fmap2 = g_.view("fmap2", fmap, Shape{1, Hh, Wh, F}, image_bytes);
+  TensorId net = upsample_feats("encoder.hidden_upsample",
+                                proj_feats("encoder.hidden_proj", hid_feats, c_.out_c), F);
+  name("fmap1", fmap1);
+  name("fmap2", fmap2);
+  name("net", net);
+  mark_stages();
+
+  // 4. Classification step.
+  stage("classification");
+  const TensorId prop_in = g_.tensor("prop_in", Shape{1, Hh, Wh, 2 * F});
+  ops::copy3d(g_, "prop_in", fmap, {0, Hh * Wh * F, F}, prop_in, {0, F, 2 * F}, 2, Hh * Wh, F);
+  const TensorId prop_hidden =
+      vit_iter("prop_decoder", mlp("prop_proj", prop_in), c_.prop, c_.prop_out_c);
+  name("prop_hidden", prop_hidden);
+  const TensorId prop_mask = mlp("prop_mask_head", prop_hidden);
+  const TensorId bins = mlp("prop_bins_head", prop_hidden);
+  const TensorId init_up = ops::convex_upsample(g_, "init.up", bins, prop_mask, {0.25f, 1.f});
+  o_.init_ = ops::unpad(g_, "init", init_up, pad);
+  if (o_.options_.read_init_logits) g_.mark_output(o_.init_);
+  TensorId d = ops::soft_argmax(g_, "disp_soft_argmax", bins,
+                                ops::soft_argmax_step(c_.max_disp / 2, c_.bins));
+  name("disp_soft_argmax", d);
+  mark_stages();
+
+  // 5. Regression steps (shared weights); net carries over.
+  for (int t = 0; t < c_.iters; ++t) {
+    const std::string it = "iter" + std::to_string(t);
+    stage("iteration " + std::to_string(t + 1));
+    const TensorId din = g_.tensor(it + ".delta_in", Shape{1, Hh, Wh, 3 * F + 1});
+    ops::copy_channels(g_, it + ".fmap1", fmap1, {}, din, 0);
+    ops::disp_warp_into(g_, it + ".warp", fmap2, d, din, F);
+    ops::copy_channels(g_, it + ".net", net, {}, din, 2 * F);
+    ops::copy_channels(g_, it + ".disp", d, {}, din, 3 * F);
+    if (t == 0 && o_.options_.keep_intermediates) {
+      const TensorId warped = ops::slice_channels(g_, "iter0_warped_fmap2", din, F, F);
+      name("iter0_warped_fmap2", warped);
+    }
+    net = vit_iter("delta_decoder", mlp("delta_proj", din), c_.delta, c_.delta_out_c);
+    const TensorId info = mlp("delta_dist_head", net);
+    const TensorId delta = mlp("delta_disp_head", net);
+    const TensorId mask = mlp("delta_mask_head", net);
+    d = ops::add(g_, it + ".disp", d, delta);
+    const TensorId disp_up = ops::convex_upsample(g_, it + ".disp_up", d, mask, {0.25f, 2.f});
+    const TensorId info_up = ops::convex_upsample(g_, it + ".info_up", info, mask, {0.25f, 1.f});
+    o_.iter_disp_.push_back(ops::unpad(g_, "delta_disp_preds_" + std::to_string(t), disp_up, pad));
+    o_.iter_info_.push_back(ops::unpad(g_, "delta_info_preds_" + std::to_string(t), info_up, pad));
+    g_.mark_output(o_.iter_disp_.back());
+    g_.mark_output(o_.iter_info_.back());
+    mark_stages();
+  }
+
+  // 6. Outputs.
+  stage("output");
+  if (c_.iters > 0) {
+    o_.disparity_ = o_.iter_disp_.back();
+    o_.uncertainty_ = ops::softmax_pick(g_, "uncertainty", o_.iter_info_.back(), {0, 2}, 0);
+    g_.mark_output(o_.uncertainty_);
+  } else {
+    o_.disparity_ =
+        ops::soft_argmax(g_, "disp_pred", o_.init_, ops::soft_argmax_step(c_.max_disp, c_.bins));
+    g_.mark_output(o_.disparity_);
+  }
+  mark_stages();
+}
+
+WaftGraph::WaftGraph(WaftModel& model, int height, int width, WaftGraphOptions options)
+    : model_(model),
+      options_(options),
+      height_(height),
+      width_(width),
+      graph_(model.device(), GraphOptions{true, options.profile, model.constants()}) {
+  if (height < 1 || width < 1)
+    throw Error("input size " + std::to_string(height) + "x" + std::to_string(width) + " is empty");
+  WaftBuilder(*this, model).build();
+  graph_.compile();
+}
+
+TensorId WaftGraph::intermediate(const std::string& name) const {
+  auto it = named_.find(name);
+  return it == named_.end() ? kNoTensor : it->second;
+}
+
+WaftOutputs WaftGraph::run(const std::vector<float>& left, const std::vector<float>& right) {
+  const size_t n = size_t(height_) * width_ * 3;
+  if (left.size() != n || right.size() != n)
+    throw Error("images must be " + std::to_string(height_) + "x" + std::to_string(width_) +
+                " RGB for this graph");
+  graph_.write(left_, left);
+  graph_.write(right_, right);
+  graph_.run();
+  WaftOutputs out;
+  out.height = height_;
+  out.width = width_;
+  out.disparity = graph_.read(disparity_);
+  if (uncertainty_ != kNoTensor) out.uncertainty = graph_.read(uncertainty_);
+  for (TensorId t : iter_disp_) out.iter_disparity.push_back(graph_.read(t));
+  for (TensorId t : iter_info_) out.iter_info.push_back(graph_.read(t));
+  if (options_.read_init_logits) out.init_logits = graph_.read(init_);
+  return out;
+}
+
+}  // namespace waft

@@ -1,0 +1,88 @@
+// The WAFT-Stereo network on the engine: weights loaded once (LoRA merged, repacked per graph
+// into a shared constant pool), and one graph per input size, built once and replayed.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "host/graph.hpp"
+#include "host/weights.hpp"
+#include "model/config.hpp"
+
+namespace waft {
+
+struct LoadOptions {
+  std::string config_path;  // official YAML; empty: metadata of a converted file, else defaults
+  Overrides overrides;
+};
+
+class WaftModel {
+ public:
+  // Reads .pth or .safetensors, merges LoRA, resolves the configuration.
+  static std::shared_ptr<WaftModel> load(std::shared_ptr<Device> device, const std::string& path,
+                                         const LoadOptions& options = {});
+  WaftModel(std::shared_ptr<Device> device, TensorMap merged, ModelConfig config);
+
+  const ModelConfig& config() const { return config_; }
+  ModelConfig& mutable_config() { return config_; }
+  const TensorMap& weights() const { return weights_; }
+  // The tensor `name`, checked against the expected dims (empty: any). Throws naming it.
+  const HostTensor& weight(const std::string& name, const std::vector<int64_t>& dims = {}) const;
+  std::shared_ptr<Device> device() const { return device_; }
+  std::shared_ptr<ConstantPool> constants() const { return constants_; }
+
+ private:
+  std::shared_ptr<Device> device_;
+  TensorMap weights_;
+  ModelConfig config_;
+  std::shared_ptr<ConstantPool> constants_ = std::make_shared<ConstantPool>();
+};
+
+// Host-side results, channels-last, cropped to the input size H x W.
+struct WaftOutputs {
+  int height = 0, width = 0;
+  std::vector<float> disparity;                    // [H, W]: the final disparity
+  std::vector<float> uncertainty;                  // [H, W]: softmax(info_T[0:2])[0] (T > 0)
+  std::vector<std::vector<float>> iter_disparity;  // T x [H, W]
+  std::vector<std::vector<float>> iter_info;       // T x [H, W, 4]
+  std::vector<float> init_logits;                  // [H, W, bins] (when requested)
+};
+
+struct WaftGraphOptions {
+  bool keep_intermediates = false;  // mark the named intermediates as outputs (for parity tests)
+  bool read_init_logits = false;    // read `init` back (bins x H x W: large)
+  bool profile = true;
+};
+
+class WaftGraph {
+ public:
+  WaftGraph(WaftModel& model, int height, int width, WaftGraphOptions options = {});
+
+  // left/right: [H, W, 3] RGB values 0..255. Enqueues everything, waits once, reads outputs.
+  WaftOutputs run(const std::vector<float>& left, const std::vector<float>& right);
+
+  Graph& graph() { return graph_; }
+  int height() const { return height_; }
+  int width() const { return width_; }
+  // Named intermediates (the fixture names: pos_embed, enc_feat0..3, fmap1, fmap2, net,
+  // prop_hidden, disp_soft_argmax, iter0_warped_fmap2, ...); kNoTensor when absent.
+  TensorId intermediate(const std::string& name) const;
+  // The stage of each node ("encoder", "classification", "iteration 1", ..., "output").
+  const std::vector<std::string>& node_stages() const { return stages_; }
+
+ private:
+  WaftModel& model_;
+  WaftGraphOptions options_;
+  int height_, width_;
+  Graph graph_;
+  TensorId left_ = kNoTensor, right_ = kNoTensor;
+  TensorId disparity_ = kNoTensor, uncertainty_ = kNoTensor, init_ = kNoTensor;
+  std::vector<TensorId> iter_disp_, iter_info_;
+  std::map<std::string, TensorId> named_;
+  std::vector<std::string> stages_;
+  friend class WaftBuilder;
+};
+
+}  // namespace waft

@@ -41,7 +41,7 @@ target_compile_definitions(waft PUBLIC CL_HPP_TARGET_OPENCL_VERSION=120
                                        CL_HPP_MINIMUM_OPENCL_VERSION=120 CL_HPP_ENABLE_EXCEPTIONS
                                        WAFT_SOURCE_KERNELS_DIR="${CMAKE_SOURCE_DIR}/kernels")
 target_link_libraries(waft PUBLIC OpenCL::OpenCL Threads::Threads PRIVATE PkgConfig::LIBZIP
-                                                                         nlohmann_json::nlohmann_json yaml-cpp)
+                                                                         nlohmann_json::nlohmann_json yaml-cpp ${OpenCV_LIBS})
 target_compile_options(waft PRIVATE -Wall -Wextra)
 
 add_executable(waft-stereo tools/waft_stereo.cpp)

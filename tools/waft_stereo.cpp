@@ -1,18 +1,27 @@
 // waft-stereo: the command-line program. Subcommands grow with the engine; each one validates
 // its flags and names the one at fault.
+#include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <iostream>
+#include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "host/device.hpp"
 #include "host/graph.hpp"
+#include "host/image_io.hpp"
+#include "host/npy.hpp"
 #include "host/ops/eltwise.hpp"
 #include "host/ops/gemm.hpp"
 #include "host/tuning.hpp"
+#include "host/weights.hpp"
+#include "model/config.hpp"
+#include "model/waft.hpp"
 
 using namespace waft;
 
@@ -21,18 +30,35 @@ namespace {
 const char* kUsage = R"(waft-stereo: WAFT-Stereo stereo matching on any OpenCL device
 
 Usage:
-  waft-stereo devices                 list every OpenCL device with its capabilities
-  waft-stereo demo [options]          build and run a small transformer-MLP graph, print the
-                                      memory plan and per-kernel timings
+  waft-stereo run --left L.png --right R.png --weights MODEL -o OUT [options]
+        estimate the disparity of a rectified pair; OUT is .npy (float32), .pfm or .png
+        (colour map); MODEL is an official .pth (peft LoRA unmerged) or a converted
+        .safetensors
+  waft-stereo info MODEL [--config CFG.yaml]
+        print the resolved architecture, parameter count and iterations
+  waft-stereo convert MODEL.pth [--config CFG.yaml] -o MODEL.safetensors [--half]
+        merge LoRA and write float32 (or float16) weights with the resolved configuration in
+        the metadata, so that run needs no YAML
+  waft-stereo devices
+        list every OpenCL device with its capabilities
+  waft-stereo demo [--tokens N] [--width C] [--repeat N]
+        build and run a small transformer-MLP graph; print the memory plan and timings
   waft-stereo --help | --version
 
-Options:
-  --device SPEC   device index (as listed by 'devices') or a case-insensitive substring of
-                  "platform / device name"; default: WAFT_DEVICE, else the first GPU, else the
-                  first CPU device (PoCL)
-  --tokens N      demo: number of tokens (default 2040, the 544x960 ViT-S grid)
-  --width C       demo: channels (default 384)
-  --repeat N      demo: timed runs after one warm-up (default 3)
+Options of run, info and convert:
+  --config CFG.yaml   the official YAML (MAX_DISP, LOSS, TASK, LoRA alpha); without it a
+                      converted file's metadata is used, else the official values, with a notice
+  --iters T           regression iterations (default: len(TASK) of the config)
+  --max-disp D        MAX_DISP (default: the config's)
+  --lora-alpha A      LoRA alpha for the merge (default: the config's, else 16)
+  --uncertainty U     run: also write the uncertainty map (.npy, .pfm or .png)
+  --save-iters PREFIX run: also write each iteration's disparity to PREFIX<i>.npy
+  --repeat N          run: run N times and print the latency of each (default 1)
+  --half              convert: store float16
+  --device SPEC       device index (as listed by 'devices') or a case-insensitive substring of
+                      "platform / device name"; default: WAFT_DEVICE, else the first GPU, else
+                      the first CPU device (PoCL)
+  --quiet             run: no progress lines
 
 Environment:
   WAFT_DEVICE       default device spec
@@ -119,6 +145,200 @@ int cmd_demo(const std::string& device_spec, int tokens, int width, int repeat) 
   return std::fabs(out[0] - expect) <= 1e-3 * std::fabs(expect) ? 0 : 1;
 }
 
+struct Flags {
+  std::string cmd, positional, device, left, right, weights, config, out, uncertainty, save_iters;
+  int tokens = 2040, width = 384, repeat = 0;
+  bool half = false, quiet = false;
+  Overrides overrides;
+};
+
+double parse_double(const std::string& flag, const char* v) {
+  char* end = nullptr;
+  const double x = std::strtod(v, &end);
+  if (!*v || *end || !std::isfinite(x))
+    throw Error(flag + " expects a number, got '" + std::string(v) + "'");
+  return x;
+}
+
+Flags parse(const std::vector<std::string>& args) {
+  Flags f;
+  f.cmd = args[0];
+  // Which flags each command accepts: anything else is an error that names it.
+  const std::map<std::string, std::vector<std::string>> accepted = {
+      {"run",
+       {"--left", "--right", "--weights", "-o", "--output", "--config", "--iters", "--max-disp",
+        "--lora-alpha", "--uncertainty", "--save-iters", "--repeat", "--device", "--quiet"}},
+      {"info", {"--config", "--iters", "--max-disp", "--lora-alpha"}},
+      {"convert",
+       {"--config", "-o", "--output", "--half", "--iters", "--max-disp", "--lora-alpha"}},
+      {"devices", {}},
+      {"demo", {"--device", "--tokens", "--width", "--repeat"}}};
+  auto acc = accepted.find(f.cmd);
+  if (acc == accepted.end())
+    throw Error("unknown command '" + f.cmd + "' (see waft-stereo --help)");
+  for (size_t i = 1; i < args.size(); ++i) {
+    const std::string& a = args[i];
+    if (a.empty() || a[0] != '-') {
+      if (!f.positional.empty() || (f.cmd != "info" && f.cmd != "convert"))
+        throw Error("unexpected argument '" + a + "' for '" + f.cmd + "'");
+      f.positional = a;
+      continue;
+    }
+    if (std::find(acc->second.begin(), acc->second.end(), a) == acc->second.end())
+      throw Error("unknown option '" + a + "' for '" + f.cmd + "' (see waft-stereo --help)");
+    auto value = [&]() -> const char* {
+      if (i + 1 >= args.size()) throw Error(a + " needs a value");
+      return args[++i].c_str();
+    };
+    if (a == "--device")
+      f.device = value();
+    else if (a == "--left")
+      f.left = value();
+    else if (a == "--right")
+      f.right = value();
+    else if (a == "--weights")
+      f.weights = value();
+    else if (a == "--config")
+      f.config = value();
+    else if (a == "-o" || a == "--output")
+      f.out = value();
+    else if (a == "--uncertainty")
+      f.uncertainty = value();
+    else if (a == "--save-iters")
+      f.save_iters = value();
+    else if (a == "--half")
+      f.half = true;
+    else if (a == "--quiet")
+      f.quiet = true;
+    else if (a == "--tokens")
+      f.tokens = parse_positive(a, value());
+    else if (a == "--width")
+      f.width = parse_positive(a, value());
+    else if (a == "--repeat")
+      f.repeat = parse_positive(a, value());
+    else if (a == "--iters") {
+      const char* v = value();
+      char* end = nullptr;
+      const long x = std::strtol(v, &end, 10);
+      if (!*v || *end || x < 0 || x > 64)
+        throw Error("--iters expects an integer from 0 to 64, got '" + std::string(v) + "'");
+      f.overrides.iters = static_cast<int>(x);
+    } else if (a == "--max-disp") {
+      const double x = parse_double(a, value());
+      if (!(x > 0)) throw Error("--max-disp must be positive");
+      f.overrides.max_disp = x;
+    } else if (a == "--lora-alpha") {
+      f.overrides.lora_alpha = parse_double(a, value());
+    }
+  }
+  return f;
+}
+
+void need(const std::string& v, const char* flag, const std::string& cmd) {
+  if (v.empty()) throw Error(cmd + " needs " + flag + " (see waft-stereo --help)");
+}
+
+LoadOptions load_options(const Flags& f) {
+  LoadOptions lo;
+  lo.config_path = f.config;
+  lo.overrides = f.overrides;
+  return lo;
+}
+
+void print_config_messages(const ModelConfig& c) {
+  for (const auto& n : c.notices) std::fprintf(stderr, "notice: %s\n", n.c_str());
+  for (const auto& w : c.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
+}
+
+int cmd_info(const Flags& f) {
+  need(f.positional, "MODEL", "info");
+  // Shapes and config only: no device needed.
+  LoadedWeights w = load_weights(f.positional);
+  std::optional<YamlConfig> yaml;
+  if (!f.config.empty()) yaml = read_yaml_config(f.config);
+  const double alpha = resolve_lora_alpha(yaml ? &*yaml : nullptr, f.overrides, w.metadata);
+  const LoraMergeReport rep = merge_lora(w.tensors, alpha);
+  const ModelConfig c =
+      resolve_config(w.tensors, yaml ? &*yaml : nullptr, f.overrides, w.metadata, rep.rank);
+  print_config_messages(c);
+  std::printf("file:         %s (%s, %zu tensors)\n", f.positional.c_str(), w.format.c_str(),
+              w.tensors.size());
+  std::fputs(c.describe().c_str(), stdout);
+  return 0;
+}
+
+int cmd_convert(const Flags& f) {
+  need(f.positional, "MODEL.pth", "convert");
+  need(f.out, "-o MODEL.safetensors", "convert");
+  std::fprintf(stderr, "reading %s\n", f.positional.c_str());
+  LoadedWeights w = load_weights(f.positional);
+  std::optional<YamlConfig> yaml;
+  if (!f.config.empty()) yaml = read_yaml_config(f.config);
+  const double alpha = resolve_lora_alpha(yaml ? &*yaml : nullptr, f.overrides, w.metadata);
+  const LoraMergeReport rep = merge_lora(w.tensors, alpha);
+  const ModelConfig c =
+      resolve_config(w.tensors, yaml ? &*yaml : nullptr, f.overrides, w.metadata, rep.rank);
+  print_config_messages(c);
+  std::fprintf(stderr, "merged LoRA into %d modules (rank %d, alpha %g); writing %s (%s)\n",
+               rep.merged, rep.rank, alpha, f.out.c_str(), f.half ? "float16" : "float32");
+  save_safetensors(f.out, w.tensors, c.to_metadata(), f.half);
+  return 0;
+}
+
+int cmd_run(const Flags& f) {
+  need(f.left, "--left", "run");
+  need(f.right, "--right", "run");
+  need(f.weights, "--weights", "run");
+  need(f.out, "-o OUT", "run");
+  auto say = [&](const std::string& s) {
+    if (!f.quiet) std::fprintf(stderr, "%s\n", s.c_str());
+  };
+  const RgbImage left = load_rgb(f.left), right = load_rgb(f.right);
+  for (const auto* img : {&left, &right})
+    for (const auto& n : img->notices) std::fprintf(stderr, "notice: %s\n", n.c_str());
+  if (left.height != right.height || left.width != right.width)
+    throw Error("the images differ in size: " + f.left + " is " + std::to_string(left.width) + "x" +
+                std::to_string(left.height) + ", " + f.right + " is " +
+                std::to_string(right.width) + "x" + std::to_string(right.height));
+  auto dev = Device::open(f.device);
+  say("device: " + dev->info().name + " (" + dev->info().platform_name + ")");
+  say("loading " + f.weights);
+  auto model = WaftModel::load(dev, f.weights, load_options(f));
+  print_config_messages(model->config());
+  say("building the graph for " + std::to_string(left.width) + "x" + std::to_string(left.height));
+  const auto t0 = std::chrono::steady_clock::now();
+  WaftGraph graph(*model, left.height, left.width);
+  const double build_ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  say("graph: " + std::to_string(graph.graph().nodes().size()) + " kernels, " +
+      std::to_string(graph.graph().memory_plan().peak_bytes >> 20) +
+      " MiB of activations, built in " + std::to_string(int(build_ms)) + " ms");
+  WaftOutputs out;
+  const int runs = std::max(1, f.repeat);
+  for (int r = 0; r < runs; ++r) {
+    const auto s = std::chrono::steady_clock::now();
+    out = graph.run(left.data, right.data);
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - s).count();
+    say("inference " + std::to_string(r + 1) + ": " + std::to_string(int(ms)) + " ms (" +
+        std::to_string(model->config().iters) + " iterations)");
+  }
+  write_disparity(f.out, out.height, out.width, out.disparity);
+  say("wrote " + f.out);
+  if (!f.uncertainty.empty()) {
+    if (out.uncertainty.empty()) throw Error("--uncertainty needs at least one iteration");
+    write_disparity(f.uncertainty, out.height, out.width, out.uncertainty, 1.f);
+    say("wrote " + f.uncertainty);
+  }
+  if (!f.save_iters.empty())
+    for (size_t i = 0; i < out.iter_disparity.size(); ++i) {
+      const std::string p = f.save_iters + std::to_string(i) + ".npy";
+      write_npy(p, {out.height, out.width}, out.iter_disparity[i]);
+      say("wrote " + p);
+    }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -132,33 +352,17 @@ int main(int argc, char** argv) {
       std::printf("waft-stereo 0.1.0\n");
       return 0;
     }
-    const std::string cmd = args[0];
-    std::string device;
-    int tokens = 2040, width = 384, repeat = 3;
-    for (size_t i = 1; i < args.size(); ++i) {
-      const std::string& a = args[i];
-      auto value = [&]() -> const char* {
-        if (i + 1 >= args.size()) throw Error(a + " needs a value");
-        return args[++i].c_str();
-      };
+    for (const auto& a : args)
       if (a == "--help" || a == "-h") {
         std::fputs(kUsage, stdout);
         return 0;
-      } else if (a == "--device") {
-        device = value();
-      } else if (a == "--tokens" && cmd == "demo") {
-        tokens = parse_positive(a, value());
-      } else if (a == "--width" && cmd == "demo") {
-        width = parse_positive(a, value());
-      } else if (a == "--repeat" && cmd == "demo") {
-        repeat = parse_positive(a, value());
-      } else {
-        throw Error("unknown option '" + a + "' for '" + cmd + "' (see waft-stereo --help)");
       }
-    }
-    if (cmd == "devices") return cmd_devices();
-    if (cmd == "demo") return cmd_demo(device, tokens, width, repeat);
-    throw Error("unknown command '" + cmd + "' (see waft-stereo --help)");
+    const Flags f = parse(args);
+    if (f.cmd == "devices") return cmd_devices();
+    if (f.cmd == "demo") return cmd_demo(f.device, f.tokens, f.width, f.repeat ? f.repeat : 3);
+    if (f.cmd == "info") return cmd_info(f);
+    if (f.cmd == "convert") return cmd_convert(f);
+    return cmd_run(f);
   } catch (const std::exception& e) {
     std::cerr << "waft-stereo: error: " << e.what() << "\n";
     return 1;

@@ -1,0 +1,28 @@
+// Image input and disparity output for the tools: stereo pairs through OpenCV (8/16-bit, gray,
+// RGB, RGBA, converted with a notice), disparities to .npy, .pfm or a colour-mapped .png.
+// Every writer goes through a temporary file, so a failed run leaves no partial output.
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace waft {
+
+struct RgbImage {
+  int height = 0, width = 0;
+  std::vector<float> data;           // [H, W, 3] RGB, values 0..255
+  std::vector<std::string> notices;  // conversions applied (gray -> RGB, 16 -> 8 bit, ...)
+};
+
+// Throws waft::Error naming the file when it is missing, not an image, or empty.
+RgbImage load_rgb(const std::string& path);
+
+// [H, W] float disparity. The format follows the extension: .npy (float32), .pfm (Middlebury,
+// bottom row first), .png (colour map, for looking at; `max_value` <= 0 scales by the maximum).
+void write_disparity(const std::string& path, int height, int width,
+                     const std::vector<float>& disparity, float max_value = 0);
+
+// Middlebury PFM (one channel), for ground truth and outputs.
+std::vector<float> read_pfm(const std::string& path, int& height, int& width);
+
+}  // namespace waft

@@ -1,0 +1,60 @@
+// The generated official architectures: names and shapes equal the real checkpoints' key lists
+// (after the LoRA merge renames them), and a DAv2S-4-sized network runs on a small input.
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "model/arch.hpp"
+#include "model/config.hpp"
+#include "model/waft.hpp"
+#include "tests/harness.hpp"
+
+using namespace waft;
+namespace fs = std::filesystem;
+
+TEST_CASE("arch: generated names and shapes equal the official checkpoints' (merged)") {
+  const std::string keys = std::string(WAFT_SHARED_DIR) + "/fixtures/official-keys";
+  if (!fs::exists(keys)) {
+    MESSAGE("skipped: " << keys << " is absent");
+    return;
+  }
+  for (const std::string n : {"DAv2S-4", "DAv2B-4", "DAv2L-5"}) {
+    const TensorMap gen = random_weights(official_arch(n), 1, false);
+    std::ifstream in(keys + "/" + n + ".keys.txt");
+    std::string line;
+    size_t count = 0;
+    while (std::getline(in, line)) {
+      if (line.empty() || line[0] == '#') continue;
+      std::string name = line.substr(0, line.find_first_of(" \t"));
+      if (name.find(".lora_") != std::string::npos) continue;
+      if (auto p = name.find(".base_model.model."); p != std::string::npos) name.erase(p, 17);
+      if (auto p = name.find(".base_layer."); p != std::string::npos) name.erase(p, 11);
+      const std::string shape = line.substr(line.find('('), line.find(')') - line.find('(') + 1);
+      auto it = gen.find(name);
+      REQUIRE_MESSAGE(it != gen.end(), n << ": generated weights lack " << name);
+      CHECK_MESSAGE(it->second.shape_str() == shape, n << " " << name);
+      ++count;
+    }
+    CHECK_MESSAGE(count == gen.size(),
+                  n << ": " << gen.size() << " generated, " << count << " official");
+  }
+}
+
+TEST_CASE("arch: a DAv2S-4-sized network with random weights runs and gives finite output") {
+  const ArchSpec a = official_arch("dav2s-4");
+  TensorMap w = random_weights(a, 7);
+  const ModelConfig c = resolve_config(w, nullptr, {}, arch_metadata(a), 0);
+  CHECK(c.name == "DAv2S-4");
+  WaftModel model(test::device(), std::move(w), c);
+  WaftGraph graph(model, 32, 48);
+  const auto left = test::random_vector(32 * 48 * 3, 1, 0.f, 255.f);
+  const auto right = test::random_vector(32 * 48 * 3, 2, 0.f, 255.f);
+  const WaftOutputs out = graph.run(left, right);
+  REQUIRE(out.disparity.size() == size_t(32 * 48));
+  CHECK(out.iter_disparity.size() == 3);
+  for (float v : out.disparity) REQUIRE(std::isfinite(v));
+  MESSAGE("DAv2S-4 at 32x48: " << graph.graph().nodes().size() << " kernels, peak "
+                               << graph.graph().memory_plan().peak_bytes << " B of "
+                               << graph.graph().memory_plan().sum_bytes << " B");
+}

@@ -336,11 +336,14 @@ void WaftBuilder::build() {
   stage("classification");
   const TensorId prop_in = g_.tensor("prop_in", Shape{1, Hh, Wh, 2 * F});
   ops::copy3d(g_, "prop_in", fmap, {0, Hh * Wh * F, F}, prop_in, {0, F, 2 * F}, 2, Hh * Wh, F);
-  const TensorId prop_hidden =
-      vit_iter("prop_decoder", mlp("prop_proj", prop_in), c_.prop, c_.prop_out_c);
+  const TensorId prop_proj = mlp("prop_proj", prop_in);
+  name("prop_proj_out", prop_proj);
+  const TensorId prop_hidden = vit_iter("prop_decoder", prop_proj, c_.prop, c_.prop_out_c);
   name("prop_hidden", prop_hidden);
   const TensorId prop_mask = mlp("prop_mask_head", prop_hidden);
   const TensorId bins = mlp("prop_bins_head", prop_hidden);
+  name("prop_mask_raw", prop_mask);
+  name("prop_bins_logits", bins);
   const TensorId init_up = ops::convex_upsample(g_, "init.up", bins, prop_mask, {0.25f, 1.f});
   o_.init_ = ops::unpad(g_, "init", init_up, pad);
   if (o_.options_.read_init_logits) g_.mark_output(o_.init_);
@@ -358,14 +361,19 @@ void WaftBuilder::build() {
     ops::disp_warp_into(g_, it + ".warp", fmap2, d, din, F);
     ops::copy_channels(g_, it + ".net", net, {}, din, 2 * F);
     ops::copy_channels(g_, it + ".disp", d, {}, din, 3 * F);
-    if (t == 0 && o_.options_.keep_intermediates) {
-      const TensorId warped = ops::slice_channels(g_, "iter0_warped_fmap2", din, F, F);
-      name("iter0_warped_fmap2", warped);
-    }
-    net = vit_iter("delta_decoder", mlp("delta_proj", din), c_.delta, c_.delta_out_c);
+    name(it + "_disp_in", d);
+    if (o_.options_.keep_intermediates)
+      name(it + "_warped_fmap2", ops::slice_channels(g_, it + "_warped_fmap2", din, F, F));
+    const TensorId net_proj = mlp("delta_proj", din);
+    name(it + "_net_proj", net_proj);
+    net = vit_iter("delta_decoder", net_proj, c_.delta, c_.delta_out_c);
+    name(it + "_net", net);
     const TensorId info = mlp("delta_dist_head", net);
     const TensorId delta = mlp("delta_disp_head", net);
     const TensorId mask = mlp("delta_mask_head", net);
+    name(it + "_info", info);
+    name(it + "_delta_disp", delta);
+    name(it + "_mask_raw", mask);
     d = ops::add(g_, it + ".disp", d, delta);
     const TensorId disp_up = ops::convex_upsample(g_, it + ".disp_up", d, mask, {0.25f, 2.f});
     const TensorId info_up = ops::convex_upsample(g_, it + ".info_up", info, mask, {0.25f, 1.f});

@@ -1,42 +1,33 @@
-// End-to-end parity on the official tiny-s fixture: the checkpoint in the official format, the
-// synthetic pairs, and the float64 outputs and intermediates the official code computed. Our
-// float32 run is compared with the float64 reference at a tolerance stated relative to the
-// official float32 run's own distance from it (checks.json).
+// End-to-end parity against the official code: checkpoints in the official format, inputs, and
+// the float64 outputs and intermediates the official code computed (fixtures made by
+// ../shared/reference/gen_fixtures.py). Our float32 run is compared with the float64 reference
+// at a tolerance stated relative to the official float32 run's own distance from it
+// (checks.json): within kFactor times that distance, plus a floor of kFloor times the
+// reference's largest magnitude (for the values whose float32 distance is not recorded).
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
-#include <sstream>
 
+#include "host/image_io.hpp"
 #include "host/npy.hpp"
 #include "model/waft.hpp"
 #include "tests/harness.hpp"
 
 using namespace waft;
+namespace fs = std::filesystem;
 
 namespace {
 
-const std::string kTiny = std::string(WAFT_TEST_DATA) + "/official-tiny-s";
+constexpr double kFactor = 5;
+constexpr double kFloor = 1e-4;
 
-std::vector<float> load_rgb(const std::string& path, int& h, int& w) {
-  cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
-  REQUIRE_MESSAGE(!bgr.empty(), path);
-  cv::Mat rgb;
-  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
-  h = rgb.rows;
-  w = rgb.cols;
-  std::vector<float> v(size_t(h) * w * 3);
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x)
-      for (int c = 0; c < 3; ++c) v[(size_t(y) * w + x) * 3 + c] = rgb.at<cv::Vec3b>(y, x)[c];
-  return v;
-}
-
-// (1, C, H, W) -> [H, W, C]; (1, H, W) and token-major arrays stay as they are.
+// (N, C, H, W) -> [N, H, W, C]; (1, 2, 3, H, W) -> [2, H, W, 3]; others are already ours.
 std::vector<float> to_nhwc(const NpyArray& a) {
-  if (a.shape.size() != 4) return a.data;
-  const int64_t N = a.shape[0], C = a.shape[1], H = a.shape[2], W = a.shape[3];
+  std::vector<int64_t> s = a.shape;
+  if (s.size() == 5) s = {s[0] * s[1], s[2], s[3], s[4]};
+  if (s.size() != 4) return a.data;
+  const int64_t N = s[0], C = s[1], H = s[2], W = s[3];
   std::vector<float> o(a.data.size());
   for (int64_t n = 0; n < N; ++n)
     for (int64_t c = 0; c < C; ++c)
@@ -52,49 +43,77 @@ double max_abs(const std::vector<float>& v) {
   return m;
 }
 
-}  // namespace
-
-TEST_CASE("model: tiny-s end to end matches the official float64 outputs") {
+// Runs every input folder of a fixture set and compares every reference we have a tensor for.
+void check_fixture(const std::string& root) {
   auto dev = test::device();
   LoadOptions lo;
-  lo.config_path = kTiny + "/config.yaml";
-  auto model = WaftModel::load(dev, kTiny + "/model.pth", lo);
-  std::ifstream cj(kTiny + "/checks.json");
+  lo.config_path = root + "/config.yaml";
+  auto model = WaftModel::load(dev, root + "/model.pth", lo);
+  std::ifstream cj(root + "/checks.json");
   const auto checks = nlohmann::json::parse(cj);
-  for (const std::string input : {"in_53x75", "in_64x96"}) {
-    const std::string dir = kTiny + "/" + input;
-    int h = 0, w = 0, h2 = 0, w2 = 0;
-    const auto left = load_rgb(dir + "/left.png", h, w);
-    const auto right = load_rgb(dir + "/right.png", h2, w2);
-    REQUIRE((h == h2 && w == w2));
+  std::vector<std::string> inputs;
+  for (const auto& e : fs::directory_iterator(root))
+    if (e.is_directory() && e.path().filename().string().rfind("in_", 0) == 0)
+      inputs.push_back(e.path().filename().string());
+  std::sort(inputs.begin(), inputs.end());
+  REQUIRE(!inputs.empty());
+  for (const std::string& input : inputs) {
+    const std::string dir = root + "/" + input;
+    const RgbImage left = load_rgb(dir + "/left.png"), right = load_rgb(dir + "/right.png");
     WaftGraphOptions go;
     go.keep_intermediates = true;
     go.read_init_logits = true;
-    WaftGraph graph(*model, h, w, go);
-    const WaftOutputs out = graph.run(left, right);
-    const auto& f32err = checks["cases"][input]["f32_vs_f64_max_abs"];
-    // Intermediates: relative to their own scale (the float32 run's error there is unrecorded).
-    for (const std::string n : {"pos_embed", "enc_feat0", "enc_feat3", "fmap1", "fmap2", "net",
-                                "prop_hidden", "disp_soft_argmax", "iter0_warped_fmap2"}) {
-      const TensorId t = graph.intermediate(n);
-      REQUIRE_MESSAGE(t != kNoTensor, n);
-      const auto ref = to_nhwc(read_npy(dir + "/" + n + "_f64.npy"));
-      const double scale = max_abs(ref);
-      test::check_close(graph.graph().read(t), ref, 1e-4 * scale, 0, input + " " + n);
-    }
-    // Outputs: within 20x the official float32 run's distance from float64 (plus a floor of
-    // 1e-5 of the value range).
-    auto output = [&](const std::string& n, const std::vector<float>& got) {
-      const auto ref = to_nhwc(read_npy(dir + "/" + n + "_f64.npy"));
-      const double tol = 20 * f32err[n].get<double>() + 1e-5 * max_abs(ref);
-      test::check_close(got, ref, tol, 0, input + " " + n);
+    WaftGraph graph(*model, left.height, left.width, go);
+    const WaftOutputs out = graph.run(left.data, right.data);
+    const auto& cases = checks["cases"][input];
+    auto f32_error = [&](const std::string& n) {
+      for (const char* k : {"f32_vs_f64_max_abs", "f32_vs_f64_intermediate_max_abs"})
+        if (cases.contains(k) && cases[k].contains(n)) return cases[k][n].get<double>();
+      return 0.0;
     };
-    output("disp_pred", out.disparity);
-    output("init", out.init_logits);
-    for (size_t t = 0; t < out.iter_disparity.size(); ++t) {
-      output("delta_disp_preds_" + std::to_string(t), out.iter_disparity[t]);
-      output("delta_info_preds_" + std::to_string(t), out.iter_info[t]);
+    auto compare = [&](const std::string& n, const std::vector<float>& got) {
+      const auto ref = to_nhwc(read_npy(dir + "/" + n + "_f64.npy"));
+      const double tol = kFactor * f32_error(n) + kFloor * max_abs(ref);
+      test::check_close(got, ref, tol, 0, root.substr(root.rfind('/') + 1) + " " + input + " " + n);
+    };
+    int compared = 0;
+    for (const auto& e : fs::directory_iterator(dir)) {
+      const std::string f = e.path().filename().string();
+      if (f.size() < 9 || f.compare(f.size() - 8, 8, "_f64.npy") != 0) continue;
+      const std::string n = f.substr(0, f.size() - 8);
+      if (n == "disp_pred")
+        compare(n, out.disparity);
+      else if (n == "init")
+        compare(n, out.init_logits);
+      else if (n.rfind("delta_disp_preds_", 0) == 0)
+        compare(n, out.iter_disparity.at(std::stoul(n.substr(17))));
+      else if (n.rfind("delta_info_preds_", 0) == 0)
+        compare(n, out.iter_info.at(std::stoul(n.substr(17))));
+      else if (n.rfind("enc_cls", 0) == 0 || n == "enc_input" || n == "dino_input")
+        continue;  // not kept
+      else {
+        const TensorId t = graph.intermediate(n);
+        REQUIRE_MESSAGE(t != kNoTensor, "no tensor for reference " << n);
+        compare(n, graph.graph().read(t));
+      }
+      ++compared;
     }
-    CHECK(out.iter_disparity.size() == 2);
+    CHECK(compared >= 15);
+    CHECK(out.iter_disparity.size() == size_t(model->config().iters));
   }
+}
+
+}  // namespace
+
+TEST_CASE("model: official tiny-s (committed) end to end against float64") {
+  check_fixture(std::string(WAFT_TEST_DATA) + "/official-tiny-s");
+}
+
+TEST_CASE("model: official tiny-a (Middlebury crops, ../shared) end to end against float64") {
+  const std::string root = std::string(WAFT_SHARED_DIR) + "/fixtures/official-tiny-a";
+  if (!fs::exists(root + "/model.pth")) {
+    MESSAGE("skipped: " << root << " is absent");
+    return;
+  }
+  check_fixture(root);
 }

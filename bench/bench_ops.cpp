@@ -14,9 +14,7 @@
 #include "host/device.hpp"
 #include "host/graph.hpp"
 #include "host/ops/gemm.hpp"
-#ifdef WAFT_HAS_CONV2D
 #include "host/ops/conv2d.hpp"
-#endif
 #ifdef WAFT_HAVE_CBLAS
 #include <cblas.h>
 #endif
@@ -117,7 +115,6 @@ void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options&
   std::printf("\n");
 }
 
-#ifdef WAFT_HAS_CONV2D
 void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, const Options& o) {
   Graph g(dev);
   apply_style(g, o);
@@ -132,7 +129,6 @@ void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, co
   std::printf("conv3x3 %dx%d %d->%d (%s): %.3f ms, %.1f GFLOP/s\n", H, W, CI, CO,
               style_name(g.tuning().conv), ms, flop / ms * 1e-6);
 }
-#endif
 
 int to_int(const std::string& s) {
   char* end = nullptr;
@@ -186,20 +182,16 @@ int main(int argc, char** argv) {
                 dev->info().platform_name.c_str(), dev->info().driver_version.c_str());
     if (pos[0] == "gemm" && pos.size() == 4) {
       bench_gemm(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), o);
-#ifdef WAFT_HAS_CONV2D
     } else if (pos[0] == "conv3x3" && pos.size() == 5) {
       bench_conv3x3(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), to_int(pos[4]), o);
-#endif
     } else if (pos[0] == "suite") {
       // ViT-S shapes at 544x960 (2040 tokens) and square sizes.
       bench_gemm(dev, 2040, 1152, 384, o);
       bench_gemm(dev, 2040, 1536, 384, o);
       bench_gemm(dev, 2040, 384, 1536, o);
       bench_gemm(dev, 1024, 1024, 1024, o);
-#ifdef WAFT_HAS_CONV2D
-      bench_conv3x3(dev, 34, 60, 384, 384, o);   // transformer-sized: the token grid
-      bench_conv3x3(dev, 272, 480, 48, 48, o);   // image-sized: half resolution at 544x960
-#endif
+      bench_conv3x3(dev, 34, 60, 384, 384, o);  // transformer-sized: the token grid
+      bench_conv3x3(dev, 272, 480, 48, 48, o);  // image-sized: half resolution at 544x960
     } else {
       throw Error("unknown or incomplete command (see --help)");
     }

@@ -59,7 +59,9 @@ if(WAFT_BUILD_TESTS)
   target_link_libraries(waft-tests PRIVATE waft doctest::doctest Eigen3::Eigen PkgConfig::LIBZIP
                                            OpenSSL::Crypto ${OpenCV_LIBS})
   target_compile_definitions(waft-tests PRIVATE WAFT_TEST_DATA="${CMAKE_SOURCE_DIR}/tests/data"
-                                                WAFT_SHARED_DIR="${CMAKE_SOURCE_DIR}/../shared")
+                                                WAFT_SHARED_DIR="${CMAKE_SOURCE_DIR}/../shared"
+                                                WAFT_CLI="$<TARGET_FILE:waft-stereo>")
+  add_dependencies(waft-tests waft-stereo)
   target_compile_options(waft-tests PRIVATE -Wall -Wextra)
   # One CTest entry per test file (doctest's --source-file filter), so failures are located and
   # ctest -j can spread them.

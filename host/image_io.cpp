@@ -82,8 +82,7 @@ RgbImage load_rgb(const std::string& path) {
   return img;
 }
 
-void write_disparity(const std::string& path, int height, int width, const std::vector<float>& d,
-                     float max_value) {
+void write_disparity(const std::string& path, int height, int width, const std::vector<float>& d) {
   if (d.size() != size_t(height) * width) throw Error(path + ": disparity size mismatch");
   const std::string ext = extension(path);
   if (ext == ".npy") {
@@ -98,25 +97,54 @@ void write_disparity(const std::string& path, int height, int width, const std::
       if (!out) throw Error(path + ": write failed");
     });
   } else if (ext == ".png") {
-    float mx = max_value;
-    if (mx <= 0)
-      for (float v : d) mx = std::max(mx, std::isfinite(v) ? v : 0.f);
-    if (mx <= 0) mx = 1;
-    cv::Mat gray(height, width, CV_8U);
+    cv::Mat m(height, width, CV_16U);
     for (int y = 0; y < height; ++y)
       for (int x = 0; x < width; ++x) {
         const float v = d[size_t(y) * width + x];
-        gray.at<uint8_t>(y, x) = static_cast<uint8_t>(
-            std::clamp(std::isfinite(v) ? v / mx * 255.f : 0.f, 0.f, 255.f) + 0.5f);
+        m.at<uint16_t>(y, x) = static_cast<uint16_t>(
+            std::isfinite(v) ? std::clamp(std::nearbyint(v * 256.f), 0.f, 65535.f) : 0.f);
       }
-    cv::Mat color;
-    cv::applyColorMap(gray, color, cv::COLORMAP_INFERNO);
     atomic_write(path, ".png", [&](const std::string& tmp) {
-      if (!cv::imwrite(tmp, color)) throw Error(path + ": cannot write PNG");
+      if (!cv::imwrite(tmp, m)) throw Error(path + ": cannot write PNG");
     });
   } else {
     throw Error(path + ": unknown output format '" + ext + "' (use .npy, .pfm or .png)");
   }
+}
+
+std::pair<float, float> write_colormap(const std::string& path, int height, int width,
+                                       const std::vector<float>& v, float lo, float hi) {
+  if (v.size() != size_t(height) * width) throw Error(path + ": map size mismatch");
+  if (!(lo < hi)) {
+    lo = INFINITY;
+    hi = -INFINITY;
+    for (float x : v)
+      if (std::isfinite(x)) {
+        lo = std::min(lo, x);
+        hi = std::max(hi, x);
+      }
+    if (!(lo < hi)) hi = lo + 1;
+  }
+  cv::Mat gray(height, width, CV_8U);
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x) {
+      const float t = v[size_t(y) * width + x];
+      const float u = std::isfinite(t) ? (t - lo) / (hi - lo) * 255.f : 0.f;
+      gray.at<uint8_t>(y, x) = static_cast<uint8_t>(std::clamp(u, 0.f, 255.f) + 0.5f);
+    }
+  cv::Mat color;
+  cv::applyColorMap(gray, color, cv::COLORMAP_TURBO);
+  const std::string ext = extension(path);
+  atomic_write(path, ext, [&](const std::string& tmp) {
+    bool ok = false;
+    try {
+      ok = cv::imwrite(tmp, color);
+    } catch (const cv::Exception&) {
+      ok = false;
+    }
+    if (!ok) throw Error(path + ": cannot write an image with extension '" + ext + "'");
+  });
+  return {lo, hi};
 }
 
 std::vector<float> read_pfm(const std::string& path, int& height, int& width) {

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace waft {
@@ -18,9 +19,16 @@ struct RgbImage {
 RgbImage load_rgb(const std::string& path);
 
 // [H, W] float disparity. The format follows the extension: .npy (float32), .pfm (Middlebury,
-// bottom row first), .png (colour map, for looking at; `max_value` <= 0 scales by the maximum).
+// float32, bottom row first), .png (16-bit, disparity x 256 rounded, the KITTI convention;
+// negative values become 0).
 void write_disparity(const std::string& path, int height, int width,
-                     const std::vector<float>& disparity, float max_value = 0);
+                     const std::vector<float>& disparity);
+
+// A colourised map (OpenCV's TURBO colour map) of [H, W] values scaled from [lo, hi] to the
+// colour range; lo >= hi: the values' own min-max range. Returns the range used.
+std::pair<float, float> write_colormap(const std::string& path, int height, int width,
+                                       const std::vector<float>& values, float lo = 0,
+                                       float hi = 0);
 
 // Middlebury PFM (one channel), for ground truth and outputs.
 std::vector<float> read_pfm(const std::string& path, int& height, int& width);

@@ -348,6 +348,12 @@ LoadedWeights load_weights(const std::string& path) {
   char magic[4] = {0, 0, 0, 0};
   in.read(magic, 4);
   if (in.gcount() == 4 && magic[0] == 'P' && magic[1] == 'K') return load_pth(path);
+  // A safetensors file starts with its header length and then '{'.
+  in.seekg(8);
+  char brace = 0;
+  in.get(brace);
+  if (brace != '{')
+    throw Error(path + ": neither a PyTorch checkpoint (ZIP) nor a .safetensors file");
   return load_safetensors(path);
 }
 

@@ -410,6 +410,16 @@ WaftGraph::WaftGraph(WaftModel& model, int height, int width, WaftGraphOptions o
   graph_.compile();
 }
 
+std::vector<std::pair<std::string, double>> WaftGraph::stage_timings() const {
+  std::vector<std::pair<std::string, double>> out;
+  const auto nodes = graph_.node_timings();
+  for (size_t i = 0; i < nodes.size() && i < stages_.size(); ++i) {
+    if (out.empty() || out.back().first != stages_[i]) out.emplace_back(stages_[i], 0.0);
+    out.back().second += nodes[i].ms;
+  }
+  return out;
+}
+
 TensorId WaftGraph::intermediate(const std::string& name) const {
   auto it = named_.find(name);
   return it == named_.end() ? kNoTensor : it->second;

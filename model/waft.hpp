@@ -71,6 +71,8 @@ class WaftGraph {
   TensorId intermediate(const std::string& name) const;
   // The stage of each node ("encoder", "classification", "iteration 1", ..., "output").
   const std::vector<std::string>& node_stages() const { return stages_; }
+  // Device time of the last run per stage, in graph order (requires profiling).
+  std::vector<std::pair<std::string, double>> stage_timings() const;
 
  private:
   WaftModel& model_;

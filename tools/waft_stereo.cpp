@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <iostream>
 #include <map>
 #include <optional>
@@ -30,10 +31,10 @@ namespace {
 const char* kUsage = R"(waft-stereo: WAFT-Stereo stereo matching on any OpenCL device
 
 Usage:
-  waft-stereo run --left L.png --right R.png --weights MODEL -o OUT [options]
-        estimate the disparity of a rectified pair; OUT is .npy (float32), .pfm or .png
-        (colour map); MODEL is an official .pth (peft LoRA unmerged) or a converted
-        .safetensors
+  waft-stereo run --weights MODEL --left L.png --right R.png --out DISP [options]
+        estimate the disparity of a rectified pair. DISP by extension: .pfm (float32,
+        Middlebury), .npy (float32 H x W), .png (16-bit, disparity x 256, KITTI). MODEL is an
+        official .pth (peft LoRA keys unmerged) or a converted .safetensors
   waft-stereo info MODEL [--config CFG.yaml]
         print the resolved architecture, parameter count and iterations
   waft-stereo convert MODEL.pth [--config CFG.yaml] -o MODEL.safetensors [--half]
@@ -51,8 +52,9 @@ Options of run, info and convert:
   --iters T           regression iterations (default: len(TASK) of the config)
   --max-disp D        MAX_DISP (default: the config's)
   --lora-alpha A      LoRA alpha for the merge (default: the config's, else 16)
-  --uncertainty U     run: also write the uncertainty map (.npy, .pfm or .png)
-  --save-iters PREFIX run: also write each iteration's disparity to PREFIX<i>.npy
+  --vis VIS.png       run: also write the disparity in the turbo colour map (range printed)
+  --uncertainty U.png run: also write a heat map of the uncertainty (0..1)
+  --save-iters DIR    run: also write each iteration's disparity as DIR/iter<i>.pfm
   --repeat N          run: run N times and print the latency of each (default 1)
   --half              convert: store float16
   --device SPEC       device index (as listed by 'devices') or a case-insensitive substring of
@@ -146,7 +148,8 @@ int cmd_demo(const std::string& device_spec, int tokens, int width, int repeat) 
 }
 
 struct Flags {
-  std::string cmd, positional, device, left, right, weights, config, out, uncertainty, save_iters;
+  std::string cmd, positional, device, left, right, weights, config, out, vis, uncertainty,
+      save_iters;
   int tokens = 2040, width = 384, repeat = 0;
   bool half = false, quiet = false;
   Overrides overrides;
@@ -166,11 +169,12 @@ Flags parse(const std::vector<std::string>& args) {
   // Which flags each command accepts: anything else is an error that names it.
   const std::map<std::string, std::vector<std::string>> accepted = {
       {"run",
-       {"--left", "--right", "--weights", "-o", "--output", "--config", "--iters", "--max-disp",
-        "--lora-alpha", "--uncertainty", "--save-iters", "--repeat", "--device", "--quiet"}},
+       {"--left", "--right", "--weights", "-o", "--out", "--output", "--vis", "--config", "--iters",
+        "--max-disp", "--lora-alpha", "--uncertainty", "--save-iters", "--repeat", "--device",
+        "--quiet"}},
       {"info", {"--config", "--iters", "--max-disp", "--lora-alpha"}},
       {"convert",
-       {"--config", "-o", "--output", "--half", "--iters", "--max-disp", "--lora-alpha"}},
+       {"--config", "-o", "--out", "--output", "--half", "--iters", "--max-disp", "--lora-alpha"}},
       {"devices", {}},
       {"demo", {"--device", "--tokens", "--width", "--repeat"}}};
   auto acc = accepted.find(f.cmd);
@@ -200,8 +204,10 @@ Flags parse(const std::vector<std::string>& args) {
       f.weights = value();
     else if (a == "--config")
       f.config = value();
-    else if (a == "-o" || a == "--output")
+    else if (a == "-o" || a == "--out" || a == "--output")
       f.out = value();
+    else if (a == "--vis")
+      f.vis = value();
     else if (a == "--uncertainty")
       f.uncertainty = value();
     else if (a == "--save-iters")
@@ -285,14 +291,41 @@ int cmd_convert(const Flags& f) {
   return 0;
 }
 
+std::string lower_extension(const std::string& path) {
+  std::string e = std::filesystem::path(path).extension().string();
+  std::transform(e.begin(), e.end(), e.begin(), [](unsigned char c) { return std::tolower(c); });
+  return e;
+}
+
+// Refuses an output name before any work is done, so a run never ends in a failed write.
+void check_output(const std::string& path, const std::vector<std::string>& exts, const char* flag) {
+  if (path.empty()) return;
+  const std::string e = lower_extension(path);
+  if (std::find(exts.begin(), exts.end(), e) == exts.end()) {
+    std::string list;
+    for (const auto& x : exts) list += (list.empty() ? "" : ", ") + x;
+    throw Error(std::string(flag) + " " + path + ": unsupported extension (use " + list + ")");
+  }
+  const auto dir = std::filesystem::path(path).parent_path();
+  if (!dir.empty() && !std::filesystem::is_directory(dir))
+    throw Error(std::string(flag) + " " + path + ": folder " + dir.string() + " does not exist");
+}
+
 int cmd_run(const Flags& f) {
   need(f.left, "--left", "run");
   need(f.right, "--right", "run");
   need(f.weights, "--weights", "run");
-  need(f.out, "-o OUT", "run");
+  need(f.out, "--out DISP", "run");
+  check_output(f.out, {".pfm", ".npy", ".png"}, "--out");
+  check_output(f.vis, {".png", ".jpg", ".jpeg", ".bmp"}, "--vis");
+  check_output(f.uncertainty, {".png", ".jpg", ".jpeg", ".bmp"}, "--uncertainty");
   auto say = [&](const std::string& s) {
     if (!f.quiet) std::fprintf(stderr, "%s\n", s.c_str());
   };
+  auto ms_since = [](std::chrono::steady_clock::time_point t) {
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
+  };
+  char buf[256];
   const RgbImage left = load_rgb(f.left), right = load_rgb(f.right);
   for (const auto* img : {&left, &right})
     for (const auto& n : img->notices) std::fprintf(stderr, "notice: %s\n", n.c_str());
@@ -302,40 +335,58 @@ int cmd_run(const Flags& f) {
                 std::to_string(right.width) + "x" + std::to_string(right.height));
   auto dev = Device::open(f.device);
   say("device: " + dev->info().name + " (" + dev->info().platform_name + ")");
-  say("loading " + f.weights);
+  say("input: " + std::to_string(left.width) + "x" + std::to_string(left.height));
+  auto t = std::chrono::steady_clock::now();
   auto model = WaftModel::load(dev, f.weights, load_options(f));
   print_config_messages(model->config());
-  say("building the graph for " + std::to_string(left.width) + "x" + std::to_string(left.height));
-  const auto t0 = std::chrono::steady_clock::now();
+  std::snprintf(buf, sizeof buf, "loaded %s (%s, %zu parameters, T = %d) in %.0f ms",
+                f.weights.c_str(),
+                model->config().name.empty() ? "custom" : model->config().name.c_str(),
+                model->config().parameters, model->config().iters, ms_since(t));
+  say(buf);
+  t = std::chrono::steady_clock::now();
   WaftGraph graph(*model, left.height, left.width);
-  const double build_ms =
-      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-  say("graph: " + std::to_string(graph.graph().nodes().size()) + " kernels, " +
-      std::to_string(graph.graph().memory_plan().peak_bytes >> 20) +
-      " MiB of activations, built in " + std::to_string(int(build_ms)) + " ms");
+  std::snprintf(
+      buf, sizeof buf,
+      "graph: %zu kernels, %.1f MiB of activations (%.1f MiB without reuse), built in %.0f ms",
+      graph.graph().nodes().size(), graph.graph().memory_plan().peak_bytes / 1048576.0,
+      graph.graph().memory_plan().sum_bytes / 1048576.0, ms_since(t));
+  say(buf);
   WaftOutputs out;
   const int runs = std::max(1, f.repeat);
   for (int r = 0; r < runs; ++r) {
-    const auto s = std::chrono::steady_clock::now();
+    t = std::chrono::steady_clock::now();
     out = graph.run(left.data, right.data);
-    const double ms =
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - s).count();
-    say("inference " + std::to_string(r + 1) + ": " + std::to_string(int(ms)) + " ms (" +
-        std::to_string(model->config().iters) + " iterations)");
+    std::snprintf(buf, sizeof buf, "inference %d: %.1f ms", r + 1, ms_since(t));
+    std::string line = buf;
+    for (const auto& [stage, ms] : graph.stage_timings()) {
+      std::snprintf(buf, sizeof buf, " | %s %.1f", stage.c_str(), ms);
+      line += buf;
+    }
+    say(line + " (device ms per stage)");
   }
   write_disparity(f.out, out.height, out.width, out.disparity);
   say("wrote " + f.out);
-  if (!f.uncertainty.empty()) {
-    if (out.uncertainty.empty()) throw Error("--uncertainty needs at least one iteration");
-    write_disparity(f.uncertainty, out.height, out.width, out.uncertainty, 1.f);
-    say("wrote " + f.uncertainty);
+  if (!f.vis.empty()) {
+    const auto [lo, hi] = write_colormap(f.vis, out.height, out.width, out.disparity);
+    std::snprintf(buf, sizeof buf, "wrote %s (turbo, disparity %.2f to %.2f px)", f.vis.c_str(), lo,
+                  hi);
+    say(buf);
   }
-  if (!f.save_iters.empty())
+  if (!f.uncertainty.empty()) {
+    if (out.uncertainty.empty())
+      throw Error("--uncertainty needs at least one iteration (--iters >= 1)");
+    write_colormap(f.uncertainty, out.height, out.width, out.uncertainty, 0.f, 1.f);
+    say("wrote " + f.uncertainty + " (turbo, uncertainty 0 to 1)");
+  }
+  if (!f.save_iters.empty()) {
+    std::filesystem::create_directories(f.save_iters);
     for (size_t i = 0; i < out.iter_disparity.size(); ++i) {
-      const std::string p = f.save_iters + std::to_string(i) + ".npy";
-      write_npy(p, {out.height, out.width}, out.iter_disparity[i]);
+      const std::string p = f.save_iters + "/iter" + std::to_string(i) + ".pfm";
+      write_disparity(p, out.height, out.width, out.iter_disparity[i]);
       say("wrote " + p);
     }
+  }
   return 0;
 }
 

@@ -1,0 +1,165 @@
+// The command-line program end to end: `run` on the fixture checkpoints reproduces the official
+// disp_pred through the .pth with its YAML and through a converted .safetensors without one;
+// bad input fails with a clear message, a non-zero exit and no output file.
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "host/image_io.hpp"
+#include "host/npy.hpp"
+#include "host/weights.hpp"
+#include "tests/harness.hpp"
+
+using namespace waft;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Result {
+  int rc;
+  std::string output;
+};
+
+Result sh(const std::string& args) {
+  const fs::path log =
+      fs::temp_directory_path() / ("waft-cli-" + std::to_string(::getpid()) + ".log");
+  const std::string cmd = std::string(WAFT_CLI) + " " + args + " > " + log.string() + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  std::ifstream in(log);
+  std::stringstream s;
+  s << in.rdbuf();
+  fs::remove(log);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, s.str()};
+}
+
+fs::path scratch() {
+  const fs::path d = fs::temp_directory_path() / ("waft-cli-test-" + std::to_string(::getpid()));
+  fs::create_directories(d);
+  return d;
+}
+
+// run + compare with disp_pred_f64 within 5x the official float32 distance (+1e-4 of range).
+void check_run(const std::string& root, const std::string& weights, const std::string& extra,
+               const fs::path& out_dir) {
+  std::ifstream cj(root + "/checks.json");
+  const auto checks = nlohmann::json::parse(cj);
+  for (const auto& e : fs::directory_iterator(root)) {
+    const std::string input = e.path().filename().string();
+    if (!e.is_directory() || input.rfind("in_", 0) != 0) continue;
+    const std::string dir = root + "/" + input;
+    const fs::path out = out_dir / (input + ".pfm");
+    const Result r = sh("run --weights " + weights + " --left " + dir + "/left.png --right " + dir +
+                        "/right.png --out " + out.string() + " " + extra + " --quiet");
+    REQUIRE_MESSAGE(r.rc == 0, r.output);
+    int h = 0, w = 0;
+    const std::vector<float> got = read_pfm(out.string(), h, w);
+    const NpyArray ref = read_npy(dir + "/disp_pred_f64.npy");
+    REQUIRE(ref.data.size() == got.size());
+    double mx = 0, sum = 0, range = 0;
+    for (size_t i = 0; i < got.size(); ++i) {
+      const double err = std::fabs(double(got[i]) - ref.data[i]);
+      mx = std::max(mx, err);
+      sum += err;
+      range = std::max(range, std::fabs(double(ref.data[i])));
+    }
+    const double f32 = checks["cases"][input]["f32_vs_f64_max_abs"]["disp_pred"].get<double>();
+    const double tol = 5 * f32 + 1e-4 * range;
+    MESSAGE(root.substr(root.rfind('/') + 1)
+            << " " << input << " via " << fs::path(weights).extension().string()
+            << ": disparity error max " << mx << " px, mean " << sum / got.size()
+            << " px (official float32: " << f32 << "; tolerance " << tol << ")");
+    if (const char* f = std::getenv("WAFT_ERROR_REPORT"); f && *f)
+      std::ofstream(f, std::ios::app)
+          << "cli " << input << " " << weights << "\t" << mx << "\t" << sum / got.size() << "\n";
+    CHECK(mx <= tol);
+  }
+}
+
+void check_fixture_cli(const std::string& root) {
+  const fs::path d = scratch();
+  check_run(root, root + "/model.pth", "--config " + root + "/config.yaml", d);
+  const fs::path st = d / "model.safetensors";
+  const Result c =
+      sh("convert " + root + "/model.pth --config " + root + "/config.yaml -o " + st.string());
+  REQUIRE_MESSAGE(c.rc == 0, c.output);
+  check_run(root, st.string(), "", d);  // no YAML: the configuration comes from the metadata
+  fs::remove_all(d);
+}
+
+}  // namespace
+
+TEST_CASE("cli: run reproduces tiny-s disp_pred through .pth+YAML and converted .safetensors") {
+  check_fixture_cli(std::string(WAFT_TEST_DATA) + "/official-tiny-s");
+}
+
+TEST_CASE("cli: run reproduces tiny-a disp_pred (../shared)") {
+  const std::string root = std::string(WAFT_SHARED_DIR) + "/fixtures/official-tiny-a";
+  if (!fs::exists(root + "/model.pth")) {
+    MESSAGE("skipped: " << root << " is absent");
+    return;
+  }
+  check_fixture_cli(root);
+}
+
+TEST_CASE("cli: bad input gives a clear message, a non-zero exit and no output file") {
+  const std::string T = std::string(WAFT_TEST_DATA) + "/official-tiny-s";
+  const fs::path d = scratch();
+  const std::string out = (d / "out.pfm").string();
+  const std::string pair =
+      " --left " + T + "/in_53x75/left.png --right " + T + "/in_53x75/right.png";
+  struct Case {
+    std::string args, expect;
+  };
+  const Case cases[] = {
+      {"run --weights " + T + "/model.pth --left " + T + "/in_53x75/left.png --right " + T +
+           "/in_64x96/right.png --out " + out,
+       "differ in size"},
+      {"run --weights " + T + "/model.pth --left /nonexistent.png --right " + T +
+           "/in_53x75/right.png --out " + out,
+       "/nonexistent.png: no such file"},
+      {"run --weights " + T + "/model.pth --left " + T + "/config.yaml --right " + T +
+           "/config.yaml --out " + out,
+       "not an image"},
+      {"run --weights " + T + "/config.yaml" + pair + " --out " + out,
+       "neither a PyTorch checkpoint"},
+      {"run --weights " + T + "/model.pth" + pair + " --out " + out + " --bogus",
+       "unknown option '--bogus'"},
+      {"run --weights " + T + "/model.pth" + pair + " --out " + out + " --iters -1",
+       "--iters expects"},
+      {"run --weights " + T + "/model.pth" + pair + " --out " + (d / "out.tiff").string(),
+       "unsupported extension"},
+      {"run --weights " + T + "/model.pth" + pair, "needs --out"},
+      {"run --weights " + T + "/model.pth" + pair + " --out " + out + " --device no-such-device",
+       "no OpenCL device matches"},
+      {"frobnicate", "unknown command"},
+  };
+  for (const Case& c : cases) {
+    const Result r = sh(c.args);
+    CHECK_MESSAGE(r.rc != 0, c.args);
+    CHECK_MESSAGE(r.output.find(c.expect) != std::string::npos, c.args << "\n" << r.output);
+    CHECK_MESSAGE(!fs::exists(out), c.args);
+  }
+  // A checkpoint missing a tensor names it, and writes nothing.
+  {
+    const Result conv = sh("convert " + T + "/model.pth --config " + T + "/config.yaml -o " +
+                           (d / "m.safetensors").string());
+    REQUIRE(conv.rc == 0);
+    LoadedWeights w = load_weights((d / "m.safetensors").string());
+    w.tensors.erase("delta_disp_head.fc2.weight");
+    save_safetensors((d / "broken.safetensors").string(), w.tensors, w.metadata);
+    const Result r =
+        sh("run --weights " + (d / "broken.safetensors").string() + pair + " --out " + out);
+    CHECK(r.rc != 0);
+    CHECK_MESSAGE(r.output.find("delta_disp_head.fc2.weight") != std::string::npos, r.output);
+    CHECK(!fs::exists(out));
+  }
+  const Result help = sh("--help");
+  CHECK(help.rc == 0);
+  CHECK(help.output.find("--save-iters") != std::string::npos);
+  fs::remove_all(d);
+}

@@ -48,8 +48,29 @@ add_executable(waft-stereo tools/waft_stereo.cpp)
 target_link_libraries(waft-stereo PRIVATE waft ${OpenCV_LIBS})
 target_compile_options(waft-stereo PRIVATE -Wall -Wextra)
 
+# --- benchmarks -----------------------------------------------------------------------------
+if(WAFT_BUILD_BENCH)
+  add_executable(waft-bench-ops bench/bench_ops.cpp)
+  target_link_libraries(waft-bench-ops PRIVATE waft)
+  target_compile_options(waft-bench-ops PRIVATE -Wall -Wextra)
+  add_executable(waft-bench bench/waft_bench.cpp)
+  target_link_libraries(waft-bench PRIVATE waft nlohmann_json::nlohmann_json)
+  target_compile_options(waft-bench PRIVATE -Wall -Wextra)
+  # OpenBLAS, when present, is the side-by-side reference for GEMM speed.
+  find_library(OPENBLAS_LIB NAMES openblas)
+  find_path(CBLAS_INCLUDE NAMES cblas.h PATH_SUFFIXES openblas)
+  if(OPENBLAS_LIB AND CBLAS_INCLUDE)
+    target_compile_definitions(waft-bench-ops PRIVATE WAFT_HAVE_CBLAS=1)
+    target_include_directories(waft-bench-ops PRIVATE ${CBLAS_INCLUDE})
+    target_link_libraries(waft-bench-ops PRIVATE ${OPENBLAS_LIB})
+  endif()
+endif()
+
 # --- tests ----------------------------------------------------------------------------------
 if(WAFT_BUILD_TESTS)
+  if(NOT WAFT_BUILD_BENCH)
+    message(FATAL_ERROR "WAFT_BUILD_TESTS needs WAFT_BUILD_BENCH (a test runs waft-bench)")
+  endif()
   enable_testing()
   find_package(doctest REQUIRED)
   find_package(Eigen3 REQUIRED NO_MODULE)
@@ -60,8 +81,9 @@ if(WAFT_BUILD_TESTS)
                                            OpenSSL::Crypto ${OpenCV_LIBS})
   target_compile_definitions(waft-tests PRIVATE WAFT_TEST_DATA="${CMAKE_SOURCE_DIR}/tests/data"
                                                 WAFT_SHARED_DIR="${CMAKE_SOURCE_DIR}/../shared"
-                                                WAFT_CLI="$<TARGET_FILE:waft-stereo>")
-  add_dependencies(waft-tests waft-stereo)
+                                                WAFT_CLI="$<TARGET_FILE:waft-stereo>"
+                                                WAFT_BENCH="$<TARGET_FILE:waft-bench>")
+  add_dependencies(waft-tests waft-stereo waft-bench)
   target_compile_options(waft-tests PRIVATE -Wall -Wextra)
   # One CTest entry per test file (doctest's --source-file filter), so failures are located and
   # ctest -j can spread them.
@@ -72,19 +94,4 @@ if(WAFT_BUILD_TESTS)
       set_tests_properties(${tname} PROPERTIES TIMEOUT 900)
     endif()
   endforeach()
-endif()
-
-# --- benchmarks -----------------------------------------------------------------------------
-if(WAFT_BUILD_BENCH)
-  add_executable(waft-bench-ops bench/bench_ops.cpp)
-  target_link_libraries(waft-bench-ops PRIVATE waft)
-  target_compile_options(waft-bench-ops PRIVATE -Wall -Wextra)
-  # OpenBLAS, when present, is the side-by-side reference for GEMM speed.
-  find_library(OPENBLAS_LIB NAMES openblas)
-  find_path(CBLAS_INCLUDE NAMES cblas.h PATH_SUFFIXES openblas)
-  if(OPENBLAS_LIB AND CBLAS_INCLUDE)
-    target_compile_definitions(waft-bench-ops PRIVATE WAFT_HAVE_CBLAS=1)
-    target_include_directories(waft-bench-ops PRIVATE ${CBLAS_INCLUDE})
-    target_link_libraries(waft-bench-ops PRIVATE ${OPENBLAS_LIB})
-  endif()
 endif()

@@ -13,8 +13,8 @@
 
 #include "host/device.hpp"
 #include "host/graph.hpp"
-#include "host/ops/gemm.hpp"
 #include "host/ops/conv2d.hpp"
+#include "host/ops/gemm.hpp"
 #ifdef WAFT_HAVE_CBLAS
 #include <cblas.h>
 #endif
@@ -86,7 +86,8 @@ double bench_blas(int M, int N, int K, int repeat) {
   for (int r = 0; r < repeat; ++r) {
     const auto t0 = std::chrono::steady_clock::now();
     once();
-    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    ms.push_back(
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   }
   return median(ms);
 #else
@@ -106,8 +107,9 @@ void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options&
   g.write(x, std::vector<float>(size_t(M) * K, 1.f));
   const double ms = time_graph(g, o.repeat);
   const double flop = 2.0 * M * N * K;
-  std::printf("gemm %dx%dx%d (%s %dx%d): %.3f ms, %.1f GFLOP/s", M, N, K, style_name(g.tuning().gemm),
-              g.tuning().gemm_cpu_rows, 16 * g.tuning().gemm_cpu_col_vectors, ms, flop / ms * 1e-6);
+  std::printf("gemm %dx%dx%d (%s %dx%d): %.3f ms, %.1f GFLOP/s", M, N, K,
+              style_name(g.tuning().gemm), g.tuning().gemm_cpu_rows,
+              16 * g.tuning().gemm_cpu_col_vectors, ms, flop / ms * 1e-6);
   const double blas = bench_blas(M, N, K, o.repeat);
   if (blas > 0)
     std::printf(" | OpenBLAS %.3f ms, %.1f GFLOP/s | ratio %.2fx", blas, flop / blas * 1e-6,

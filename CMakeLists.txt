@@ -47,6 +47,9 @@ target_compile_options(waft PRIVATE -Wall -Wextra)
 add_executable(waft-stereo tools/waft_stereo.cpp)
 target_link_libraries(waft-stereo PRIVATE waft ${OpenCV_LIBS})
 target_compile_options(waft-stereo PRIVATE -Wall -Wextra)
+add_executable(waft-make-checkpoint tools/make_checkpoint.cpp)
+target_link_libraries(waft-make-checkpoint PRIVATE waft)
+target_compile_options(waft-make-checkpoint PRIVATE -Wall -Wextra)
 
 # --- benchmarks -----------------------------------------------------------------------------
 if(WAFT_BUILD_BENCH)

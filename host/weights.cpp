@@ -405,6 +405,110 @@ void save_safetensors(const std::string& path, const TensorMap& tensors,
   }
 }
 
+namespace {
+
+// Protocol-2 pickle opcodes for save_pth.
+struct PickleWriter {
+  std::string out;
+  void op(char c) { out += c; }
+  void str(const std::string& s) {
+    out += 'X';
+    for (int k = 0; k < 4; ++k) out += static_cast<char>((s.size() >> (8 * k)) & 0xff);
+    out += s;
+  }
+  void integer(int64_t v) {
+    if (v >= 0 && v < (int64_t(1) << 31)) {
+      out += 'J';
+      for (int k = 0; k < 4; ++k) out += static_cast<char>((v >> (8 * k)) & 0xff);
+    } else {
+      out += '\x8a';
+      out += '\x08';
+      for (int k = 0; k < 8; ++k) out += static_cast<char>((uint64_t(v) >> (8 * k)) & 0xff);
+    }
+  }
+  void global(const std::string& module, const std::string& name) { out += "c" + module + "\n" + name + "\n"; }
+  void tuple(const std::vector<int64_t>& v) {
+    op('(');
+    for (int64_t x : v) integer(x);
+    op('t');
+  }
+};
+
+}  // namespace
+
+void save_pth(const std::string& path, const TensorMap& tensors,
+              const std::vector<std::string>& order) {
+  PickleWriter p;
+  p.out = "\x80\x02";
+  p.op('}');
+  p.str("model");
+  p.global("collections", "OrderedDict");
+  p.op(')');
+  p.op('R');
+  p.op('(');
+  for (size_t i = 0; i < order.size(); ++i) {
+    const HostTensor& t = tensors.at(order[i]);
+    if (t.data.size() != t.numel()) throw Error("save_pth: tensor '" + order[i] + "' has no values");
+    p.str(order[i]);
+    p.global("torch._utils", "_rebuild_tensor_v2");
+    p.op('(');
+    p.op('(');
+    p.str("storage");
+    p.global("torch", "FloatStorage");
+    p.str(std::to_string(i));
+    p.str("cpu");
+    p.integer(static_cast<int64_t>(t.numel()));
+    p.op('t');
+    p.op('Q');
+    p.integer(0);
+    p.tuple(t.shape);
+    std::vector<int64_t> stride(t.shape.size(), 1);
+    for (size_t d = t.shape.size(); d-- > 1;) stride[d - 1] = stride[d] * t.shape[d];
+    p.tuple(stride);
+    p.op('\x89');
+    p.global("collections", "OrderedDict");
+    p.op(')');
+    p.op('R');
+    p.op('t');
+    p.op('R');
+  }
+  p.op('u');
+  p.op('s');
+  p.op('.');
+  const std::string tmp = path + ".tmp";
+  std::remove(tmp.c_str());
+  int err = 0;
+  zip_t* z = zip_open(tmp.c_str(), ZIP_CREATE | ZIP_TRUNCATE, &err);
+  if (!z) throw Error(path + ": cannot create the archive");
+  const std::string prefix = std::filesystem::path(path).stem().string() + "/";
+  auto add = [&](const std::string& name, const void* data, size_t n) {
+    zip_source_t* src = zip_source_buffer(z, data, n, 0);
+    if (!src || zip_file_add(z, name.c_str(), src, ZIP_FL_OVERWRITE) < 0) {
+      if (src) zip_source_free(src);
+      zip_discard(z);
+      std::remove(tmp.c_str());
+      throw Error(path + ": cannot add " + name + " to the archive");
+    }
+    // torch stores entries uncompressed (its reader maps them); do the same.
+    zip_set_file_compression(z, zip_name_locate(z, name.c_str(), 0), ZIP_CM_STORE, 0);
+  };
+  static const char version[] = "3\n";
+  add(prefix + "data.pkl", p.out.data(), p.out.size());
+  for (size_t i = 0; i < order.size(); ++i) {
+    const HostTensor& t = tensors.at(order[i]);
+    add(prefix + "data/" + std::to_string(i), t.data.data(), t.data.size() * sizeof(float));
+  }
+  add(prefix + "version", version, 2);
+  if (zip_close(z) != 0) {
+    zip_discard(z);
+    std::remove(tmp.c_str());
+    throw Error(path + ": writing the archive failed");
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) throw Error(path + ": cannot rename the temporary file: " + ec.message());
+}
+
 LoraMergeReport merge_lora(TensorMap& tensors, double alpha) {
   LoraMergeReport rep;
   const std::string a_suffix = ".lora_A.default.weight";

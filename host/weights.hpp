@@ -41,6 +41,12 @@ LoadedWeights load_weights(const std::string& path);
 void save_safetensors(const std::string& path, const TensorMap& tensors,
                       const std::map<std::string, std::string>& metadata, bool half = false);
 
+// Writes a PyTorch zip checkpoint as torch.save({'model': OrderedDict(...)}) does (protocol 2
+// pickle, one float32 storage per tensor, in `order`), readable by torch.load and load_pth.
+// For test checkpoints in the official on-disk format.
+void save_pth(const std::string& path, const TensorMap& tensors,
+              const std::vector<std::string>& order);
+
 struct LoraMergeReport {
   int merged = 0;  // modules whose lora_A/lora_B were folded into the base weight
   int rank = 0;    // r of the first merged module (all must agree)

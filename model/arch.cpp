@@ -163,6 +163,59 @@ TensorMap random_weights(const ArchSpec& a, uint32_t seed, bool values) {
   return std::move(m.out);
 }
 
+TensorMap official_checkpoint(const ArchSpec& a, uint32_t seed, int rank,
+                              std::vector<std::string>* order, bool values) {
+  TensorMap merged = random_weights(a, seed, values);
+  TensorMap out;
+  std::mt19937 rng(seed + 1);
+  std::normal_distribution<float> nd(0.f, 0.02f);
+  const std::string enc = "encoder.encoder.";
+  const std::string wrap = "encoder.encoder.base_model.model.";
+  auto lora_target = [](const std::string& module) {
+    auto ends = [&](const std::string& s) {
+      return module.size() >= s.size() && module.compare(module.size() - s.size(), s.size(), s) == 0;
+    };
+    return ends(".qkv") || ends(".proj");  // peft: name == target or endswith "." + target
+  };
+  for (auto& [name, t] : merged) {
+    std::string n = name;
+    if (n.rfind(enc, 0) == 0) {
+      const std::string rest = n.substr(enc.size());
+      const auto dot = rest.rfind('.');
+      const std::string module = rest.substr(0, dot), leaf = rest.substr(dot + 1);
+      if (lora_target("." + module) && (leaf == "weight" || leaf == "bias")) {
+        n = wrap + module + ".base_layer." + leaf;
+        if (leaf == "weight") {
+          // A: (r, in[, kh, kw]), B: (out, r[, 1, 1]), as peft shapes them.
+          HostTensor A, B;
+          A.dtype = B.dtype = "F32";
+          A.shape = t.shape;
+          A.shape[0] = rank;
+          B.shape = {t.shape[0], rank};
+          if (t.shape.size() == 4) B.shape = {t.shape[0], rank, 1, 1};
+          if (values) {
+            A.data.resize(A.numel());
+            B.data.resize(B.numel());
+            for (float& v : A.data) v = nd(rng);
+            for (float& v : B.data) v = nd(rng);
+          }
+          out[wrap + module + ".lora_A.default.weight"] = std::move(A);
+          out[wrap + module + ".lora_B.default.weight"] = std::move(B);
+        }
+      } else {
+        n = wrap + rest;
+      }
+    }
+    out[n] = std::move(t);
+  }
+  if (order) {
+    // Sorted by name: the order of a state dict does not matter to any loader.
+    order->clear();
+    for (const auto& [k, v] : out) order->push_back(k);
+  }
+  return out;
+}
+
 std::map<std::string, std::string> arch_metadata(const ArchSpec& a) {
   return {{"max_disp", std::to_string(a.max_disp)},
           {"iters", std::to_string(a.iters)},

@@ -31,6 +31,13 @@ std::vector<std::string> official_arch_names();
 // With values = false only names and shapes are filled (dtype F32, no data).
 TensorMap random_weights(const ArchSpec& a, uint32_t seed = 1, bool values = true);
 
+// The same network as the authors publish it: peft names for the encoder
+// (encoder.encoder.base_model.model.*), LoRA factors (rank `rank`) on patch_embed.proj and every
+// attn.qkv / attn.proj of the encoder (base weights under .base_layer). `order` receives the
+// names in a fixed order (for save_pth).
+TensorMap official_checkpoint(const ArchSpec& a, uint32_t seed, int rank,
+                              std::vector<std::string>* order, bool values = true);
+
 // The YAML-equivalent metadata (max_disp, iters, bins) of an ArchSpec.
 std::map<std::string, std::string> arch_metadata(const ArchSpec& a);
 

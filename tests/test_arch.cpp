@@ -58,3 +58,46 @@ TEST_CASE("arch: a DAv2S-4-sized network with random weights runs and gives fini
                                << graph.graph().memory_plan().peak_bytes << " B of "
                                << graph.graph().memory_plan().sum_bytes << " B");
 }
+
+TEST_CASE("arch: the generated official-format checkpoints have exactly the official keys") {
+  const std::string keys = std::string(WAFT_SHARED_DIR) + "/fixtures/official-keys";
+  if (!fs::exists(keys)) {
+    MESSAGE("skipped: " << keys << " is absent");
+    return;
+  }
+  for (const std::string n : {"DAv2S-4", "DAv2B-4", "DAv2L-5"}) {
+    std::vector<std::string> order;
+    const TensorMap gen = official_checkpoint(official_arch(n), 1, 8, &order, false);
+    CHECK(order.size() == gen.size());
+    std::ifstream in(keys + "/" + n + ".keys.txt");
+    std::string line;
+    size_t count = 0;
+    while (std::getline(in, line)) {
+      if (line.empty() || line[0] == '#') continue;
+      const std::string name = line.substr(0, line.find_first_of(" \t"));
+      const std::string shape = line.substr(line.find('('), line.find(')') - line.find('(') + 1);
+      auto it = gen.find(name);
+      REQUIRE_MESSAGE(it != gen.end(), n << ": generated checkpoint lacks " << name);
+      CHECK_MESSAGE(it->second.shape_str() == shape, n << " " << name);
+      ++count;
+    }
+    CHECK(count == gen.size());
+  }
+}
+
+TEST_CASE("arch: a small official-format checkpoint round-trips through save_pth and load_pth") {
+  // DAv2S-4 with rank-2 LoRA: written as torch.save would, read back, merged, resolved.
+  const fs::path f = fs::temp_directory_path() / "waft-arch-roundtrip.pth";
+  std::vector<std::string> order;
+  const TensorMap t = official_checkpoint(official_arch("dav2s-4"), 3, 2, &order);
+  save_pth(f.string(), t, order);
+  LoadedWeights w = load_weights(f.string());
+  fs::remove(f);
+  REQUIRE(w.tensors.size() == t.size());
+  for (const auto& [k, v] : t) CHECK(w.tensors.at(k).data == v.data);
+  const auto rep = merge_lora(w.tensors, 4.0);
+  CHECK(rep.merged == 1 + 2 * 12);
+  CHECK(rep.rank == 2);
+  const ModelConfig c = resolve_config(w.tensors, nullptr, {}, {}, rep.rank);
+  CHECK(c.name == "DAv2S-4");
+}

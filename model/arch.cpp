@@ -173,7 +173,8 @@ TensorMap official_checkpoint(const ArchSpec& a, uint32_t seed, int rank,
   const std::string wrap = "encoder.encoder.base_model.model.";
   auto lora_target = [](const std::string& module) {
     auto ends = [&](const std::string& s) {
-      return module.size() >= s.size() && module.compare(module.size() - s.size(), s.size(), s) == 0;
+      return module.size() >= s.size() &&
+             module.compare(module.size() - s.size(), s.size(), s) == 0;
     };
     return ends(".qkv") || ends(".proj");  // peft: name == target or endswith "." + target
   };

@@ -77,6 +77,22 @@ void check_arch(ModelConfig& c, const std::string& what, const std::string& arch
                          " but the weights have " + std::to_string(dim) + "; the weights win");
 }
 
+// Shortest round-trip text of a number: 16 -> "16", 0.5 -> "0.5".
+std::string number(double v) {
+  std::ostringstream s;
+  s.precision(17);
+  s << v;
+  double back = 0;
+  for (int p = 1; p <= 17; ++p) {
+    std::ostringstream t;
+    t.precision(p);
+    t << v;
+    back = std::stod(t.str());
+    if (back == v) return t.str();
+  }
+  return s.str();
+}
+
 std::string join(const std::vector<int>& v) {
   std::string s;
   for (size_t i = 0; i < v.size(); ++i) s += (i ? "," : "") + std::to_string(v[i]);
@@ -254,10 +270,10 @@ std::string ModelConfig::describe() const {
     << "delta module: ViT width " << delta.dim << ", " << delta.depth << " blocks, taps "
     << join(delta.taps) << ", patch " << iter_patch << ", " << res_layers
     << " high-resolution blocks\n"
-    << "bins:         " << bins << ", MAX_DISP " << max_disp << "\n"
+    << "bins:         " << bins << ", MAX_DISP " << number(max_disp) << "\n"
     << "iterations:   T = " << iters << " regression steps after the classification step\n"
     << "LoRA:         "
-    << (lora_rank ? "rank " + std::to_string(lora_rank) + ", alpha " + std::to_string(lora_alpha) +
+    << (lora_rank ? "rank " + std::to_string(lora_rank) + ", alpha " + number(lora_alpha) +
                         " (merged at load)"
                   : std::string("none (merged weights)"))
     << "\n"
@@ -266,15 +282,9 @@ std::string ModelConfig::describe() const {
 }
 
 std::map<std::string, std::string> ModelConfig::to_metadata() const {
-  std::ostringstream md;
-  md.precision(17);
-  md << max_disp;
-  return {{"format", "waft-stereo"},
-          {"max_disp", md.str()},
-          {"iters", std::to_string(iters)},
-          {"bins", std::to_string(bins)},
-          {"lora_alpha", std::to_string(lora_alpha)},
-          {"name", name}};
+  return {{"format", "waft-stereo"},          {"max_disp", number(max_disp)},
+          {"iters", std::to_string(iters)},   {"bins", std::to_string(bins)},
+          {"lora_alpha", number(lora_alpha)}, {"name", name}};
 }
 
 }  // namespace waft

@@ -379,8 +379,12 @@ void WaftBuilder::build() {
     const TensorId info_up = ops::convex_upsample(g_, it + ".info_up", info, mask, {0.25f, 1.f});
     o_.iter_disp_.push_back(ops::unpad(g_, "delta_disp_preds_" + std::to_string(t), disp_up, pad));
     o_.iter_info_.push_back(ops::unpad(g_, "delta_info_preds_" + std::to_string(t), info_up, pad));
+    // Uncertainty: the weight of the first mixture component, softmax over info[0:2].
+    o_.iter_unc_.push_back(
+        ops::softmax_pick(g_, "uncertainty_" + std::to_string(t), o_.iter_info_.back(), {0, 2}, 0));
     g_.mark_output(o_.iter_disp_.back());
     g_.mark_output(o_.iter_info_.back());
+    g_.mark_output(o_.iter_unc_.back());
     mark_stages();
   }
 
@@ -388,8 +392,7 @@ void WaftBuilder::build() {
   stage("output");
   if (c_.iters > 0) {
     o_.disparity_ = o_.iter_disp_.back();
-    o_.uncertainty_ = ops::softmax_pick(g_, "uncertainty", o_.iter_info_.back(), {0, 2}, 0);
-    g_.mark_output(o_.uncertainty_);
+    o_.uncertainty_ = o_.iter_unc_.back();
   } else {
     o_.disparity_ =
         ops::soft_argmax(g_, "disp_pred", o_.init_, ops::soft_argmax_step(c_.max_disp, c_.bins));
@@ -440,6 +443,7 @@ WaftOutputs WaftGraph::run(const std::vector<float>& left, const std::vector<flo
   if (uncertainty_ != kNoTensor) out.uncertainty = graph_.read(uncertainty_);
   for (TensorId t : iter_disp_) out.iter_disparity.push_back(graph_.read(t));
   for (TensorId t : iter_info_) out.iter_info.push_back(graph_.read(t));
+  for (TensorId t : iter_unc_) out.iter_uncertainty.push_back(graph_.read(t));
   if (options_.read_init_logits) out.init_logits = graph_.read(init_);
   return out;
 }

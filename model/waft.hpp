@@ -43,11 +43,12 @@ class WaftModel {
 // Host-side results, channels-last, cropped to the input size H x W.
 struct WaftOutputs {
   int height = 0, width = 0;
-  std::vector<float> disparity;                    // [H, W]: the final disparity
-  std::vector<float> uncertainty;                  // [H, W]: softmax(info_T[0:2])[0] (T > 0)
-  std::vector<std::vector<float>> iter_disparity;  // T x [H, W]
-  std::vector<std::vector<float>> iter_info;       // T x [H, W, 4]
-  std::vector<float> init_logits;                  // [H, W, bins] (when requested)
+  std::vector<float> disparity;                      // [H, W]: the final disparity
+  std::vector<float> uncertainty;                    // [H, W]: softmax(info_T[0:2])[0] (T > 0)
+  std::vector<std::vector<float>> iter_disparity;    // T x [H, W]
+  std::vector<std::vector<float>> iter_info;         // T x [H, W, 4]
+  std::vector<std::vector<float>> iter_uncertainty;  // T x [H, W]
+  std::vector<float> init_logits;                    // [H, W, bins] (when requested)
 };
 
 struct WaftGraphOptions {
@@ -81,7 +82,7 @@ class WaftGraph {
   Graph graph_;
   TensorId left_ = kNoTensor, right_ = kNoTensor;
   TensorId disparity_ = kNoTensor, uncertainty_ = kNoTensor, init_ = kNoTensor;
-  std::vector<TensorId> iter_disp_, iter_info_;
+  std::vector<TensorId> iter_disp_, iter_info_, iter_unc_;
   std::map<std::string, TensorId> named_;
   std::vector<std::string> stages_;
   friend class WaftBuilder;

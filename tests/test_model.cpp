@@ -99,6 +99,18 @@ void check_fixture(const std::string& root) {
       ++compared;
     }
     CHECK(compared >= 15);
+    // Uncertainty per iteration = softmax(info[0:2])[0] of that iteration's upsampled info.
+    REQUIRE(out.iter_uncertainty.size() == out.iter_info.size());
+    for (size_t t = 0; t < out.iter_info.size(); ++t) {
+      std::vector<float> want(out.iter_uncertainty[t].size());
+      for (size_t p = 0; p < want.size(); ++p) {
+        const double a = out.iter_info[t][4 * p], b = out.iter_info[t][4 * p + 1];
+        want[p] = float(1.0 / (1.0 + std::exp(b - a)));
+      }
+      test::check_close(out.iter_uncertainty[t], want, 1e-6, 1e-5,
+                        input + " uncertainty " + std::to_string(t));
+    }
+    CHECK(out.uncertainty == out.iter_uncertainty.back());
     CHECK(out.iter_disparity.size() == size_t(model->config().iters));
   }
 }

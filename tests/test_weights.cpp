@@ -52,6 +52,29 @@ void write_zip(const fs::path& path, const std::string& pickle,
   REQUIRE(zip_close(z) == 0);
 }
 
+// Pickle pieces: a BINUNICODE string, and torch's rebuild of a 1-D float tensor of n elements
+// from storage `key`.
+std::string pkl_str(const std::string& x) {
+  std::string o = "X";
+  for (int k = 0; k < 4; ++k) o += static_cast<char>((x.size() >> (8 * k)) & 0xff);
+  return o + x;
+}
+
+std::string pkl_int(int v) {
+  std::string o = "J";
+  for (int k = 0; k < 4; ++k) o += static_cast<char>((v >> (8 * k)) & 0xff);
+  return o;
+}
+
+std::string pkl_tensor(const std::string& key, int n) {
+  std::string p = "ctorch._utils\n_rebuild_tensor_v2\n(";
+  p += "(" + pkl_str("storage") + "ctorch\nFloatStorage\n" + pkl_str(key) + pkl_str("cpu") +
+       pkl_int(n) + "tQ";
+  p += pkl_int(0) + "(" + pkl_int(n) + "t(" + pkl_int(1) + "t" + '\x89';
+  p += "ccollections\nOrderedDict\n)RtR";
+  return p;
+}
+
 std::string error_of(const std::function<void()>& f) {
   try {
     f();
@@ -177,6 +200,29 @@ TEST_CASE("weights: half conversions round to nearest and keep specials") {
   CHECK(bfloat16_to_float(0x3f80) == 1.0f);
 }
 
+TEST_CASE("weights: a checkpoint under 'model' with optimizer state and counters loads") {
+  // {'epoch': 5, 'optimizer': {'lr': 0.1, 'state': {'m': <tensor>}}, 'model': {'w': <tensor>}}
+  std::string pkl = std::string("\x80\x02") + "(" + pkl_str("epoch") + pkl_int(5);
+  std::string lr = "G";
+  const double v = 0.1;
+  uint64_t bits;
+  std::memcpy(&bits, &v, 8);
+  for (int k = 7; k >= 0; --k) lr += static_cast<char>((bits >> (8 * k)) & 0xff);
+  pkl += pkl_str("optimizer") + "(" + pkl_str("lr") + lr + pkl_str("state") + "(" + pkl_str("m") +
+         pkl_tensor("1", 2) + "d" + "d";
+  pkl += pkl_str("model") + "(" + pkl_str("w") + pkl_tensor("0", 4) + "d" + "d.";
+  const float w[4] = {1.5f, -2.f, 0.25f, 8.f};
+  const float m[2] = {9.f, 9.f};
+  const fs::path f = temp_path("with-optimizer.pth");
+  write_zip(f, pkl,
+            {{"archive/data/0", std::string(reinterpret_cast<const char*>(w), 16)},
+             {"archive/data/1", std::string(reinterpret_cast<const char*>(m), 8)}});
+  const LoadedWeights lw = load_weights(f);
+  fs::remove(f);
+  REQUIRE(lw.tensors.size() == 1);  // only the model's tensors
+  CHECK(lw.tensors.at("w").data == std::vector<float>(w, w + 4));
+}
+
 TEST_CASE("weights: hostile and broken files are refused with the cause named") {
   // Pickles that would run code under torch.load.
   for (const char* g :
@@ -203,18 +249,8 @@ TEST_CASE("weights: hostile and broken files are refused with the cause named") 
   {
     // {'w': _rebuild_tensor_v2(('storage', FloatStorage, '0', 'cpu', 1000), 0, (1000,), (1,),
     //                         False, OrderedDict())} with only 16 bytes of storage.
-    auto str = [](const std::string& x) {
-      std::string o = "X";
-      for (int k = 0; k < 4; ++k) o += static_cast<char>((x.size() >> (8 * k)) & 0xff);
-      return o + x;
-    };
-    const std::string i1000 = std::string("M") + '\xe8' + '\x03';
-    std::string pkl = std::string("\x80\x02") + "}" + str("w");
-    pkl += "ctorch._utils\n_rebuild_tensor_v2\n(";
-    pkl += "(" + str("storage") + "ctorch\nFloatStorage\n" + str("0") + str("cpu") + i1000 + "tQ";
-    pkl += std::string("K") + '\0' + i1000 + '\x85' + "K" + '\x01' + '\x85' + '\x89';
-    pkl += "ccollections\nOrderedDict\n)R";
-    pkl += "tRs.";
+    const std::string pkl =
+        std::string("\x80\x02") + "}" + pkl_str("w") + pkl_tensor("0", 1000) + "s.";
     const fs::path f = temp_path("short.pth");
     write_zip(f, pkl, {{"archive/data/0", std::string(16, '\0')}});
     const std::string e = error_of([&] { load_weights(f); });

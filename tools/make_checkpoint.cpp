@@ -25,17 +25,24 @@ int main(int argc, char** argv) {
       };
       if (a == "--help" || a == "-h") {
         std::puts(
-            "usage: waft-make-checkpoint --arch dav2s-4|dav2b-4|dav2l-5 -o MODEL.pth [--yaml CFG.yaml]\n"
+            "usage: waft-make-checkpoint --arch dav2s-4|dav2b-4|dav2l-5 -o MODEL.pth [--yaml "
+            "CFG.yaml]\n"
             "                            [--seed N] [--rank R]\n"
             "writes seeded random weights of an official architecture as a PyTorch .pth with peft\n"
             "LoRA keys (rank R, default 8), and with --yaml the matching official config");
         return 0;
-      } else if (a == "--arch") arch = value();
-      else if (a == "-o") out = value();
-      else if (a == "--yaml") yaml = value();
-      else if (a == "--seed") seed = std::atoi(value().c_str());
-      else if (a == "--rank") rank = std::atoi(value().c_str());
-      else throw Error("unknown option '" + a + "'");
+      } else if (a == "--arch")
+        arch = value();
+      else if (a == "-o")
+        out = value();
+      else if (a == "--yaml")
+        yaml = value();
+      else if (a == "--seed")
+        seed = std::atoi(value().c_str());
+      else if (a == "--rank")
+        rank = std::atoi(value().c_str());
+      else
+        throw Error("unknown option '" + a + "'");
     }
     if (arch.empty() || out.empty()) throw Error("--arch and -o are required (see --help)");
     if (rank < 1) throw Error("--rank must be positive");
@@ -49,12 +56,15 @@ int main(int argc, char** argv) {
       std::ofstream y(yaml);
       y << "ALGORITHM: \"waft\"\nWAFT:\n  MAX_DISP: " << spec.max_disp << "\n  LOSS: ['mixlap_"
         << spec.bins - 1 << "']\n  FEATURE_ENCODER:\n    TYPE: \"dav2\"\n    ARCH: \""
-        << (spec.enc_dim == 384 ? "vits" : spec.enc_dim == 768 ? "vitb" : "vitl")
+        << (spec.enc_dim == 384   ? "vits"
+            : spec.enc_dim == 768 ? "vitb"
+                                  : "vitl")
         << "\"\n    LORA_RANK: " << rank << "\n    LORA_ALPHA: " << 2 * rank
         << "\n  ITERATIVE_MODULE:\n    TASK: [";
       for (int i = 0; i < spec.iters; ++i) y << (i ? ", " : "") << "'delta'";
       y << "]\n    DELTA_ITER:\n      TYPE: \"vit\"\n      ARCH: \"vits\"\n      PATCH_SIZE: "
-        << spec.iter_patch << "\n    PROP_ITER:\n      TYPE: \"vit\"\n      ARCH: \"vits\"\n      PATCH_SIZE: "
+        << spec.iter_patch
+        << "\n    PROP_ITER:\n      TYPE: \"vit\"\n      ARCH: \"vits\"\n      PATCH_SIZE: "
         << spec.iter_patch << "\n";
       if (!y) throw Error(yaml + ": cannot write");
     }

@@ -21,6 +21,9 @@ struct Tuning {
   int gemm_tm = 64, gemm_tn = 64, gemm_tk = 16, gemm_wm = 4, gemm_wn = 4;
   // Direct/implicit-GEMM convolutions follow the GEMM style.
   KernelStyle conv = KernelStyle::CPU;
+  // CPU conv2d: output pixels per work-item for 1, 2 and 3 float16 vectors of output channels
+  // (2, 3, 4, 6 or 8), sized so the accumulators stay in registers.
+  int conv_cpu_pixels[3] = {8, 4, 4};
   // Attention: queries per work-group (tiled) and key block length.
   KernelStyle attention = KernelStyle::CPU;
   int attn_block_q = 32, attn_block_k = 32;

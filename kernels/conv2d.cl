@@ -84,15 +84,25 @@ inline void store16(float16 v, int c, size_t pix, int Cout, __global const float
   }
 }
 
-// Expands M(i) for the PX pixels of a work-item (4 or 8); IX_LAST is the last one's column.
-#if PX == 4
+// Expands M(i) for the PX pixels of a work-item (2, 3, 4, 6 or 8); IX_LAST is the last one's
+// column.
+#if PX == 2
+#define FOR_PX(M) M(0) M(1)
+#define IX_LAST ix1
+#elif PX == 3
+#define FOR_PX(M) M(0) M(1) M(2)
+#define IX_LAST ix2
+#elif PX == 6
+#define FOR_PX(M) M(0) M(1) M(2) M(3) M(4) M(5)
+#define IX_LAST ix5
+#elif PX == 4
 #define FOR_PX(M) M(0) M(1) M(2) M(3)
 #define IX_LAST ix3
 #elif PX == 8
 #define FOR_PX(M) M(0) M(1) M(2) M(3) M(4) M(5) M(6) M(7)
 #define IX_LAST ix7
 #else
-#error "PX must be 4 or 8"
+#error "PX must be 2, 3, 4, 6 or 8"
 #endif
 
 #if NV == 1

@@ -1,4 +1,5 @@
 // kernels/conv2d.cl (both variants) against plain loops over PyTorch's weight layout, in double.
+#include <array>
 #include <cmath>
 
 #include "host/ops/conv2d.hpp"
@@ -53,17 +54,21 @@ double tolerance(int cin, int k) {
 }
 
 // small_tiles: the 32x32 tiles (64 work-items) of devices with small work-groups.
-Graph make_graph(KernelStyle style, bool small_tiles = false) {
+// px: CPU pixels per work-item for 1/2/3 vectors ({0,0,0}: the device's choice).
+Graph make_graph(KernelStyle style, bool small_tiles = false, std::array<int, 3> px = {0, 0, 0}) {
   Graph g(test::device());
   Tuning t = g.tuning();
   t.conv = style;
   if (small_tiles) t.gemm_tm = t.gemm_tn = 32;
+  for (int i = 0; i < 3; ++i)
+    if (px[i]) t.conv_cpu_pixels[i] = px[i];
   g.set_tuning(t);
   return g;
 }
 
-void run_case(const Case& c, KernelStyle style, bool small_tiles = false) {
-  Graph g = make_graph(style, small_tiles);
+void run_case(const Case& c, KernelStyle style, bool small_tiles = false,
+              std::array<int, 3> px = {0, 0, 0}) {
+  Graph g = make_graph(style, small_tiles, px);
   const int ho = ops::conv2d_out_size(c.h, c.k, c.stride, c.pad);
   const int wo = ops::conv2d_out_size(c.w, c.k, c.stride, c.pad);
   const auto xv = test::random_vector(size_t(c.n) * c.h * c.w * c.cin, 31);
@@ -95,6 +100,9 @@ void run_case(const Case& c, KernelStyle style, bool small_tiles = false) {
     ref[i] = float(v);
   }
   const std::string label = std::string("conv2d ") + style_name(style) + (small_tiles ? "32" : "") +
+                            (px[0] ? " px" + std::to_string(px[0]) + "/" + std::to_string(px[1]) +
+                                         "/" + std::to_string(px[2])
+                                   : "") +
                             " n" + std::to_string(c.n) + " " + std::to_string(c.h) + "x" +
                             std::to_string(c.w) + " " + std::to_string(c.cin) + "->" +
                             std::to_string(c.cout) + " k" + std::to_string(c.k) + " s" +
@@ -182,4 +190,15 @@ TEST_CASE("conv2d: shape errors are reported") {
 
 TEST_CASE("conv2d: tiled variant with 32x32 tiles") {
   run_case({2, 9, 11, 48, 41, 3, 2, 1, true, true}, KernelStyle::Tiled, true);
+}
+
+TEST_CASE("conv2d: every CPU pixel blocking (2, 3, 4, 6, 8 pixels a work-item)") {
+  // 16, 32 and 48 output channels select 1, 2 and 3 vectors; widths 13 and 7 leave tails.
+  const Case cases[] = {{1, 9, 13, 8, 16, 3, 1, 1},
+                        {1, 9, 13, 8, 32, 3, 1, 1, true, true},
+                        {2, 5, 7, 12, 48, 3, 2, 1},
+                        {1, 9, 13, 8, 41, 3, 1, 1}};
+  for (const std::array<int, 3> px : {std::array<int, 3>{8, 4, 2}, std::array<int, 3>{6, 3, 3},
+                                      std::array<int, 3>{4, 2, 6}, std::array<int, 3>{2, 8, 8}})
+    for (const Case& c : cases) run_case(c, KernelStyle::CPU, false, px);
 }

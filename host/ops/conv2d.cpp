@@ -111,7 +111,7 @@ void conv2d_into(Graph& g, const std::string& name, TensorId x, int x_offset,
   }
   const Tuning& t = g.tuning();
   const bool tiled = t.conv == KernelStyle::Tiled;
-  const int nv = conv2d_vectors(Cout), px = conv_cpu_pixels(nv);
+  const int nv = conv2d_vectors(Cout), px = g.tuning().conv_cpu_pixels[nv - 1];
   NodeDesc node;
   node.name = name;
   node.family = "conv2d";

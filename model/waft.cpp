@@ -104,7 +104,10 @@ class WaftBuilder {
   }
 
   // --- layers ---------------------------------------------------------------------------
-  void stage(const std::string& s) { stage_ = s; }
+  void stage(const std::string& s) {
+    stage_ = s;
+    o_.stage_names_.push_back(s);
+  }
   void mark_stages() {
     while (o_.stages_.size() < g_.nodes().size()) o_.stages_.push_back(stage_);
   }
@@ -414,12 +417,13 @@ WaftGraph::WaftGraph(WaftModel& model, int height, int width, WaftGraphOptions o
 }
 
 std::vector<std::pair<std::string, double>> WaftGraph::stage_timings() const {
+  // Every stage in build order, also one without kernels (the output stage when T > 0).
   std::vector<std::pair<std::string, double>> out;
+  for (const std::string& s : stage_names_) out.emplace_back(s, 0.0);
   const auto nodes = graph_.node_timings();
-  for (size_t i = 0; i < nodes.size() && i < stages_.size(); ++i) {
-    if (out.empty() || out.back().first != stages_[i]) out.emplace_back(stages_[i], 0.0);
-    out.back().second += nodes[i].ms;
-  }
+  for (size_t i = 0; i < nodes.size() && i < stages_.size(); ++i)
+    for (auto& [name, ms] : out)
+      if (name == stages_[i]) ms += nodes[i].ms;
   return out;
 }
 

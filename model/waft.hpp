@@ -84,7 +84,8 @@ class WaftGraph {
   TensorId disparity_ = kNoTensor, uncertainty_ = kNoTensor, init_ = kNoTensor;
   std::vector<TensorId> iter_disp_, iter_info_, iter_unc_;
   std::map<std::string, TensorId> named_;
-  std::vector<std::string> stages_;
+  std::vector<std::string> stages_;       // per node
+  std::vector<std::string> stage_names_;  // in build order
   friend class WaftBuilder;
 };
 

@@ -105,59 +105,13 @@ inline void store16(float16 v, int c, size_t pix, int Cout, __global const float
 #error "PX must be 2, 3, 4, 6 or 8"
 #endif
 
-#if NV == 1
-#define DECL(i) float16 a0_##i = (float16)(0.0f);
-#define LOADW const float16 w0 = vload16(0, wp);
-#define STEP(i)                           \
-  {                                       \
-    const float16 v = (float16)(p##i[r]); \
-    a0_##i = fma(v, w0, a0_##i);          \
+// Finishes pixel i's channels through store16 (bias, epilogue, residual, channel offset).
+#define STORE_VEC(acc, off) store16(acc, c0 + off, pix, Cout, bias, R, r_off, ldr, Y, y_off, ldy);
+#define STORE_PX(i)                                \
+  if (ox0 + i < Wo) {                              \
+    const size_t pix = (size_t)row * Wo + ox0 + i; \
+    STORE_ACCS(i)                                  \
   }
-#define STORE_PX(i)                                                     \
-  if (ox0 + i < Wo) {                                                   \
-    const size_t pix = (size_t)row * Wo + ox0 + i;                      \
-    store16(a0_##i, c0, pix, Cout, bias, R, r_off, ldr, Y, y_off, ldy); \
-  }
-#elif NV == 2
-#define DECL(i) float16 a0_##i = (float16)(0.0f), a1_##i = a0_##i;
-#define LOADW                        \
-  const float16 w0 = vload16(0, wp); \
-  const float16 w1 = vload16(0, wp + 16);
-#define STEP(i)                           \
-  {                                       \
-    const float16 v = (float16)(p##i[r]); \
-    a0_##i = fma(v, w0, a0_##i);          \
-    a1_##i = fma(v, w1, a1_##i);          \
-  }
-#define STORE_PX(i)                                                          \
-  if (ox0 + i < Wo) {                                                        \
-    const size_t pix = (size_t)row * Wo + ox0 + i;                           \
-    store16(a0_##i, c0, pix, Cout, bias, R, r_off, ldr, Y, y_off, ldy);      \
-    store16(a1_##i, c0 + 16, pix, Cout, bias, R, r_off, ldr, Y, y_off, ldy); \
-  }
-#elif NV == 3
-#define DECL(i) float16 a0_##i = (float16)(0.0f), a1_##i = a0_##i, a2_##i = a0_##i;
-#define LOADW                             \
-  const float16 w0 = vload16(0, wp);      \
-  const float16 w1 = vload16(0, wp + 16); \
-  const float16 w2 = vload16(0, wp + 32);
-#define STEP(i)                           \
-  {                                       \
-    const float16 v = (float16)(p##i[r]); \
-    a0_##i = fma(v, w0, a0_##i);          \
-    a1_##i = fma(v, w1, a1_##i);          \
-    a2_##i = fma(v, w2, a2_##i);          \
-  }
-#define STORE_PX(i)                                                          \
-  if (ox0 + i < Wo) {                                                        \
-    const size_t pix = (size_t)row * Wo + ox0 + i;                           \
-    store16(a0_##i, c0, pix, Cout, bias, R, r_off, ldr, Y, y_off, ldy);      \
-    store16(a1_##i, c0 + 16, pix, Cout, bias, R, r_off, ldr, Y, y_off, ldy); \
-    store16(a2_##i, c0 + 32, pix, Cout, bias, R, r_off, ldr, Y, y_off, ldy); \
-  }
-#else
-#error "NV must be 1, 2 or 3"
-#endif
 
 // Global size (x blocks of PX pixels, channel blocks of 16*NV, N*Ho rows), padded to the local
 // size; work-items past the end return at once.

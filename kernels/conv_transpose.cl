@@ -74,59 +74,13 @@ inline void store16(float16 v, int c, size_t opix, int Cout, __global const floa
 #error "PX must be 4 or 8"
 #endif
 
-#if NV == 1
-#define DECL(i) float16 a0_##i = (float16)(0.0f);
-#define LOADW const float16 w0 = vload16(0, wp);
-#define STEP(i)                           \
-  {                                       \
-    const float16 v = (float16)(p##i[r]); \
-    a0_##i = fma(v, w0, a0_##i);          \
-  }
+// Finishes pixel i's channels at its scattered output pixel.
+#define STORE_VEC(acc, off) store16(acc, c0 + off, opix, Cout, bias, Y, y_off, ldy);
 #define STORE_PX(i)                                         \
   if (q0 + i < M) {                                         \
     const size_t opix = out_pixel(q0 + i, sa, sb, H, W, K); \
-    store16(a0_##i, c0, opix, Cout, bias, Y, y_off, ldy);   \
+    STORE_ACCS(i)                                           \
   }
-#elif NV == 2
-#define DECL(i) float16 a0_##i = (float16)(0.0f), a1_##i = a0_##i;
-#define LOADW                        \
-  const float16 w0 = vload16(0, wp); \
-  const float16 w1 = vload16(0, wp + 16);
-#define STEP(i)                           \
-  {                                       \
-    const float16 v = (float16)(p##i[r]); \
-    a0_##i = fma(v, w0, a0_##i);          \
-    a1_##i = fma(v, w1, a1_##i);          \
-  }
-#define STORE_PX(i)                                            \
-  if (q0 + i < M) {                                            \
-    const size_t opix = out_pixel(q0 + i, sa, sb, H, W, K);    \
-    store16(a0_##i, c0, opix, Cout, bias, Y, y_off, ldy);      \
-    store16(a1_##i, c0 + 16, opix, Cout, bias, Y, y_off, ldy); \
-  }
-#elif NV == 3
-#define DECL(i) float16 a0_##i = (float16)(0.0f), a1_##i = a0_##i, a2_##i = a0_##i;
-#define LOADW                             \
-  const float16 w0 = vload16(0, wp);      \
-  const float16 w1 = vload16(0, wp + 16); \
-  const float16 w2 = vload16(0, wp + 32);
-#define STEP(i)                           \
-  {                                       \
-    const float16 v = (float16)(p##i[r]); \
-    a0_##i = fma(v, w0, a0_##i);          \
-    a1_##i = fma(v, w1, a1_##i);          \
-    a2_##i = fma(v, w2, a2_##i);          \
-  }
-#define STORE_PX(i)                                            \
-  if (q0 + i < M) {                                            \
-    const size_t opix = out_pixel(q0 + i, sa, sb, H, W, K);    \
-    store16(a0_##i, c0, opix, Cout, bias, Y, y_off, ldy);      \
-    store16(a1_##i, c0 + 16, opix, Cout, bias, Y, y_off, ldy); \
-    store16(a2_##i, c0 + 32, opix, Cout, bias, Y, y_off, ldy); \
-  }
-#else
-#error "NV must be 1, 2 or 3"
-#endif
 
 // Global size (pixel blocks of PX, K*K*ceil(Cout / (16*NV)) column blocks), padded to the local
 // size; work-items past the end return at once.

@@ -1,7 +1,9 @@
 // GEMM for linear layers and 1x1 convolutions over channels-last activations:
 //   C[m, c_off + j] = R[m, r_off + j] + scale[j] * act(sum_k A[m, a_off + k] * B[k, j] + bias[j])
-// A is [M, lda] row-major (activations), B is [K, ldb] (weights repacked at load time from
-// PyTorch's [out, in], zero-padded to ldb = a multiple of 32 columns, bias and scale likewise).
+// A is [M, lda] row-major (activations). B holds the weights repacked at load time from
+// PyTorch's [out, in]: for gemm_tiled [K, ldb] row-major, zero-padded to ldb = a multiple of 32
+// columns; for gemm_cpu in column panels [ceil(N/CN)][K][CN] (ldb = CN). Bias and scale are
+// zero-padded to a multiple of 32.
 // The epilogue is chosen at build time: HAS_BIAS, HAS_SCALE, HAS_RES (0/1) and ACT (ACT_*).
 // Absent operands are passed as any valid buffer and never read.
 //
@@ -176,7 +178,8 @@ __kernel void gemm_cpu(GEMM_ARGS) {
   FOR_ROWS(ROWPTR)
 #define DECL(i) float16 x##i = (float16)(0.0f), y##i = (float16)(0.0f);
   FOR_ROWS(DECL)
-  __global const float* bp = B + c0;
+  // B in column panels [N/CN][K][CN] (ldb = CN): this work-item's panel is contiguous.
+  __global const float* bp = B + (size_t)(c0 / CN) * K * CN;
   for (int k = 0; k < K; ++k) {
     const float16 b0 = vload16(0, bp);
 #if CB == 2

@@ -15,6 +15,20 @@ std::vector<float> pack_linear_weight(const std::vector<float>& w_out_in, int ou
   return p;
 }
 
+std::vector<float> pack_linear_panels(const std::vector<float>& w_out_in, int out, int in,
+                                      int panel) {
+  if (w_out_in.size() != static_cast<size_t>(out) * in || panel < 1)
+    throw Error("pack_linear_panels: " + std::to_string(w_out_in.size()) + " values for [" +
+                std::to_string(out) + ", " + std::to_string(in) + "]");
+  const int panels = ceil_div(out, panel);
+  std::vector<float> p(static_cast<size_t>(panels) * in * panel, 0.f);
+  for (int o = 0; o < out; ++o)
+    for (int i = 0; i < in; ++i)
+      p[(static_cast<size_t>(o / panel) * in + i) * panel + o % panel] =
+          w_out_in[size_t(o) * in + i];
+  return p;
+}
+
 std::vector<float> pack_channel_vector(const std::vector<float>& v, int out) {
   if (v.size() != static_cast<size_t>(out))
     throw Error("pack_channel_vector: " + std::to_string(v.size()) + " values for " +
@@ -29,8 +43,14 @@ LinearWeights upload_linear(Graph& g, const std::string& name, const std::vector
   LinearWeights lw;
   lw.in = in;
   lw.out = out;
-  lw.w = g.constant(name + ".weight", Shape{1, 1, in, gemm_ldb(out)},
-                    pack_linear_weight(w_out_in, out, in));
+  if (g.tuning().gemm == KernelStyle::CPU) {
+    lw.panel = 16 * g.tuning().gemm_cpu_col_vectors;
+    lw.w = g.constant(name + ".weight", Shape{1, ceil_div(out, lw.panel), in, lw.panel},
+                      pack_linear_panels(w_out_in, out, in, lw.panel));
+  } else {
+    lw.w = g.constant(name + ".weight", Shape{1, 1, in, gemm_ldb(out)},
+                      pack_linear_weight(w_out_in, out, in));
+  }
   if (!bias.empty())
     lw.bias =
         g.constant(name + ".bias", Shape{1, 1, 1, gemm_ldb(out)}, pack_channel_vector(bias, out));
@@ -49,9 +69,23 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
           "output " + os.str() + " and input " + xs.str() + " differ in rows");
   require(out_offset >= 0 && out_offset + N <= os.c, "gemm", name,
           "output channels exceed " + os.str());
-  require(g.shape(w.w).w == K && g.shape(w.w).c == gemm_ldb(N), "gemm", name,
-          "weight tensor " + g.shape(w.w).str() + " is not packed for in=" + std::to_string(K) +
-              ", out=" + std::to_string(N));
+  const Shape ws = g.shape(w.w);
+  const bool tiled_variant = g.tuning().gemm == KernelStyle::Tiled;
+  const int cpu_panel = 16 * g.tuning().gemm_cpu_col_vectors;
+  if (w.panel) {
+    require(!tiled_variant && w.panel == cpu_panel, "gemm", name,
+            "weights packed in panels of " + std::to_string(w.panel) +
+                " columns for another kernel variant (upload them with this graph's tuning)");
+    require(ws.h == ceil_div(N, w.panel) && ws.w == K && ws.c == w.panel, "gemm", name,
+            "weight tensor " + ws.str() + " is not packed for in=" + std::to_string(K) +
+                ", out=" + std::to_string(N));
+  } else {
+    require(tiled_variant, "gemm", name,
+            "row-major weights need the tiled variant (upload them with this graph's tuning)");
+    require(ws.w == K && ws.c == gemm_ldb(N), "gemm", name,
+            "weight tensor " + ws.str() + " is not packed for in=" + std::to_string(K) +
+                ", out=" + std::to_string(N));
+  }
   int ldr = 0;
   if (e.residual != kNoTensor) {
     const Shape rs = g.shape(e.residual);
@@ -77,7 +111,7 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
                Arg::integer(x_offset),
                Arg::integer(xs.c),
                Arg::in(w.w),
-               Arg::integer(gemm_ldb(N)),
+               Arg::integer(w.panel ? w.panel : gemm_ldb(N)),
                Arg::in(w.bias != kNoTensor ? w.bias : dummy),
                Arg::in(e.scale != kNoTensor ? e.scale : dummy),
                Arg::in(e.residual != kNoTensor ? e.residual : dummy),
@@ -97,7 +131,8 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
   } else {
     node.kernel = "gemm_cpu";
     const int rm = t.gemm_cpu_rows, cn = 16 * t.gemm_cpu_col_vectors;
-    node.options += " -DRM=" + std::to_string(rm) + " -DCB=" + std::to_string(t.gemm_cpu_col_vectors);
+    node.options +=
+        " -DRM=" + std::to_string(rm) + " -DCB=" + std::to_string(t.gemm_cpu_col_vectors);
     // Fixed local sizes (PoCL compiles one work-group function per local size); about 16
     // work-items per group, wide along columns when there are enough.
     const size_t cols = size_t(ceil_div(N, cn)), rows = size_t(ceil_div(M, rm));

@@ -19,16 +19,23 @@ inline int gemm_ldb(int out) {
 // PyTorch [out, in] (Linear, or a 1x1 Conv2d's [out, in, 1, 1]) -> [in, gemm_ldb(out)],
 // zero-padded.
 std::vector<float> pack_linear_weight(const std::vector<float>& w_out_in, int out, int in);
+// PyTorch [out, in] -> column panels [ceil(out/panel)][in][panel], zero-padded: the layout of
+// the CPU kernel, whose work-items then read their weights contiguously (row-major weights
+// stride by a whole row per k, one TLB page per k at large widths).
+std::vector<float> pack_linear_panels(const std::vector<float>& w_out_in, int out, int in,
+                                      int panel);
 // A per-output-channel vector (bias, layer-scale) zero-padded to gemm_ldb(out).
 std::vector<float> pack_channel_vector(const std::vector<float>& v, int out);
 
 struct LinearWeights {
-  TensorId w = kNoTensor;     // [1, 1, in, gemm_ldb(out)]
+  TensorId w = kNoTensor;     // [1, 1, in, gemm_ldb(out)], or panels [1, P, in, panel]
   TensorId bias = kNoTensor;  // [1, 1, 1, gemm_ldb(out)] or none
   int in = 0, out = 0;
+  int panel = 0;  // 0: row-major (the tiled kernel's layout), else the CPU kernel's panel width
 };
 
-// Packs and uploads (as graph constants) a PyTorch-layout weight and optional bias.
+// Packs (in the layout of the graph's GEMM variant) and uploads as graph constants a
+// PyTorch-layout weight and optional bias.
 LinearWeights upload_linear(Graph& g, const std::string& name, const std::vector<float>& w_out_in,
                             const std::vector<float>& bias, int out, int in);
 

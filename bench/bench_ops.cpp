@@ -13,6 +13,7 @@
 
 #include "host/device.hpp"
 #include "host/graph.hpp"
+#include "host/ops/attention.hpp"
 #include "host/ops/conv2d.hpp"
 #include "host/ops/gemm.hpp"
 #ifdef WAFT_HAVE_CBLAS
@@ -28,6 +29,7 @@ const char* kUsage = R"(waft-bench-ops: GFLOP/s of single kernels
 Usage:
   waft-bench-ops gemm M N K [options]        C[M,N] = A[M,K] B[K,N] (+ OpenBLAS side by side)
   waft-bench-ops conv3x3 H W CIN COUT [options]  3x3 stride-1 convolution over a 1xHxWxCIN map
+  waft-bench-ops attention B T D [options]   flash attention, heads of 64, over a [B, T, 3D] qkv
   waft-bench-ops suite [options]             the shapes recorded in bench/RESULTS.md
 
 Options:
@@ -132,6 +134,30 @@ void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, co
               style_name(g.tuning().conv), ms, flop / ms * 1e-6);
 }
 
+void bench_attention(std::shared_ptr<Device> dev, int B, int T, int D, const Options& o) {
+  Graph g(dev);
+  apply_style(g, o);
+  const TensorId qkv = g.input("qkv", Shape{B, 1, T, 3 * D});
+  g.mark_output(ops::attention(g, "attn", qkv));
+  g.compile();
+  std::vector<float> v(size_t(B) * T * 3 * D);
+  for (size_t i = 0; i < v.size(); ++i) v[i] = float((i * 7919) % 1000) * 1e-3f - 0.5f;
+  g.write(qkv, v);
+  // The attention node is the last (a packing step may come first); report both together.
+  g.run();
+  std::vector<double> ms;
+  for (int r = 0; r < o.repeat; ++r) {
+    g.run();
+    double t = 0;
+    for (const auto& n : g.node_timings()) t += n.ms;
+    ms.push_back(t);
+  }
+  const double m = median(ms);
+  const double flop = 4.0 * B * (D / 64) * double(T) * T * 64;
+  std::printf("attention B=%d T=%d D=%d (%s): %.3f ms, %.1f GFLOP/s\n", B, T, D,
+              style_name(g.tuning().attention), m, flop / m * 1e-6);
+}
+
 int to_int(const std::string& s) {
   char* end = nullptr;
   const long v = std::strtol(s.c_str(), &end, 10);
@@ -184,6 +210,8 @@ int main(int argc, char** argv) {
                 dev->info().platform_name.c_str(), dev->info().driver_version.c_str());
     if (pos[0] == "gemm" && pos.size() == 4) {
       bench_gemm(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), o);
+    } else if (pos[0] == "attention" && pos.size() == 4) {
+      bench_attention(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), o);
     } else if (pos[0] == "conv3x3" && pos.size() == 5) {
       bench_conv3x3(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), to_int(pos[4]), o);
     } else if (pos[0] == "suite") {
@@ -192,6 +220,10 @@ int main(int argc, char** argv) {
       bench_gemm(dev, 2040, 1536, 384, o);
       bench_gemm(dev, 2040, 384, 1536, o);
       bench_gemm(dev, 1024, 1024, 1024, o);
+      bench_gemm(dev, 2048, 2048, 2048, o);
+      bench_gemm(dev, 130560, 48, 145, o);      // delta_proj at half resolution, 544x960
+      bench_attention(dev, 2, 2041, 384, o);    // the encoder at 544x960 (class token included)
+      bench_attention(dev, 1, 8160, 384, o);    // 8,160 tokens
       bench_conv3x3(dev, 34, 60, 384, 384, o);  // transformer-sized: the token grid
       bench_conv3x3(dev, 272, 480, 48, 48, o);  // image-sized: half resolution at 544x960
     } else {

@@ -219,6 +219,18 @@ int main(int argc, char** argv) {
     }
     std::printf("  %-14s %9.1f\n", "device total", device_total);
     j["device_ms"] = device_total;
+    int fused = 0;
+    double fused_bytes = 0;
+    for (const auto& n : graph->graph().nodes()) {
+      fused += n.fused_ops;
+      fused_bytes += n.fused_bytes;
+    }
+    std::printf(
+        "\nfusion: %d element-wise steps done in producers' epilogues, saving %d launches "
+        "and %.0f MiB of memory traffic per inference\n",
+        fused, fused, fused_bytes / 1048576.0);
+    j["fused_ops"] = fused;
+    j["fused_bytes"] = fused_bytes;
     j["launches"] = launches;
     j["peak_device_bytes"] = plan.peak_bytes;
     j["sum_tensor_bytes"] = plan.sum_bytes;

@@ -44,6 +44,11 @@ struct NodeDesc {
   std::vector<size_t> global;  // 1 to 3 dims, each a multiple of local
   std::vector<size_t> local;   // empty: let the driver choose
   double flops = 0;            // counted arithmetic (2 per multiply-add), for GFLOP/s
+  // Element-wise steps this launch does in its epilogue that would otherwise be launches of
+  // their own (bias, activation, layer-scale, residual add, softmax), and the memory traffic
+  // those launches would have cost (a read and a write of their tensor each).
+  int fused_ops = 0;
+  double fused_bytes = 0;
 };
 
 struct TensorDesc {
@@ -51,8 +56,8 @@ struct TensorDesc {
   Shape shape;
   DType dtype = DType::F32;
   bool is_input = false, is_output = false, is_external = false;
-  TensorId view_of = kNoTensor;  // a view shares the bytes of another tensor
-  size_t view_offset = 0;        // byte offset of the view in that tensor
+  TensorId view_of = kNoTensor;       // a view shares the bytes of another tensor
+  size_t view_offset = 0;             // byte offset of the view in that tensor
   int first_use = -1, last_use = -1;  // node indices; inputs start at 0, outputs end at the last
   size_t offset = 0;                  // byte offset in the arena (planned tensors)
   size_t bytes() const { return shape.numel() * dtype_bytes(dtype); }

@@ -168,6 +168,8 @@ void conv2d_into(Graph& g, const std::string& name, TensorId x, int x_offset,
     node.global = {round_up(xblocks, kConvCpuGroup), cblocks, rows};
   }
   node.flops = 2.0 * M * Cout * Cin * K * K;
+  node.fused_ops = (w.bias != kNoTensor) + (e.act != Act::None) + (e.residual != kNoTensor);
+  node.fused_bytes = node.fused_ops * 2.0 * M * Cout * sizeof(float);
   g.add_node(std::move(node));
 }
 

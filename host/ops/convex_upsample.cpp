@@ -56,6 +56,9 @@ void convex_upsample_into(Graph& g, const std::string& name, TensorId x, Channel
   node.global = {round_up(cpu ? pixels : pixels * 4 * C, kGroup)};
   node.local = {kGroup};
   node.flops = pixels * (4.0 * 9 * 4 + 4.0 * 9 * 2 * C);  // softmaxes + blends
+  // The mask's 0.25 scale and its softmax over the 9 neighbours, done in the blend.
+  node.fused_ops = 2;
+  node.fused_bytes = 2 * 2.0 * pixels * 36 * sizeof(float);
   g.add_node(std::move(node));
 }
 

@@ -142,6 +142,9 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
     node.global = {round_up(cols, lx), round_up(rows, ly)};
   }
   node.flops = 2.0 * M * N * K;
+  node.fused_ops = (w.bias != kNoTensor) + (e.act != Act::None) + (e.scale != kNoTensor) +
+                   (e.residual != kNoTensor);
+  node.fused_bytes = node.fused_ops * 2.0 * M * N * sizeof(float);
   g.add_node(std::move(node));
 }
 

@@ -79,6 +79,8 @@ TensorId instance_norm_apply(Graph& g, const std::string& name, TensorId x, Tens
   node.global = {size_t(ceil_div(s.c, kChunk)), round_up(ceil_div(HW, kApplyPixels), kApplyGroup),
                  size_t(s.n)};
   node.flops = (act == Act::None ? 2.0 : 6.0) * s.numel();
+  node.fused_ops = act != Act::None;
+  node.fused_bytes = node.fused_ops * 2.0 * s.numel() * sizeof(float);
   g.add_node(std::move(node));
   return y;
 }

@@ -66,6 +66,9 @@ TensorId Graph::tensor(const std::string& name, Shape shape) {
 }
 
 TensorId Graph::external(const std::string& name, Shape shape, cl::Buffer buffer) {
+  if (!buffer())
+    throw Error("graph: external tensor '" + name +
+                "' has no buffer (compile the graph that owns it first)");
   TensorDesc d;
   d.name = name;
   d.shape = shape;

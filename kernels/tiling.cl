@@ -1,0 +1,37 @@
+// Tiled inference: cutting a tile out of a larger map at an origin the host sets per tile (a
+// 2-float tensor written before each tile, so the kernels and their arguments stay fixed), and
+// blending a tile's outputs back with a window, as the official inference(size=...) does.
+
+// dst[y, x, c] = src[oy + y, ox + x, c] for the th x tw tile at (oy, ox) = (org[0], org[1]).
+__kernel void crop_at(__global const float* src, int src_w, __global const float* org,
+                      __global float* dst, int th, int tw, int C) {
+  const int c = get_global_id(0), x = get_global_id(1), y = get_global_id(2);
+  if (c >= C || x >= tw || y >= th) return;
+  const int oy = (int)org[0], ox = (int)org[1];
+  dst[((size_t)y * tw + x) * C + c] = src[((size_t)(oy + y) * src_w + ox + x) * C + c];
+}
+
+// acc[oy + y, ox + x, c] += tile[y, x, c] * window[y, x]; with tile = the window and window =
+// ones (C == 1) this accumulates the weights.
+__kernel void blend_at(__global const float* tile, __global const float* window,
+                       __global const float* org, __global float* acc, int acc_w, int th, int tw,
+                       int C) {
+  const int c = get_global_id(0), x = get_global_id(1), y = get_global_id(2);
+  if (c >= C || x >= tw || y >= th) return;
+  const int oy = (int)org[0], ox = (int)org[1];
+  const size_t t = (size_t)y * tw + x;
+  acc[((size_t)(oy + y) * acc_w + ox + x) * C + c] += tile[t * C + c] * window[t];
+}
+
+// x[p, c] /= w[p] over n pixels of C channels.
+__kernel void divide_by(__global float* x, __global const float* w, int n, int C) {
+  const int c = get_global_id(0), p = get_global_id(1);
+  if (c >= C || p >= n) return;
+  x[(size_t)p * C + c] /= w[p];
+}
+
+// x = 0 over n values (accumulators before the first tile).
+__kernel void zero(__global float* x, int n) {
+  const int i = get_global_id(0);
+  if (i < n) x[i] = 0.0f;
+}

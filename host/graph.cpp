@@ -302,6 +302,14 @@ void Graph::write(TensorId t, const std::vector<float>& data) {
   });
 }
 
+void Graph::write_async(TensorId t, const float* data) {
+  if (!compiled_) compile();
+  TensorDesc& d = tensors_.at(check(t));
+  cl_try("writing tensor '" + d.name + "'", [&] {
+    device_->queue().enqueueWriteBuffer(d.buffer, CL_FALSE, 0, d.bytes(), data);
+  });
+}
+
 std::vector<float> Graph::read(TensorId t) {
   if (!compiled_) throw Error("graph: read() before compile()");
   TensorDesc& d = tensors_.at(check(t));

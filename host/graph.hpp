@@ -132,6 +132,8 @@ class Graph {
   void compile();
   bool compiled() const { return compiled_; }
   void write(TensorId t, const std::vector<float>& data);
+  // Non-blocking write: `data` (t's element count) must stay valid until the queue finishes.
+  void write_async(TensorId t, const float* data);
   std::vector<float> read(TensorId t);
   void enqueue();  // every node, in order, no host wait
   void finish();   // the one wait

@@ -1,6 +1,8 @@
 // Tiled inference: cutting a tile out of a larger map at an origin the host sets per tile (a
-// 2-float tensor written before each tile, so the kernels and their arguments stay fixed), and
-// blending a tile's outputs back with a window, as the official inference(size=...) does.
+// 3-float tensor (row, column, multiplicity) written before each tile, so the kernels and their
+// arguments stay fixed), and blending a tile's outputs back with a window, as the official
+// inference(size=...) does. The official loop visits some tiles twice (at the far edges); the
+// multiplicity blends such a tile with that weight instead of running it again.
 
 // dst[y, x, c] = src[oy + y, ox + x, c] for the th x tw tile at (oy, ox) = (org[0], org[1]).
 __kernel void crop_at(__global const float* src, int src_w, __global const float* org,
@@ -11,8 +13,8 @@ __kernel void crop_at(__global const float* src, int src_w, __global const float
   dst[((size_t)y * tw + x) * C + c] = src[((size_t)(oy + y) * src_w + ox + x) * C + c];
 }
 
-// acc[oy + y, ox + x, c] += tile[y, x, c] * window[y, x]; with tile = the window and window =
-// ones (C == 1) this accumulates the weights.
+// acc[oy + y, ox + x, c] += m * tile[y, x, c] * window[y, x], (oy, ox, m) = org[0..2]; with
+// tile = the window and window = ones (C == 1) this accumulates the weights.
 __kernel void blend_at(__global const float* tile, __global const float* window,
                        __global const float* org, __global float* acc, int acc_w, int th, int tw,
                        int C) {
@@ -20,7 +22,7 @@ __kernel void blend_at(__global const float* tile, __global const float* window,
   if (c >= C || x >= tw || y >= th) return;
   const int oy = (int)org[0], ox = (int)org[1];
   const size_t t = (size_t)y * tw + x;
-  acc[((size_t)(oy + y) * acc_w + ox + x) * C + c] += tile[t * C + c] * window[t];
+  acc[((size_t)(oy + y) * acc_w + ox + x) * C + c] += org[2] * tile[t * C + c] * window[t];
 }
 
 // x[p, c] /= w[p] over n pixels of C channels.

@@ -335,25 +335,40 @@ void WaftBuilder::build() {
   name("net", net);
   mark_stages();
 
-  // 4. Classification step.
-  stage("classification");
-  const TensorId prop_in = g_.tensor("prop_in", Shape{1, Hh, Wh, 2 * F});
-  ops::copy3d(g_, "prop_in", fmap, {0, Hh * Wh * F, F}, prop_in, {0, F, 2 * F}, 2, Hh * Wh, F);
-  const TensorId prop_proj = mlp("prop_proj", prop_in);
-  name("prop_proj_out", prop_proj);
-  const TensorId prop_hidden = vit_iter("prop_decoder", prop_proj, c_.prop, c_.prop_out_c);
-  name("prop_hidden", prop_hidden);
-  const TensorId prop_mask = mlp("prop_mask_head", prop_hidden);
-  const TensorId bins = mlp("prop_bins_head", prop_hidden);
-  name("prop_mask_raw", prop_mask);
-  name("prop_bins_logits", bins);
-  const TensorId init_up = ops::convex_upsample(g_, "init.up", bins, prop_mask, {0.25f, 1.f});
-  o_.init_ = ops::unpad(g_, "init", init_up, pad);
-  if (o_.options_.read_init_logits) g_.mark_output(o_.init_);
-  TensorId d = ops::soft_argmax(g_, "disp_soft_argmax", bins,
-                                ops::soft_argmax_step(c_.max_disp / 2, c_.bins));
-  name("disp_soft_argmax", d);
-  mark_stages();
+  TensorId d = kNoTensor;
+  if (o_.options_.disp_init) {
+    // Warm start, as the official forward's disp_init: zero-padded like the images, resized by
+    // 0.5 (bilinear, align_corners=True) and halved, in place of the classification estimate.
+    stage("warm start");
+    if (c_.iters < 1) throw Error("a warm start (disp_init) needs at least one iteration");
+    o_.disp_init_ = g_.input("disp_init", Shape{1, H, W, 1});
+    const TensorId padded = ops::zero_pad(g_, "disp_init.pad", o_.disp_init_, pad);
+    const TensorId half = ops::resize_bilinear(g_, "disp_init.half", padded, Hh, Wh);
+    d = ops::unary(g_, "disp_init.scale", half, ops::Act::None, 0.5f * o_.options_.disp_init_scale,
+                   0.f);
+    name("disp_init_half", d);
+    mark_stages();
+  } else {
+    // 4. Classification step.
+    stage("classification");
+    const TensorId prop_in = g_.tensor("prop_in", Shape{1, Hh, Wh, 2 * F});
+    ops::copy3d(g_, "prop_in", fmap, {0, Hh * Wh * F, F}, prop_in, {0, F, 2 * F}, 2, Hh * Wh, F);
+    const TensorId prop_proj = mlp("prop_proj", prop_in);
+    name("prop_proj_out", prop_proj);
+    const TensorId prop_hidden = vit_iter("prop_decoder", prop_proj, c_.prop, c_.prop_out_c);
+    name("prop_hidden", prop_hidden);
+    const TensorId prop_mask = mlp("prop_mask_head", prop_hidden);
+    const TensorId bins = mlp("prop_bins_head", prop_hidden);
+    name("prop_mask_raw", prop_mask);
+    name("prop_bins_logits", bins);
+    const TensorId init_up = ops::convex_upsample(g_, "init.up", bins, prop_mask, {0.25f, 1.f});
+    o_.init_ = ops::unpad(g_, "init", init_up, pad);
+    if (o_.options_.read_init_logits) g_.mark_output(o_.init_);
+    d = ops::soft_argmax(g_, "disp_soft_argmax", bins,
+                         ops::soft_argmax_step(c_.max_disp / 2, c_.bins));
+    name("disp_soft_argmax", d);
+    mark_stages();
+  }
 
   // 5. Regression steps (shared weights); net carries over.
   for (int t = 0; t < c_.iters; ++t) {
@@ -412,6 +427,8 @@ WaftGraph::WaftGraph(WaftModel& model, int height, int width, WaftGraphOptions o
       graph_(model.device(), GraphOptions{true, options.profile, model.constants()}) {
   if (height < 1 || width < 1)
     throw Error("input size " + std::to_string(height) + "x" + std::to_string(width) + " is empty");
+  if (options.disp_init && options.read_init_logits)
+    throw Error("a warm-started graph has no classification logits to read");
   WaftBuilder(*this, model).build();
   graph_.compile();
 }
@@ -432,13 +449,18 @@ TensorId WaftGraph::intermediate(const std::string& name) const {
   return it == named_.end() ? kNoTensor : it->second;
 }
 
-WaftOutputs WaftGraph::run(const std::vector<float>& left, const std::vector<float>& right) {
+WaftOutputs WaftGraph::run(const std::vector<float>& left, const std::vector<float>& right,
+                           const std::vector<float>* disp_init) {
   const size_t n = size_t(height_) * width_ * 3;
   if (left.size() != n || right.size() != n)
     throw Error("images must be " + std::to_string(height_) + "x" + std::to_string(width_) +
                 " RGB for this graph");
   graph_.write(left_, left);
   graph_.write(right_, right);
+  if ((disp_init != nullptr) != (disp_init_ != kNoTensor))
+    throw Error(disp_init_ != kNoTensor ? "this graph was built for a warm start: give disp_init"
+                                        : "this graph was built without a warm start");
+  if (disp_init) graph_.write(disp_init_, *disp_init);
   graph_.run();
   WaftOutputs out;
   out.height = height_;

@@ -55,14 +55,30 @@ struct WaftGraphOptions {
   bool keep_intermediates = false;  // mark the named intermediates as outputs (for parity tests)
   bool read_init_logits = false;    // read `init` back (bins x H x W: large)
   bool profile = true;
+  // Warm start: an input "disp_init" [1, H, W, 1] (full-resolution disparity, as the official
+  // forward's disp_init) replaces the classification estimate; the classification step is not
+  // built. Its values are multiplied by disp_init_scale first (1 unless a caller scales).
+  bool disp_init = false;
+  float disp_init_scale = 1.f;
 };
 
 class WaftGraph {
  public:
   WaftGraph(WaftModel& model, int height, int width, WaftGraphOptions options = {});
 
-  // left/right: [H, W, 3] RGB values 0..255. Enqueues everything, waits once, reads outputs.
-  WaftOutputs run(const std::vector<float>& left, const std::vector<float>& right);
+  // left/right: [H, W, 3] RGB values 0..255 (disp_init: [H, W] when the graph has a warm start).
+  // Enqueues everything, waits once, reads the outputs.
+  WaftOutputs run(const std::vector<float>& left, const std::vector<float>& right,
+                  const std::vector<float>* disp_init = nullptr);
+
+  // The graph's tensors, for pipelines that feed and read it on the device (tiled inference).
+  TensorId left_input() const { return left_; }
+  TensorId right_input() const { return right_; }
+  TensorId disp_init_input() const { return disp_init_; }
+  TensorId disparity() const { return disparity_; }
+  TensorId init_logits() const { return init_; }
+  const std::vector<TensorId>& iter_disparity() const { return iter_disp_; }
+  const std::vector<TensorId>& iter_info() const { return iter_info_; }
 
   Graph& graph() { return graph_; }
   int height() const { return height_; }
@@ -80,7 +96,7 @@ class WaftGraph {
   WaftGraphOptions options_;
   int height_, width_;
   Graph graph_;
-  TensorId left_ = kNoTensor, right_ = kNoTensor;
+  TensorId left_ = kNoTensor, right_ = kNoTensor, disp_init_ = kNoTensor;
   TensorId disparity_ = kNoTensor, uncertainty_ = kNoTensor, init_ = kNoTensor;
   std::vector<TensorId> iter_disp_, iter_info_, iter_unc_;
   std::map<std::string, TensorId> named_;

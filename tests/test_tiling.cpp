@@ -10,7 +10,7 @@ TEST_CASE("tiling: crop_at, blend_at and divide_by replayed at two origins") {
   const int H = 9, W = 13, th = 5, tw = 6, C = 3;
   Graph g(test::device());
   const TensorId src = g.input("src", Shape{1, H, W, C});
-  const TensorId org = g.input("origin", Shape{1, 1, 1, 2});
+  const TensorId org = g.input("origin", Shape{1, 1, 1, 3});
   const TensorId tile = g.tensor("tile", Shape{1, th, tw, C});
   const TensorId acc = g.input("acc", Shape{1, H, W, C});
   const TensorId wsum = g.input("wsum", Shape{1, H, W, 1});
@@ -33,9 +33,10 @@ TEST_CASE("tiling: crop_at, blend_at and divide_by replayed at two origins") {
   g.write(src, sv);
   g.write(acc, std::vector<float>(size_t(H) * W * C, 0.f));
   g.write(wsum, std::vector<float>(size_t(H) * W, 1e-30f));
-  const int origins[2][2] = {{0, 0}, {4, 7}};  // overlapping tiles, the second at the far corner
+  // Overlapping tiles, the second at the far corner and counted twice.
+  const int origins[2][3] = {{0, 0, 1}, {4, 7, 2}};
   for (const auto& o : origins) {
-    g.write(org, {float(o[0]), float(o[1])});
+    g.write(org, {float(o[0]), float(o[1]), float(o[2])});
     g.run();
   }
   fin.run();
@@ -46,8 +47,9 @@ TEST_CASE("tiling: crop_at, blend_at and divide_by replayed at two origins") {
     for (int y = 0; y < th; ++y)
       for (int x = 0; x < tw; ++x) {
         const size_t p = size_t(o[0] + y) * W + o[1] + x;
-        ws[p] += win_h[size_t(y) * tw + x];
-        for (int c = 0; c < C; ++c) a[p * C + c] += sv[p * C + c] * win_h[size_t(y) * tw + x];
+        ws[p] += o[2] * win_h[size_t(y) * tw + x];
+        for (int c = 0; c < C; ++c)
+          a[p * C + c] += o[2] * sv[p * C + c] * win_h[size_t(y) * tw + x];
       }
   std::vector<float> want(a.size());
   for (size_t p = 0; p < ws.size(); ++p)

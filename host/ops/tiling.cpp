@@ -24,7 +24,8 @@ void crop_at(Graph& g, const std::string& name, TensorId src, TensorId origin, T
   const Shape s = g.shape(src), d = g.shape(dst);
   require(s.n == 1 && d.n == 1 && s.c == d.c && d.h <= s.h && d.w <= s.w, "crop_at", name,
           "tile " + d.str() + " does not fit " + s.str());
-  require(g.shape(origin).numel() == 2, "crop_at", name, "origin is not 2 values");
+  require(g.shape(origin).numel() == 3, "crop_at", name,
+          "origin is not (row, column, multiplicity)");
   NodeDesc n = grid_node(name, "crop_at", d.c, d.w, d.h);
   n.args = {Arg::in(src),      Arg::integer(s.w), Arg::in(origin),  Arg::out(dst),
             Arg::integer(d.h), Arg::integer(d.w), Arg::integer(d.c)};

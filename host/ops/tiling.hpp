@@ -1,5 +1,5 @@
-// Tiled inference helpers (kernels/tiling.cl). The tile origin is a [1,1,1,2] tensor holding
-// (row, column) as floats, written by the host before each tile.
+// Tiled inference helpers (kernels/tiling.cl). The tile origin is a [1,1,1,3] tensor holding
+// (row, column, multiplicity) as floats, written by the host before each tile.
 #pragma once
 
 #include "host/ops/op_util.hpp"
@@ -8,8 +8,8 @@ namespace waft::ops {
 
 // dst [1, th, tw, C] = src [1, H, W, C] at the origin; the host keeps the tile inside src.
 void crop_at(Graph& g, const std::string& name, TensorId src, TensorId origin, TensorId dst);
-// acc [1, H, W, C] (+)= tile [1, th, tw, C] * window [1, th, tw, 1] at the origin (with tile = the
-// window and window = ones: the weights).
+// acc [1, H, W, C] (+)= multiplicity * tile [1, th, tw, C] * window [1, th, tw, 1] at the origin
+// (with tile = the window and window = ones: the weights).
 void blend_at(Graph& g, const std::string& name, TensorId tile, TensorId window, TensorId origin,
               TensorId acc);
 // x [.., C] /= w [.., 1] per pixel, in place.

@@ -131,6 +131,11 @@ class Graph {
   // --- compiling and running ----------------------------------------------------------------
   void compile();
   bool compiled() const { return compiled_; }
+  // The memory plan alone, allocating nothing (to decide whether a graph fits a device).
+  const MemoryPlan& plan() {
+    if (!compiled_) plan_memory();
+    return plan_;
+  }
   void write(TensorId t, const std::vector<float>& data);
   // Non-blocking write: `data` (t's element count) must stay valid until the queue finishes.
   void write_async(TensorId t, const float* data);

@@ -25,6 +25,32 @@ std::vector<std::pair<int, int>> tile_origins(int size, int tile) {
   return o;
 }
 
+std::pair<int, int> fit_tile(WaftModel& model, int H, int W, double factor, size_t budget) {
+  const int Hs = std::max(1, int(std::floor(H * factor + 1e-9)));
+  const int Ws = std::max(1, int(std::floor(W * factor + 1e-9)));
+  WaftGraphOptions plan_only;
+  plan_only.compile = false;
+  plan_only.profile = false;
+  auto need = [&](int h, int w) {
+    WaftGraph g(model, h, w, plan_only);
+    return g.graph().plan().peak_bytes + g.graph().memory_plan().external_bytes;
+  };
+  const size_t full = need(Hs, Ws);
+  if (full <= budget) return {0, 0};
+  // Activations grow with the pixels: start from the square tile the ratio suggests, then
+  // shrink by 16 until one fits.
+  const double ratio = double(budget) / double(full);
+  int side = int(std::sqrt(ratio * double(Hs) * Ws)) / 16 * 16;
+  side = std::min(side, (std::max(Hs, Ws) + 15) / 16 * 16);
+  for (; side >= 32; side -= 16) {
+    const int th = std::min(side, (Hs + 15) / 16 * 16), tw = std::min(side, (Ws + 15) / 16 * 16);
+    if (need(std::max(th, 32), std::max(tw, 32)) <= budget)
+      return {std::max(th, 32), std::max(tw, 32)};
+  }
+  throw Error("not even a 32x32 tile fits in " + std::to_string(budget >> 20) +
+              " MiB of device memory (the weights alone may not fit)");
+}
+
 // One factor of the hierarchy: the graphs that resize and pad, cut tiles, run the network,
 // blend, and bring the result back to the input size.
 struct Inference::Level {

@@ -46,6 +46,12 @@ class Inference {
   std::vector<std::unique_ptr<Level>> levels_;
 };
 
+// A tile (multiples of 16) whose graph fits `budget_bytes` of activations plus the weights,
+// when the whole input at `factor` does not; {0, 0} when it does. Plans graphs, allocates
+// nothing. Throws when not even a 32x32 tile fits.
+std::pair<int, int> fit_tile(WaftModel& model, int height, int width, double factor,
+                             size_t budget_bytes);
+
 // Tile origins along one dimension, as the official loop: from 0 in steps of tile - 16 while
 // below the padded size, each moved back to end at the far edge when it would cross it. The
 // loop can visit the last origin twice; each origin comes with its count.

@@ -430,7 +430,7 @@ WaftGraph::WaftGraph(WaftModel& model, int height, int width, WaftGraphOptions o
   if (options.disp_init && options.read_init_logits)
     throw Error("a warm-started graph has no classification logits to read");
   WaftBuilder(*this, model).build();
-  graph_.compile();
+  if (options.compile) graph_.compile();
 }
 
 std::vector<std::pair<std::string, double>> WaftGraph::stage_timings() const {

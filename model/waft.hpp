@@ -60,6 +60,7 @@ struct WaftGraphOptions {
   // built. Its values are multiplied by disp_init_scale first (1 unless a caller scales).
   bool disp_init = false;
   float disp_init_scale = 1.f;
+  bool compile = true;  // false: describe and plan only (graph().plan()), allocate nothing
 };
 
 class WaftGraph {

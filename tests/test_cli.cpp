@@ -106,6 +106,26 @@ TEST_CASE("cli: run reproduces tiny-a disp_pred (../shared)") {
   check_fixture_cli(root);
 }
 
+TEST_CASE("cli: --hierarchical with --tile matches the official result; --max-mem tiles") {
+  const std::string T = std::string(WAFT_TEST_DATA) + "/official-tiny-s";
+  const fs::path d = scratch();
+  const std::string in = " --left " + T + "/in_64x96/left.png --right " + T + "/in_64x96/right.png";
+  const Result r = sh("run --weights " + T + "/model.pth --config " + T + "/config.yaml" + in +
+                      " --out " + (d / "h.pfm").string() + " --hierarchical 0.5,1 --tile 48x64");
+  REQUIRE_MESSAGE(r.rc == 0, r.output);
+  CHECK(r.output.find("levels: 0.5 (1 tile), 1 (4 tiles)") != std::string::npos);
+  int h = 0, w = 0;
+  const auto got = read_pfm((d / "h.pfm").string(), h, w);
+  const NpyArray ref = read_npy(T + "/in_64x96/tiled_h0.5-1.0_t48x64_f64.npy");
+  test::check_close(got, ref.data, 1e-3, 0, "cli --hierarchical 0.5,1 --tile 48x64");
+  // The whole tiny network at 64x96 needs about 7.5 MiB with its weights: 7 MiB forces tiles.
+  const Result m = sh("run --weights " + T + "/model.pth --config " + T + "/config.yaml" + in +
+                      " --out " + (d / "m.pfm").string() + " --max-mem 7");
+  REQUIRE_MESSAGE(m.rc == 0, m.output);
+  CHECK_MESSAGE(m.output.find("tiles (--tile to choose)") != std::string::npos, m.output);
+  fs::remove_all(d);
+}
+
 TEST_CASE("cli: bad input gives a clear message, a non-zero exit and no output file") {
   const std::string T = std::string(WAFT_TEST_DATA) + "/official-tiny-s";
   const fs::path d = scratch();
@@ -136,6 +156,18 @@ TEST_CASE("cli: bad input gives a clear message, a non-zero exit and no output f
       {"run --weights " + T + "/model.pth" + pair, "needs --out"},
       {"run --weights " + T + "/model.pth" + pair + " --out " + out + " --device no-such-device",
        "no OpenCL device matches"},
+      {"run --weights " + T + "/model.pth" + pair + " --out " + out + " --tile 40x64",
+       "--tile expects"},
+      {"run --weights " + T + "/model.pth" + pair + " --out " + out + " --tile 0x64",
+       "--tile expects"},
+      {"run --weights " + T + "/model.pth" + pair + " --out " + out + " --scale 0",
+       "--scale must be"},
+      {"run --weights " + T + "/model.pth" + pair + " --out " + out + " --scale 1.5",
+       "--scale must be"},
+      {"run --weights " + T + "/model.pth" + pair + " --out " + out + " --hierarchical 1,0.5",
+       "must increase"},
+      {"run --weights " + T + "/model.pth" + pair + " --out " + out + " --max-mem 1",
+       "not even a 32x32 tile fits"},
       {"frobnicate", "unknown command"},
   };
   for (const Case& c : cases) {

@@ -10,6 +10,7 @@
 #include <iostream>
 #include <map>
 #include <optional>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -22,6 +23,7 @@
 #include "host/tuning.hpp"
 #include "host/weights.hpp"
 #include "model/config.hpp"
+#include "model/inference.hpp"
 #include "model/waft.hpp"
 
 using namespace waft;
@@ -56,6 +58,13 @@ Options of run, info and convert:
   --uncertainty U.png run: also write a heat map of the uncertainty (0..1)
   --save-iters DIR    run: also write each iteration's disparity as DIR/iter<i>.pfm
   --repeat N          run: run N times and print the latency of each (default 1)
+  --tile HxW          run: overlapping tiles of HxW (multiples of 16, step = tile - 16),
+                      blended with the official Gaussian window; memory bounded by the tile
+  --scale F           run: run at F times the size (0 < F <= 1), outputs resized back
+  --hierarchical F1,F2,...  run: coarse to fine scales, each starting from the previous result
+                      (official heirarchical_inference); combinable with --tile
+  --max-mem MiB       run: device memory to plan for (default: the device's); an input that
+                      does not fit is tiled automatically, with a notice
   --half              convert: store float16
   --device SPEC       device index (as listed by 'devices') or a case-insensitive substring of
                       "platform / device name"; default: WAFT_DEVICE, else the first GPU, else
@@ -151,6 +160,10 @@ struct Flags {
   std::string cmd, positional, device, left, right, weights, config, out, vis, uncertainty,
       save_iters;
   int tokens = 2040, width = 384, repeat = 0;
+  int tile_h = 0, tile_w = 0;
+  double scale = 0;               // 0: not given
+  std::vector<double> hierarchy;  // --hierarchical
+  double max_mem_mib = 0;         // 0: the device's memory
   bool half = false, quiet = false;
   Overrides overrides;
 };
@@ -168,10 +181,10 @@ Flags parse(const std::vector<std::string>& args) {
   f.cmd = args[0];
   // Which flags each command accepts: anything else is an error that names it.
   const std::map<std::string, std::vector<std::string>> accepted = {
-      {"run",
-       {"--left", "--right", "--weights", "-o", "--out", "--output", "--vis", "--config", "--iters",
-        "--max-disp", "--lora-alpha", "--uncertainty", "--save-iters", "--repeat", "--device",
-        "--quiet"}},
+      {"run", {"--left",       "--right",       "--weights",      "-o",        "--out",
+               "--output",     "--vis",         "--config",       "--iters",   "--max-disp",
+               "--lora-alpha", "--uncertainty", "--save-iters",   "--repeat",  "--device",
+               "--tile",       "--scale",       "--hierarchical", "--max-mem", "--quiet"}},
       {"info", {"--config", "--iters", "--max-disp", "--lora-alpha"}},
       {"convert",
        {"--config", "-o", "--out", "--output", "--half", "--iters", "--max-disp", "--lora-alpha"}},
@@ -208,7 +221,38 @@ Flags parse(const std::vector<std::string>& args) {
       f.out = value();
     else if (a == "--vis")
       f.vis = value();
-    else if (a == "--uncertainty")
+    else if (a == "--tile") {
+      const std::string v = value();
+      const auto x = v.find('x');
+      char *e1 = nullptr, *e2 = nullptr;
+      const long th = x == std::string::npos ? 0 : std::strtol(v.substr(0, x).c_str(), &e1, 10);
+      const long tw = x == std::string::npos ? 0 : std::strtol(v.substr(x + 1).c_str(), &e2, 10);
+      if (x == std::string::npos || *e1 || *e2 || th <= 16 || tw <= 16 || th % 16 || tw % 16 ||
+          th > 16384 || tw > 16384)
+        throw Error(
+            "--tile expects HxW, positive multiples of 16 larger than 16 (e.g. 512x768), got '" +
+            v + "'");
+      f.tile_h = int(th);
+      f.tile_w = int(tw);
+    } else if (a == "--scale") {
+      f.scale = parse_double(a, value());
+      if (!(f.scale > 0 && f.scale <= 1)) throw Error("--scale must be in (0, 1]");
+    } else if (a == "--hierarchical") {
+      std::string v = value(), item;
+      std::stringstream ss(v);
+      while (std::getline(ss, item, ',')) {
+        const double x = parse_double(a, item.c_str());
+        if (!(x > 0 && x <= 1))
+          throw Error("--hierarchical factors must be in (0, 1], got " + item);
+        if (!f.hierarchy.empty() && !(x > f.hierarchy.back()))
+          throw Error("--hierarchical factors must increase (coarse to fine), got '" + v + "'");
+        f.hierarchy.push_back(x);
+      }
+      if (f.hierarchy.empty()) throw Error("--hierarchical needs factors, e.g. 0.5,1");
+    } else if (a == "--max-mem") {
+      f.max_mem_mib = parse_double(a, value());
+      if (!(f.max_mem_mib > 0)) throw Error("--max-mem must be positive (MiB)");
+    } else if (a == "--uncertainty")
       f.uncertainty = value();
     else if (a == "--save-iters")
       f.save_iters = value();
@@ -344,26 +388,66 @@ int cmd_run(const Flags& f) {
                 model->config().name.empty() ? "custom" : model->config().name.c_str(),
                 model->config().parameters, model->config().iters, ms_since(t));
   say(buf);
-  t = std::chrono::steady_clock::now();
-  WaftGraph graph(*model, left.height, left.width);
-  std::snprintf(
-      buf, sizeof buf,
-      "graph: %zu kernels, %.1f MiB of activations (%.1f MiB without reuse), built in %.0f ms",
-      graph.graph().nodes().size(), graph.graph().memory_plan().peak_bytes / 1048576.0,
-      graph.graph().memory_plan().sum_bytes / 1048576.0, ms_since(t));
-  say(buf);
+  // Tiles, scales, hierarchy: explicit, or a tile chosen when the input does not fit.
+  InferenceOptions io;
+  io.tile_h = f.tile_h;
+  io.tile_w = f.tile_w;
+  io.factors =
+      !f.hierarchy.empty() ? f.hierarchy : std::vector<double>{f.scale > 0 ? f.scale : 1.0};
+  const size_t budget = f.max_mem_mib > 0 ? size_t(f.max_mem_mib * 1048576.0)
+                                          : size_t(dev->info().global_mem_bytes * 0.9);
+  if (io.tile_h == 0) {
+    const auto [th, tw] = fit_tile(*model, left.height, left.width, io.factors.back(), budget);
+    if (th) {
+      std::snprintf(buf, sizeof buf,
+                    "notice: the whole input needs more than %.0f MiB of device memory: using "
+                    "%dx%d tiles (--tile to choose)",
+                    budget / 1048576.0, th, tw);
+      std::fprintf(stderr, "%s\n", buf);
+      io.tile_h = th;
+      io.tile_w = tw;
+    }
+  }
   WaftOutputs out;
   const int runs = std::max(1, f.repeat);
-  for (int r = 0; r < runs; ++r) {
+  if (io.tile_h || io.factors.size() > 1 || io.factors[0] != 1.0) {
     t = std::chrono::steady_clock::now();
-    out = graph.run(left.data, right.data);
-    std::snprintf(buf, sizeof buf, "inference %d: %.1f ms", r + 1, ms_since(t));
-    std::string line = buf;
-    for (const auto& [stage, ms] : graph.stage_timings()) {
-      std::snprintf(buf, sizeof buf, " | %s %.1f", stage.c_str(), ms);
-      line += buf;
+    Inference inf(*model, left.height, left.width, io);
+    std::string levels;
+    for (size_t l = 0; l < inf.levels(); ++l) {
+      std::snprintf(buf, sizeof buf, "%s%g (%d tile%s)", l ? ", " : "", io.factors[l],
+                    inf.tiles_per_level(l), inf.tiles_per_level(l) == 1 ? "" : "s");
+      levels += buf;
     }
-    say(line + " (device ms per stage)");
+    std::snprintf(buf, sizeof buf, "levels: %s; %.1f MiB of activations at once, built in %.0f ms",
+                  levels.c_str(), inf.peak_device_bytes() / 1048576.0, ms_since(t));
+    say(buf);
+    for (int r = 0; r < runs; ++r) {
+      t = std::chrono::steady_clock::now();
+      out = inf.run(left.data, right.data);
+      std::snprintf(buf, sizeof buf, "inference %d: %.1f ms", r + 1, ms_since(t));
+      say(buf);
+    }
+  } else {
+    t = std::chrono::steady_clock::now();
+    WaftGraph graph(*model, left.height, left.width);
+    std::snprintf(
+        buf, sizeof buf,
+        "graph: %zu kernels, %.1f MiB of activations (%.1f MiB without reuse), built in %.0f ms",
+        graph.graph().nodes().size(), graph.graph().memory_plan().peak_bytes / 1048576.0,
+        graph.graph().memory_plan().sum_bytes / 1048576.0, ms_since(t));
+    say(buf);
+    for (int r = 0; r < runs; ++r) {
+      t = std::chrono::steady_clock::now();
+      out = graph.run(left.data, right.data);
+      std::snprintf(buf, sizeof buf, "inference %d: %.1f ms", r + 1, ms_since(t));
+      std::string line = buf;
+      for (const auto& [stage, ms] : graph.stage_timings()) {
+        std::snprintf(buf, sizeof buf, " | %s %.1f", stage.c_str(), ms);
+        line += buf;
+      }
+      say(line + " (device ms per stage)");
+    }
   }
   write_disparity(f.out, out.height, out.width, out.disparity);
   say("wrote " + f.out);

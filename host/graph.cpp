@@ -319,10 +319,18 @@ std::vector<float> Graph::read(TensorId t) {
   return out;
 }
 
-void Graph::enqueue() {
+void Graph::enqueue() { enqueue(0, nodes_.size()); }
+
+void Graph::enqueue(size_t first, size_t last) {
   if (!compiled_) compile();
+  if (first > last || last > nodes_.size())
+    throw Error("graph: node range [" + std::to_string(first) + ", " + std::to_string(last) +
+                ") outside the " + std::to_string(nodes_.size()) + " nodes");
   cl::CommandQueue& q = device_->queue();
-  for (size_t i = 0; i < nodes_.size(); ++i) {
+  // A run starts at node 0: nodes left out of this run report no time.
+  if (first == 0) ran_nodes_.assign(nodes_.size(), 0);
+  for (size_t i = first; i < last; ++i) {
+    ran_nodes_[i] = 1;
     const NodeDesc& n = nodes_[i];
     auto range = [](const std::vector<size_t>& v) {
       if (v.empty()) return cl::NullRange;
@@ -346,6 +354,7 @@ std::vector<NodeTiming> Graph::node_timings() const {
   std::vector<NodeTiming> out;
   if (!options_.profile || !ran_) return out;
   for (size_t i = 0; i < nodes_.size(); ++i) {
+    if (i >= ran_nodes_.size() || !ran_nodes_[i]) continue;
     NodeTiming t{nodes_[i].name, nodes_[i].family, 0, nodes_[i].flops};
     cl_try("reading the profile of node '" + nodes_[i].name + "'", [&] {
       const cl_ulong s = events_[i].getProfilingInfo<CL_PROFILING_COMMAND_START>();

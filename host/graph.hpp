@@ -141,6 +141,9 @@ class Graph {
   void write_async(TensorId t, const float* data);
   std::vector<float> read(TensorId t);
   void enqueue();  // every node, in order, no host wait
+  // Nodes [first, last) only (a run in segments, e.g. one iteration at a time); a segment
+  // starting at node 0 begins a new run for the timings.
+  void enqueue(size_t first, size_t last);
   void finish();   // the one wait
   void run() {
     enqueue();
@@ -154,7 +157,7 @@ class Graph {
   const std::vector<NodeDesc>& nodes() const { return nodes_; }
   int tensor_count() const { return static_cast<int>(tensors_.size()); }
   const MemoryPlan& memory_plan() const { return plan_; }
-  // Timings of the last run (requires GraphOptions::profile).
+  // Timings of the nodes of the last run (requires GraphOptions::profile).
   std::vector<NodeTiming> node_timings() const;
   std::vector<FamilyTiming> family_timings() const;
   // True when a and b were given overlapping bytes of the arena.
@@ -174,6 +177,7 @@ class Graph {
   std::vector<NodeDesc> nodes_;
   std::vector<cl::Kernel> kernels_;
   std::vector<cl::Event> events_;
+  std::vector<char> ran_nodes_;  // nodes enqueued in the current run
   cl::Buffer arena_;
   MemoryPlan plan_;
   bool compiled_ = false;

@@ -1,5 +1,6 @@
 #include "model/waft.hpp"
 
+#include <chrono>
 #include <cmath>
 
 #include "host/ops/attention.hpp"
@@ -444,6 +445,55 @@ std::vector<std::pair<std::string, double>> WaftGraph::stage_timings() const {
   return out;
 }
 
+WaftOutputs WaftGraph::run_anytime(const std::vector<float>& left, const std::vector<float>& right,
+                                   const std::vector<float>* disp_init,
+                                   const AnytimeOptions& o) {
+  const int T = static_cast<int>(iter_disp_.size());
+  if (T == 0) return run(left, right, disp_init);
+  const auto clock = o.clock_ms ? o.clock_ms : [] {
+    return std::chrono::duration<double, std::milli>(
+               std::chrono::steady_clock::now().time_since_epoch())
+        .count();
+  };
+  // Node ranges of the stages: everything before "iteration 1", then each iteration.
+  std::vector<size_t> begin(T + 1, stages_.size());
+  for (size_t i = stages_.size(); i-- > 0;)
+    for (int t = 0; t < T; ++t)
+      if (stages_[i] == "iteration " + std::to_string(t + 1)) begin[t] = i;
+  graph_.write(left_, left);
+  graph_.write(right_, right);
+  if ((disp_init != nullptr) != (disp_init_ != kNoTensor))
+    throw Error(disp_init_ != kNoTensor ? "this graph was built for a warm start: give disp_init"
+                                        : "this graph was built without a warm start");
+  if (disp_init) graph_.write(disp_init_, *disp_init);
+  const double t0 = clock();
+  graph_.enqueue(0, begin[0]);
+  graph_.finish();  // so that the first iteration's time is its own
+  WaftOutputs out;
+  out.height = height_;
+  out.width = width_;
+  double iteration_ms = last_iteration_ms_;
+  int done = 0;
+  for (int t = 0; t < T; ++t) {
+    const double start = clock();
+    if (t > 0 && !next_iteration_fits(start - t0, iteration_ms, o.budget_ms)) break;
+    graph_.enqueue(begin[t], t + 1 < T ? begin[t + 1] : graph_.nodes().size());
+    std::vector<float> d = graph_.read(iter_disp_[t]);  // waits for the iteration
+    iteration_ms = clock() - start;
+    done = t + 1;
+    out.iter_disparity.push_back(d);
+    const bool more = !o.on_iteration || o.on_iteration(t, out.iter_disparity.back());
+    if (!more) break;
+  }
+  last_iteration_ms_ = iteration_ms;
+  out.iterations = done;
+  for (int t = 0; t < done; ++t) out.iter_info.push_back(graph_.read(iter_info_[t]));
+  for (int t = 0; t < done; ++t) out.iter_uncertainty.push_back(graph_.read(iter_unc_[t]));
+  out.disparity = out.iter_disparity.back();
+  out.uncertainty = out.iter_uncertainty.back();
+  return out;
+}
+
 TensorId WaftGraph::intermediate(const std::string& name) const {
   auto it = named_.find(name);
   return it == named_.end() ? kNoTensor : it->second;
@@ -470,6 +520,7 @@ WaftOutputs WaftGraph::run(const std::vector<float>& left, const std::vector<flo
   for (TensorId t : iter_disp_) out.iter_disparity.push_back(graph_.read(t));
   for (TensorId t : iter_info_) out.iter_info.push_back(graph_.read(t));
   for (TensorId t : iter_unc_) out.iter_uncertainty.push_back(graph_.read(t));
+  out.iterations = static_cast<int>(iter_disp_.size());
   if (options_.read_init_logits) out.init_logits = graph_.read(init_);
   return out;
 }

@@ -2,6 +2,7 @@
 // into a shared constant pool), and one graph per input size, built once and replayed.
 #pragma once
 
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -49,7 +50,23 @@ struct WaftOutputs {
   std::vector<std::vector<float>> iter_info;         // T x [H, W, 4]
   std::vector<std::vector<float>> iter_uncertainty;  // T x [H, W]
   std::vector<float> init_logits;                    // [H, W, bins] (when requested)
+  int iterations = 0;  // regression steps run (anytime runs may stop early)
 };
+
+// Anytime inference: a callback after every regression iteration with that iteration's
+// full-resolution disparity [H, W] (return false to stop there), and a latency budget: the next
+// iteration is skipped when the time spent plus one iteration's measured cost would exceed it.
+struct AnytimeOptions {
+  std::function<bool(int iteration, const std::vector<float>& disparity)> on_iteration;
+  double budget_ms = 0;              // 0: no budget
+  std::function<double()> clock_ms;  // injectable for tests; default: steady clock
+};
+
+// The budget rule alone: with `elapsed_ms` spent and iterations costing `iteration_ms`, does
+// one more fit in `budget_ms`? (At least one iteration always runs.)
+inline bool next_iteration_fits(double elapsed_ms, double iteration_ms, double budget_ms) {
+  return budget_ms <= 0 || elapsed_ms + iteration_ms <= budget_ms;
+}
 
 struct WaftGraphOptions {
   bool keep_intermediates = false;  // mark the named intermediates as outputs (for parity tests)
@@ -71,6 +88,11 @@ class WaftGraph {
   // Enqueues everything, waits once, reads the outputs.
   WaftOutputs run(const std::vector<float>& left, const std::vector<float>& right,
                   const std::vector<float>* disp_init = nullptr);
+
+  // The same, one iteration at a time (a host wait after each: the callback gets the
+  // disparity), stopping early on the callback's word or the budget.
+  WaftOutputs run_anytime(const std::vector<float>& left, const std::vector<float>& right,
+                          const std::vector<float>* disp_init, const AnytimeOptions& options);
 
   // The graph's tensors, for pipelines that feed and read it on the device (tiled inference).
   TensorId left_input() const { return left_; }
@@ -103,6 +125,7 @@ class WaftGraph {
   std::map<std::string, TensorId> named_;
   std::vector<std::string> stages_;       // per node
   std::vector<std::string> stage_names_;  // in build order
+  double last_iteration_ms_ = 0;          // measured by the last anytime run
   friend class WaftBuilder;
 };
 

@@ -126,6 +126,43 @@ TEST_CASE("cli: --hierarchical with --tile matches the official result; --max-me
   fs::remove_all(d);
 }
 
+TEST_CASE("cli: video writes one disparity per frame, warm starts after the first") {
+  const std::string T = std::string(WAFT_TEST_DATA) + "/official-tiny-s";
+  const fs::path d = scratch();
+  fs::create_directories(d / "l");
+  fs::create_directories(d / "r");
+  for (int i = 0; i < 3; ++i) {
+    char n[16];
+    std::snprintf(n, sizeof n, "%06d.png", i);
+    fs::copy_file(T + "/in_53x75/left.png", d / "l" / n);
+    fs::copy_file(T + "/in_53x75/right.png", d / "r" / n);
+  }
+  const std::string args = "video --weights " + T + "/model.pth --config " + T +
+                           "/config.yaml --left-seq " + (d / "l" / "%06d.png").string() +
+                           " --right-seq " + (d / "r" / "%06d.png").string() + " --out-dir " +
+                           (d / "out").string();
+  const Result cold = sh(args);
+  REQUIRE_MESSAGE(cold.rc == 0, cold.output);
+  CHECK(cold.output.find("3 frames; per-frame latency: full") != std::string::npos);
+  int h = 0, w = 0;
+  const auto first = read_pfm((d / "out" / "disp_000000.pfm").string(), h, w);
+  const auto third = read_pfm((d / "out" / "disp_000002.pfm").string(), h, w);
+  CHECK(first == third);  // the same pair three times, no warm start: the same result
+  const Result warm = sh(args + " --warm-start");
+  REQUIRE_MESSAGE(warm.rc == 0, warm.output);
+  CHECK(warm.output.find("frame 1:") != std::string::npos);
+  CHECK(warm.output.find("(warm start)") != std::string::npos);
+  CHECK(warm.output.find("warm start") != std::string::npos);
+  CHECK(fs::exists(d / "out" / "disp_000002.pfm"));
+  const Result bad =
+      sh("video --weights " + T + "/model.pth --left-seq /nonexistent/%06d.png --right-seq " +
+         (d / "r" / "%06d.png").string() + " --out-dir " + (d / "out2").string());
+  CHECK(bad.rc != 0);
+  CHECK_MESSAGE(bad.output.find("cannot open as an image sequence or video") != std::string::npos,
+                bad.output);
+  fs::remove_all(d);
+}
+
 TEST_CASE("cli: bad input gives a clear message, a non-zero exit and no output file") {
   const std::string T = std::string(WAFT_TEST_DATA) + "/official-tiny-s";
   const fs::path d = scratch();
@@ -168,6 +205,8 @@ TEST_CASE("cli: bad input gives a clear message, a non-zero exit and no output f
        "must increase"},
       {"run --weights " + T + "/model.pth" + pair + " --out " + out + " --max-mem 1",
        "not even a 32x32 tile fits"},
+      {"run --weights " + T + "/model.pth" + pair + " --out " + out + " --budget-ms 0",
+       "--budget-ms must be positive"},
       {"frobnicate", "unknown command"},
   };
   for (const Case& c : cases) {

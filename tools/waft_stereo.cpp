@@ -9,6 +9,8 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
 #include <optional>
 #include <sstream>
 #include <string>
@@ -42,6 +44,9 @@ Usage:
   waft-stereo convert MODEL.pth [--config CFG.yaml] -o MODEL.safetensors [--half]
         merge LoRA and write float32 (or float16) weights with the resolved configuration in
         the metadata, so that run needs no YAML
+  waft-stereo video --weights MODEL --left-seq L --right-seq R --out-dir DIR [options]
+        one disparity per frame of two image sequences (printf patterns such as
+        left/%06d.png) or two video files, written as DIR/disp_<frame>.<format>
   waft-stereo devices
         list every OpenCL device with its capabilities
   waft-stereo demo [--tokens N] [--width C] [--repeat N]
@@ -63,6 +68,8 @@ Options of run, info and convert:
   --scale F           run: run at F times the size (0 < F <= 1), outputs resized back
   --hierarchical F1,F2,...  run: coarse to fine scales, each starting from the previous result
                       (official heirarchical_inference); combinable with --tile
+  --budget-ms B       run: stop iterating once the next iteration would exceed B ms (measured
+                      per-iteration latency); the output says how many iterations ran
   --max-mem MiB       run: device memory to plan for (default: the device's); an input that
                       does not fit is tiled automatically, with a notice
   --half              convert: store float16
@@ -70,6 +77,12 @@ Options of run, info and convert:
                       "platform / device name"; default: WAFT_DEVICE, else the first GPU, else
                       the first CPU device (PoCL)
   --quiet             run: no progress lines
+
+Options of video:
+  --warm-start        start each frame from the previous frame's disparity (no classification
+                      step after the first frame); per-frame latency of both modes is printed
+  --format F          pfm (default), npy or png (16-bit, disparity x 256)
+  --max-frames N      stop after N frames
 
 Environment:
   WAFT_DEVICE       default device spec
@@ -164,6 +177,10 @@ struct Flags {
   double scale = 0;               // 0: not given
   std::vector<double> hierarchy;  // --hierarchical
   double max_mem_mib = 0;         // 0: the device's memory
+  double budget_ms = 0;           // --budget-ms
+  std::string left_seq, right_seq, out_dir, format = "pfm";
+  bool warm_start = false;
+  int max_frames = 0;
   bool half = false, quiet = false;
   Overrides overrides;
 };
@@ -181,13 +198,18 @@ Flags parse(const std::vector<std::string>& args) {
   f.cmd = args[0];
   // Which flags each command accepts: anything else is an error that names it.
   const std::map<std::string, std::vector<std::string>> accepted = {
-      {"run", {"--left",       "--right",       "--weights",      "-o",        "--out",
-               "--output",     "--vis",         "--config",       "--iters",   "--max-disp",
-               "--lora-alpha", "--uncertainty", "--save-iters",   "--repeat",  "--device",
-               "--tile",       "--scale",       "--hierarchical", "--max-mem", "--quiet"}},
+      {"run",
+       {"--left",       "--right",     "--weights", "-o",         "--out",        "--output",
+        "--vis",        "--config",    "--iters",   "--max-disp", "--lora-alpha", "--uncertainty",
+        "--save-iters", "--repeat",    "--device",  "--tile",     "--scale",      "--hierarchical",
+        "--max-mem",    "--budget-ms", "--quiet"}},
       {"info", {"--config", "--iters", "--max-disp", "--lora-alpha"}},
       {"convert",
        {"--config", "-o", "--out", "--output", "--half", "--iters", "--max-disp", "--lora-alpha"}},
+      {"video",
+       {"--weights", "--config", "--left-seq", "--right-seq", "--out-dir", "--format",
+        "--warm-start", "--iters", "--max-disp", "--lora-alpha", "--device", "--max-frames",
+        "--quiet"}},
       {"devices", {}},
       {"demo", {"--device", "--tokens", "--width", "--repeat"}}};
   auto acc = accepted.find(f.cmd);
@@ -249,6 +271,23 @@ Flags parse(const std::vector<std::string>& args) {
         f.hierarchy.push_back(x);
       }
       if (f.hierarchy.empty()) throw Error("--hierarchical needs factors, e.g. 0.5,1");
+    } else if (a == "--budget-ms") {
+      f.budget_ms = parse_double(a, value());
+      if (!(f.budget_ms > 0)) throw Error("--budget-ms must be positive");
+    } else if (a == "--left-seq") {
+      f.left_seq = value();
+    } else if (a == "--right-seq") {
+      f.right_seq = value();
+    } else if (a == "--out-dir") {
+      f.out_dir = value();
+    } else if (a == "--format") {
+      f.format = value();
+      if (f.format != "pfm" && f.format != "npy" && f.format != "png")
+        throw Error("--format expects pfm, npy or png, got '" + f.format + "'");
+    } else if (a == "--warm-start") {
+      f.warm_start = true;
+    } else if (a == "--max-frames") {
+      f.max_frames = parse_positive(a, value());
     } else if (a == "--max-mem") {
       f.max_mem_mib = parse_double(a, value());
       if (!(f.max_mem_mib > 0)) throw Error("--max-mem must be positive (MiB)");
@@ -411,6 +450,7 @@ int cmd_run(const Flags& f) {
   WaftOutputs out;
   const int runs = std::max(1, f.repeat);
   if (io.tile_h || io.factors.size() > 1 || io.factors[0] != 1.0) {
+    if (f.budget_ms > 0) throw Error("--budget-ms works on untiled, unscaled runs only");
     t = std::chrono::steady_clock::now();
     Inference inf(*model, left.height, left.width, io);
     std::string levels;
@@ -439,8 +479,15 @@ int cmd_run(const Flags& f) {
     say(buf);
     for (int r = 0; r < runs; ++r) {
       t = std::chrono::steady_clock::now();
-      out = graph.run(left.data, right.data);
-      std::snprintf(buf, sizeof buf, "inference %d: %.1f ms", r + 1, ms_since(t));
+      if (f.budget_ms > 0) {
+        AnytimeOptions ao;
+        ao.budget_ms = f.budget_ms;
+        out = graph.run_anytime(left.data, right.data, nullptr, ao);
+      } else {
+        out = graph.run(left.data, right.data);
+      }
+      std::snprintf(buf, sizeof buf, "inference %d: %.1f ms, %d of %d iterations", r + 1,
+                    ms_since(t), out.iterations, model->config().iters);
       std::string line = buf;
       for (const auto& [stage, ms] : graph.stage_timings()) {
         std::snprintf(buf, sizeof buf, " | %s %.1f", stage.c_str(), ms);
@@ -474,6 +521,77 @@ int cmd_run(const Flags& f) {
   return 0;
 }
 
+int cmd_video(const Flags& f) {
+  need(f.weights, "--weights", "video");
+  need(f.left_seq, "--left-seq", "video");
+  need(f.right_seq, "--right-seq", "video");
+  need(f.out_dir, "--out-dir DIR", "video");
+  auto say = [&](const std::string& s) {
+    if (!f.quiet) std::fprintf(stderr, "%s\n", s.c_str());
+  };
+  cv::VideoCapture lcap(f.left_seq), rcap(f.right_seq);
+  if (!lcap.isOpened()) throw Error(f.left_seq + ": cannot open as an image sequence or video");
+  if (!rcap.isOpened()) throw Error(f.right_seq + ": cannot open as an image sequence or video");
+  std::filesystem::create_directories(f.out_dir);
+  auto dev = Device::open(f.device);
+  say("device: " + dev->info().name + " (" + dev->info().platform_name + ")");
+  auto model = WaftModel::load(dev, f.weights, load_options(f));
+  print_config_messages(model->config());
+  std::unique_ptr<WaftGraph> cold, warm;
+  std::vector<float> prev;
+  std::vector<double> cold_ms, warm_ms;
+  char buf[256];
+  auto to_rgb = [](const cv::Mat& bgr) {
+    cv::Mat rgb, f32;
+    cv::cvtColor(bgr, rgb, bgr.channels() == 1 ? cv::COLOR_GRAY2RGB : cv::COLOR_BGR2RGB);
+    rgb.convertTo(f32, CV_32F, rgb.depth() == CV_16U ? 1.0 / 257.0 : 1.0);
+    return std::vector<float>(f32.ptr<float>(), f32.ptr<float>() + f32.total() * 3);
+  };
+  int frame = 0;
+  for (;; ++frame) {
+    if (f.max_frames && frame >= f.max_frames) break;
+    cv::Mat l, r;
+    if (!lcap.read(l) || !rcap.read(r)) break;
+    if (l.size() != r.size())
+      throw Error("frame " + std::to_string(frame) + ": left and right differ in size");
+    if (!cold) {
+      cold = std::make_unique<WaftGraph>(*model, l.rows, l.cols);
+      if (f.warm_start) {
+        WaftGraphOptions wo;
+        wo.disp_init = true;
+        warm = std::make_unique<WaftGraph>(*model, l.rows, l.cols, wo);
+      }
+      say("size " + std::to_string(l.cols) + "x" + std::to_string(l.rows) + ", graphs built");
+    } else if (l.rows != cold->height() || l.cols != cold->width()) {
+      throw Error("frame " + std::to_string(frame) + " changes size");
+    }
+    const auto t = std::chrono::steady_clock::now();
+    const bool use_warm = warm && !prev.empty();
+    const WaftOutputs out =
+        use_warm ? warm->run(to_rgb(l), to_rgb(r), &prev) : cold->run(to_rgb(l), to_rgb(r));
+    const double ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
+    (use_warm ? warm_ms : cold_ms).push_back(ms);
+    prev = out.disparity;
+    std::snprintf(buf, sizeof buf, "%s/disp_%06d.%s", f.out_dir.c_str(), frame, f.format.c_str());
+    write_disparity(buf, out.height, out.width, out.disparity);
+    std::snprintf(buf + 128, 128, "frame %d: %.1f ms (%s)", frame, ms,
+                  use_warm ? "warm start" : "full");
+    say(buf + 128);
+  }
+  if (frame == 0) throw Error("no frames read from " + f.left_seq);
+  auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.empty() ? 0.0 : v[v.size() / 2];
+  };
+  std::printf("%d frames; per-frame latency: full %.1f ms median over %zu", frame, median(cold_ms),
+              cold_ms.size());
+  if (!warm_ms.empty())
+    std::printf(", warm start %.1f ms median over %zu", median(warm_ms), warm_ms.size());
+  std::printf("\n");
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -497,6 +615,7 @@ int main(int argc, char** argv) {
     if (f.cmd == "demo") return cmd_demo(f.device, f.tokens, f.width, f.repeat ? f.repeat : 3);
     if (f.cmd == "info") return cmd_info(f);
     if (f.cmd == "convert") return cmd_convert(f);
+    if (f.cmd == "video") return cmd_video(f);
     return cmd_run(f);
   } catch (const std::exception& e) {
     std::cerr << "waft-stereo: error: " << e.what() << "\n";

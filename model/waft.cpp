@@ -280,6 +280,8 @@ void WaftBuilder::build() {
 
   // 2. DINOv2: resize to the 14-pixel grid, patchify (LoRA merged), tokens + positional embedding.
   const TensorId r14 = ops::resize_bilinear(g_, "resize14", imgs, 14 * h, 14 * w);
+  name("enc_input", imgs);
+  name("dino_input", r14);
   const auto pw = conv_w(enc + ".patch_embed.proj", 3, D, c_.patch);
   const TensorId patches = ops::conv2d(g_, enc + ".patch_embed", r14, pw, c_.patch, 0);
   const HostTensor& pos =
@@ -317,6 +319,12 @@ void WaftBuilder::build() {
       const TensorId hid = g_.tensor(tn + ".pair", Shape{1, h, w, 2 * D});
       ops::copy3d(g_, tn + ".pair", n, {D, T * D, D}, hid, {0, D, 2 * D}, 2, h * w, D);
       name(tn, fm);
+      if (o_.options_.keep_intermediates) {
+        // The normed class tokens (unused by WAFT; kept for comparison with the references).
+        const TensorId cls_n = g_.tensor("enc_cls" + std::to_string(i), Shape{2, 1, 1, D});
+        ops::copy3d(g_, "enc_cls" + std::to_string(i), n, {0, T * D, D}, cls_n, {0, D, D}, 2, 1, D);
+        name("enc_cls" + std::to_string(i), cls_n);
+      }
       fm_feats.push_back(fm);
       hid_feats.push_back(hid);
     }

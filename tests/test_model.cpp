@@ -89,8 +89,6 @@ void check_fixture(const std::string& root) {
         compare(n, out.iter_disparity.at(std::stoul(n.substr(17))));
       else if (n.rfind("delta_info_preds_", 0) == 0)
         compare(n, out.iter_info.at(std::stoul(n.substr(17))));
-      else if (n.rfind("enc_cls", 0) == 0 || n == "enc_input" || n == "dino_input")
-        continue;  // not kept
       else {
         const TensorId t = graph.intermediate(n);
         REQUIRE_MESSAGE(t != kNoTensor, "no tensor for reference " << n);

@@ -83,6 +83,8 @@ void check_fixture(const std::string& root) {
       const std::string n = f.substr(0, f.size() - 8);
       if (n == "disp_pred")
         compare(n, out.disparity);
+      else if (n.rfind("tiled_", 0) == 0)
+        continue;  // inference()/heirarchical_inference() references: test_inference.cpp
       else if (n == "init")
         compare(n, out.init_logits);
       else if (n.rfind("delta_disp_preds_", 0) == 0)

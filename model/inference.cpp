@@ -83,6 +83,8 @@ Inference::Inference(WaftModel& model, int H, int W, InferenceOptions o)
   }
   auto dev = model_.device();
   const int T = model_.config().iters;
+  // Iterations whose outputs are blended and returned: all, or the last only.
+  const int first_kept = options_.all_iterations ? 0 : T - 1;
   if (T < 1 && (tiled || options_.factors.size() > 1 || options_.factors[0] != 1.0))
     throw Error("tiled, scaled and hierarchical inference need at least one iteration");
   GraphOptions go;
@@ -159,7 +161,7 @@ Inference::Inference(WaftModel& model, int H, int W, InferenceOptions o)
         pre.mark_output(PD);
       }
       std::vector<TensorId> acc_disp, acc_info;
-      for (int t = 0; t < T; ++t) {
+      for (int t = first_kept; t < T; ++t) {
         acc_disp.push_back(
             pre.tensor(lv + ".acc.disp" + std::to_string(t), Shape{1, L->Hq, L->Wq, 1}));
         acc_info.push_back(
@@ -195,13 +197,14 @@ Inference::Inference(WaftModel& model, int H, int W, InferenceOptions o)
       const TensorId win = bl.constant("window", Shape{1, th, tw, 1}, ops::gaussian_window(th, tw));
       const TensorId ones =
           bl.constant("ones", Shape{1, th, tw, 1}, std::vector<float>(size_t(th) * tw, 1.f));
-      for (int t = 0; t < T; ++t) {
+      for (int t = first_kept; t < T; ++t) {
+        const size_t k = size_t(t - first_kept);
         ops::blend_at(bl, lv + ".blend.disp" + std::to_string(t),
                       from(bl, ng, L->net->iter_disparity()[t], "d"), win, org,
-                      from(bl, pre, acc_disp[t], "ad"));
+                      from(bl, pre, acc_disp[k], "ad"));
         ops::blend_at(bl, lv + ".blend.info" + std::to_string(t),
                       from(bl, ng, L->net->iter_info()[t], "i"), win, org,
-                      from(bl, pre, acc_info[t], "ai"));
+                      from(bl, pre, acc_info[k], "ai"));
       }
       ops::blend_at(bl, lv + ".blend.weights", win, ones, org, from(bl, pre, wsum, "w"));
       bl.compile();
@@ -220,15 +223,15 @@ Inference::Inference(WaftModel& model, int H, int W, InferenceOptions o)
         ops::divide_by(post, lv + ".norm." + n, a, w);
         return ops::crop(post, lv + ".unpad." + n, a, L->pad.top, L->pad.left, L->Hs, L->Ws);
       };
-      for (int t = 0; t < T; ++t) {
-        L->iter_disp.push_back(finish(acc_disp[t], "disp" + std::to_string(t)));
-        L->iter_info.push_back(finish(acc_info[t], "info" + std::to_string(t)));
+      for (size_t k = 0; k < acc_disp.size(); ++k) {
+        L->iter_disp.push_back(finish(acc_disp[k], "disp" + std::to_string(k)));
+        L->iter_info.push_back(finish(acc_info[k], "info" + std::to_string(k)));
       }
     }
     if (!tiled) {
       L->post = std::make_unique<Graph>(dev, go);
       Graph& ng = L->net->graph();
-      for (int t = 0; t < T; ++t) {
+      for (int t = first_kept; t < T; ++t) {
         L->iter_disp.push_back(L->post->external("d" + std::to_string(t),
                                                  ng.shape(L->net->iter_disparity()[t]),
                                                  ng.desc(L->net->iter_disparity()[t]).buffer));
@@ -239,7 +242,7 @@ Inference::Inference(WaftModel& model, int H, int W, InferenceOptions o)
     }
     // Back to the input size (bilinear, align_corners=True); disparities divided by the factor.
     Graph& post = *L->post;
-    for (int t = 0; t < T; ++t) {
+    for (size_t t = 0; t < L->iter_disp.size(); ++t) {
       const std::string n = lv + ".out" + std::to_string(t);
       const TensorId d = ops::resize_bilinear(post, n + ".disp.resize", L->iter_disp[t], H, W);
       L->iter_disp[t] = ops::unary(post, n + ".disp", d, ops::Act::None, float(1.0 / f), 0.f);

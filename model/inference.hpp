@@ -19,6 +19,9 @@ struct InferenceOptions {
   int tile_h = 0, tile_w = 0;   // 0: no tiling; else positive multiples of 16
   std::vector<double> factors;  // coarse to fine, each in (0, 1]; empty: {1}
   bool profile = true;
+  // Blend and return every iteration's outputs (the official inference() does); false keeps
+  // only the last iteration's, so full-resolution buffers stay few at high resolution.
+  bool all_iterations = false;
 };
 
 class Inference {

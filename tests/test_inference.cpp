@@ -92,6 +92,7 @@ TEST_CASE("inference: one tile covering the image equals the untiled forward") {
   InferenceOptions o;
   o.tile_h = 64;
   o.tile_w = 96;
+  o.all_iterations = true;
   Inference tiled(*tiny_model(), 64, 96, o);
   CHECK(tiled.tiles_per_level(0) == 1);
   const WaftOutputs b = tiled.run(left.data, right.data);
@@ -101,6 +102,15 @@ TEST_CASE("inference: one tile covering the image equals the untiled forward") {
     test::check_close(b.iter_info[t], a.iter_info[t], 1e-7, 4e-7,
                       "tile == image: info " + std::to_string(t));
   test::check_close(b.uncertainty, a.uncertainty, 1e-7, 4e-7, "tile == image: uncertainty");
+  REQUIRE(b.iter_disparity.size() == 2);
+  test::check_close(b.iter_disparity[0], a.iter_disparity[0], 0, 4e-7,
+                    "tile == image: iteration 0");
+  // By default only the last iteration is blended and returned.
+  o.all_iterations = false;
+  Inference last_only(*tiny_model(), 64, 96, o);
+  const WaftOutputs c = last_only.run(left.data, right.data);
+  CHECK(c.iter_disparity.size() == 1);
+  CHECK(c.disparity == b.disparity);
 }
 
 TEST_CASE("inference: bad tiles and factors are refused") {

@@ -338,10 +338,15 @@ void Graph::enqueue(size_t first, size_t last) {
       if (v.size() == 2) return cl::NDRange(v[0], v[1]);
       return cl::NDRange(v[0], v[1], v[2]);
     };
-    cl_try("enqueueing node '" + n.name + "' (" + n.family + "/" + n.kernel + ")", [&] {
+    // The hot path: the error text is only built when the enqueue fails.
+    try {
       q.enqueueNDRangeKernel(kernels_[i], cl::NullRange, range(n.global), range(n.local), nullptr,
                              options_.profile ? &events_[i] : nullptr);
-    });
+    } catch (const cl::Error& e) {
+      throw Error("enqueueing node '" + n.name + "' (" + n.family + "/" + n.kernel + "): " +
+                      e.what() + " returned " + cl_error_name(e.err()),
+                  e.err());
+    }
   }
   ran_ = true;
 }

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <unordered_map>
 
 #include "host/error.hpp"
 
@@ -31,15 +32,15 @@ const std::vector<std::string> kAllowed = {
     "torch.BoolStorage",
 };
 
-PyRef make(PyValue::Kind k) {
-  auto v = std::make_shared<PyValue>();
-  v->kind = k;
-  return v;
-}
-
 class Unpickler {
  public:
-  Unpickler(const uint8_t* d, size_t n) : d_(d), n_(n) {}
+  Unpickler(const uint8_t* d, size_t n, PickleDocument& doc) : d_(d), n_(n), doc_(doc) {}
+
+  PyRef make(PyValue::Kind k) {
+    PyValue* v = doc_.make();
+    v->kind = k;
+    return v;
+  }
 
   PyRef run() {
     for (;;) {
@@ -313,7 +314,7 @@ class Unpickler {
   PyRef pop(size_t at) {
     if (stack_.empty() || (!marks_.empty() && stack_.size() <= marks_.back()))
       fail(at, "stack underflow");
-    PyRef v = std::move(stack_.back());
+    PyRef v = stack_.back();
     stack_.pop_back();
     return v;
   }
@@ -340,15 +341,16 @@ class Unpickler {
     if (items.size() % 2) fail(at, "odd number of dict items");
     for (size_t j = 0; j < items.size(); j += 2) dict.dict.emplace_back(items[j], items[j + 1]);
   }
+  // A map, not a vector (as Python's memo dict): a pickle may name memo index 2^32-1 without
+  // storing that many; MEMOIZE uses the entry count, as Python does.
   void memo_put(size_t idx, size_t at) {
-    if (idx >= kMaxMemo) fail(at, "memo index " + std::to_string(idx) + " too large");
-    if (memo_.size() <= idx) memo_.resize(idx + 1);
+    if (memo_.size() >= kMaxMemo && !memo_.count(idx)) fail(at, "too many memo entries");
     memo_[idx] = top(at);
   }
   void memo_get(size_t idx, size_t at) {
-    if (idx >= memo_.size() || !memo_[idx])
-      fail(at, "memo index " + std::to_string(idx) + " unset");
-    push(memo_[idx]);
+    auto it = memo_.find(idx);
+    if (it == memo_.end()) fail(at, "memo index " + std::to_string(idx) + " unset");
+    push(it->second);
   }
   PyRef global(const std::string& module, const std::string& name, size_t at) {
     const std::string full = module + "." + name;
@@ -419,7 +421,8 @@ class Unpickler {
   size_t pos_ = 0;
   std::vector<PyRef> stack_;
   std::vector<size_t> marks_;
-  std::vector<PyRef> memo_;
+  std::unordered_map<size_t, PyRef> memo_;
+  PickleDocument& doc_;
 };
 
 }  // namespace
@@ -433,12 +436,19 @@ const char* PyValue::kind_name() const {
 const PyValue* PyValue::get(const std::string& key) const {
   if (kind != Kind::Dict) return nullptr;
   for (const auto& [k, v] : dict)
-    if (k->kind == Kind::String && k->s == key) return v.get();
+    if (k->kind == Kind::String && k->s == key) return v;
   return nullptr;
 }
 
-PyRef unpickle(const uint8_t* data, size_t size) {
-  return Unpickler(data, size).run();
+PyValue* PickleDocument::make() {
+  values_.push_back(std::make_unique<PyValue>());
+  return values_.back().get();
+}
+
+std::unique_ptr<PickleDocument> unpickle(const uint8_t* data, size_t size) {
+  auto doc = std::make_unique<PickleDocument>();
+  doc->set_root(Unpickler(data, size, *doc).run());
+  return doc;
 }
 
 const std::vector<std::string>& pickle_allowed_globals() {

@@ -15,7 +15,10 @@
 namespace waft {
 
 struct PyValue;
-using PyRef = std::shared_ptr<PyValue>;
+// Values point at each other with plain pointers into one arena owned by the PickleDocument:
+// a hostile pickle can build cycles (a list appended to itself), which reference counting
+// would leak.
+using PyRef = PyValue*;
 
 // A tensor as described by the pickle: which storage, its element type, and the view into it.
 struct PickledTensor {
@@ -54,8 +57,20 @@ struct PyValue {
   const PyValue* get(const std::string& key) const;
 };
 
+// Every value of one unpickled file; root() is what STOP returned.
+class PickleDocument {
+ public:
+  const PyValue& root() const { return *root_; }
+  PyValue* make();
+  void set_root(PyValue* r) { root_ = r; }
+
+ private:
+  std::vector<std::unique_ptr<PyValue>> values_;
+  PyValue* root_ = nullptr;
+};
+
 // Parses a pickle. Throws waft::Error naming the offending opcode or global and its offset.
-PyRef unpickle(const uint8_t* data, size_t size);
+std::unique_ptr<PickleDocument> unpickle(const uint8_t* data, size_t size);
 
 // The globals the unpickler accepts, as "module.name".
 const std::vector<std::string>& pickle_allowed_globals();

@@ -193,13 +193,13 @@ LoadedWeights load_pth(const std::string& path) {
   }
   if (pkl < 0) throw Error(path + ": ZIP archive without <folder>/data.pkl: not a torch.save file");
   const std::vector<uint8_t> pickle = read_entry(z.get(), pkl, path, prefix + "data.pkl");
-  PyRef top;
+  std::unique_ptr<PickleDocument> doc;
   try {
-    top = unpickle(pickle.data(), pickle.size());
+    doc = unpickle(pickle.data(), pickle.size());
   } catch (const Error& e) {
     throw Error(path + ": " + e.what());
   }
-  const PyValue& sd = state_dict_of(*top, path);
+  const PyValue& sd = state_dict_of(doc->root(), path);
   LoadedWeights out;
   out.format = "pth";
   std::map<std::string, std::vector<uint8_t>> storages;  // read each storage once

@@ -1,0 +1,26 @@
+# libFuzzer targets for the loaders (clang only):
+#   CC=clang CXX=clang++ cmake -S fuzz -B build-fuzz && cmake --build build-fuzz
+#   ./build-fuzz/fuzz_unpickle fuzz/corpus/unpickle -max_total_time=60
+cmake_minimum_required(VERSION 3.18)
+project(waft_fuzz LANGUAGES CXX)
+set(CMAKE_CXX_STANDARD 17)
+if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  message(FATAL_ERROR "the fuzz targets need clang (CXX=clang++)")
+endif()
+set(ROOT ${CMAKE_CURRENT_SOURCE_DIR}/..)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
+find_package(nlohmann_json REQUIRED)
+find_package(yaml-cpp REQUIRED)
+set(SAN -fsanitize=address,undefined -fno-sanitize-recover=undefined -g -O1)
+add_library(waft_loaders STATIC ${ROOT}/host/error.cpp ${ROOT}/host/pickle.cpp
+                                ${ROOT}/host/weights.cpp ${ROOT}/model/config.cpp)
+target_include_directories(waft_loaders PUBLIC ${ROOT})
+target_compile_options(waft_loaders PUBLIC ${SAN} -fsanitize=fuzzer-no-link)
+target_link_options(waft_loaders PUBLIC -fsanitize=address,undefined)
+target_link_libraries(waft_loaders PUBLIC PkgConfig::LIBZIP nlohmann_json::nlohmann_json yaml-cpp)
+foreach(t unpickle weights yaml)
+  add_executable(fuzz_${t} fuzz_${t}.cpp)
+  target_link_libraries(fuzz_${t} PRIVATE waft_loaders)
+  target_link_options(fuzz_${t} PRIVATE -fsanitize=fuzzer)
+endforeach()

@@ -1,0 +1,5 @@
+WAFT:
+  MAX_DISP: 800
+  LOSS: ['mixlap_40']
+  ITERATIVE_MODULE:
+    TASK: [delta]

@@ -228,6 +228,23 @@ TEST_CASE("cli: bad input gives a clear message, a non-zero exit and no output f
     CHECK(r.rc != 0);
     CHECK_MESSAGE(r.output.find("delta_disp_head.fc2.weight") != std::string::npos, r.output);
     CHECK(!fs::exists(out));
+    // NaN in a weight, and a tensor of the wrong shape: refused, named.
+    LoadedWeights nanw = load_weights((d / "m.safetensors").string());
+    nanw.tensors.at("prop_bins_head.fc2.bias").data[3] = std::nanf("");
+    save_safetensors((d / "nan.safetensors").string(), nanw.tensors, nanw.metadata);
+    const Result rn =
+        sh("run --weights " + (d / "nan.safetensors").string() + pair + " --out " + out);
+    CHECK(rn.rc != 0);
+    CHECK_MESSAGE(rn.output.find("'prop_bins_head.fc2.bias' holds NaN or Inf") != std::string::npos,
+                  rn.output);
+    LoadedWeights bad = load_weights((d / "m.safetensors").string());
+    bad.tensors.at("delta_proj.fc2.weight").shape = {4, 16, 1, 1};
+    save_safetensors((d / "shape.safetensors").string(), bad.tensors, bad.metadata);
+    const Result rs =
+        sh("run --weights " + (d / "shape.safetensors").string() + pair + " --out " + out);
+    CHECK(rs.rc != 0);
+    CHECK_MESSAGE(rs.output.find("delta_proj.fc2.weight") != std::string::npos, rs.output);
+    CHECK(!fs::exists(out));
   }
   const Result help = sh("--help");
   CHECK(help.rc == 0);

@@ -439,6 +439,12 @@ WaftGraph::WaftGraph(WaftModel& model, int height, int width, WaftGraphOptions o
   if (options.disp_init && options.read_init_logits)
     throw Error("a warm-started graph has no classification logits to read");
   WaftBuilder(*this, model).build();
+  // First node of each iteration, for run_anytime's segments (found once, not per run).
+  const int T = static_cast<int>(iter_disp_.size());
+  iteration_begin_.assign(T + 1, stages_.size());
+  for (size_t i = stages_.size(); i-- > 0;)
+    for (int t = 0; t < T; ++t)
+      if (stages_[i] == "iteration " + std::to_string(t + 1)) iteration_begin_[t] = i;
   if (options.compile) graph_.compile();
 }
 
@@ -454,8 +460,7 @@ std::vector<std::pair<std::string, double>> WaftGraph::stage_timings() const {
 }
 
 WaftOutputs WaftGraph::run_anytime(const std::vector<float>& left, const std::vector<float>& right,
-                                   const std::vector<float>* disp_init,
-                                   const AnytimeOptions& o) {
+                                   const std::vector<float>* disp_init, const AnytimeOptions& o) {
   const int T = static_cast<int>(iter_disp_.size());
   if (T == 0) return run(left, right, disp_init);
   const auto clock = o.clock_ms ? o.clock_ms : [] {
@@ -463,11 +468,7 @@ WaftOutputs WaftGraph::run_anytime(const std::vector<float>& left, const std::ve
                std::chrono::steady_clock::now().time_since_epoch())
         .count();
   };
-  // Node ranges of the stages: everything before "iteration 1", then each iteration.
-  std::vector<size_t> begin(T + 1, stages_.size());
-  for (size_t i = stages_.size(); i-- > 0;)
-    for (int t = 0; t < T; ++t)
-      if (stages_[i] == "iteration " + std::to_string(t + 1)) begin[t] = i;
+  const std::vector<size_t>& begin = iteration_begin_;
   graph_.write(left_, left);
   graph_.write(right_, right);
   if ((disp_init != nullptr) != (disp_init_ != kNoTensor))

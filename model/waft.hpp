@@ -126,6 +126,7 @@ class WaftGraph {
   std::vector<std::string> stages_;       // per node
   std::vector<std::string> stage_names_;  // in build order
   double last_iteration_ms_ = 0;          // measured by the last anytime run
+  std::vector<size_t> iteration_begin_;   // first node of iteration t (T + 1 entries)
   friend class WaftBuilder;
 };
 

@@ -21,6 +21,7 @@ pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 find_package(nlohmann_json REQUIRED)
 find_package(yaml-cpp REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
+include(GNUInstallDirs)
 
 # --- kernels embedded into the binary -------------------------------------------------------
 file(GLOB WAFT_CL_SOURCES CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/kernels/*.cl")
@@ -33,23 +34,64 @@ add_custom_command(
   COMMENT "Embedding OpenCL kernels")
 
 # --- the engine library ---------------------------------------------------------------------
+# One set of objects, two libraries: `waft` (static, every internal header; tests and benchmarks)
+# and `waftstereo` (shared, exports only the public API of include/waft, which carries
+# WAFT_API; everything else is hidden).
 file(GLOB WAFT_HOST_SOURCES CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/host/*.cpp"
      "${CMAKE_SOURCE_DIR}/host/ops/*.cpp" "${CMAKE_SOURCE_DIR}/model/*.cpp")
-add_library(waft ${WAFT_HOST_SOURCES} ${WAFT_EMBEDDED})
-target_include_directories(waft PUBLIC ${CMAKE_SOURCE_DIR})
-target_compile_definitions(waft PUBLIC CL_HPP_TARGET_OPENCL_VERSION=120
-                                       CL_HPP_MINIMUM_OPENCL_VERSION=120 CL_HPP_ENABLE_EXCEPTIONS
-                                       WAFT_SOURCE_KERNELS_DIR="${CMAKE_SOURCE_DIR}/kernels")
-target_link_libraries(waft PUBLIC OpenCL::OpenCL Threads::Threads PRIVATE PkgConfig::LIBZIP
-                                                                         nlohmann_json::nlohmann_json yaml-cpp ${OpenCV_LIBS})
-target_compile_options(waft PRIVATE -Wall -Wextra)
+add_library(waft_objects OBJECT ${WAFT_HOST_SOURCES} ${WAFT_EMBEDDED})
+set_target_properties(waft_objects PROPERTIES POSITION_INDEPENDENT_CODE ON
+                                              CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)
+target_include_directories(waft_objects PUBLIC ${CMAKE_SOURCE_DIR} ${CMAKE_SOURCE_DIR}/include)
+target_compile_definitions(waft_objects PUBLIC CL_HPP_TARGET_OPENCL_VERSION=120
+                                               CL_HPP_MINIMUM_OPENCL_VERSION=120 CL_HPP_ENABLE_EXCEPTIONS
+                                               WAFT_SOURCE_KERNELS_DIR="${CMAKE_SOURCE_DIR}/kernels")
+target_link_libraries(waft_objects PUBLIC OpenCL::OpenCL Threads::Threads PkgConfig::LIBZIP
+                                          nlohmann_json::nlohmann_json yaml-cpp ${OpenCV_LIBS})
+target_compile_options(waft_objects PRIVATE -Wall -Wextra)
 
+add_library(waft STATIC)
+target_link_libraries(waft PUBLIC waft_objects)
+
+add_library(waftstereo SHARED)
+add_library(WaftStereo::waftstereo ALIAS waftstereo)
+target_link_libraries(waftstereo PRIVATE waft_objects)
+target_include_directories(waftstereo PUBLIC $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/include>
+                                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+set_target_properties(waftstereo PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION 0
+                                            EXPORT_NAME waftstereo)
+
+# The command-line program sees only the public headers (include/), as any embedding product.
 add_executable(waft-stereo tools/waft_stereo.cpp)
-target_link_libraries(waft-stereo PRIVATE waft ${OpenCV_LIBS})
+target_link_libraries(waft-stereo PRIVATE waftstereo nlohmann_json::nlohmann_json
+                                          opencv_core opencv_imgproc opencv_videoio)
 target_compile_options(waft-stereo PRIVATE -Wall -Wextra)
+set_target_properties(waft-stereo PROPERTIES INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
 add_executable(waft-make-checkpoint tools/make_checkpoint.cpp)
 target_link_libraries(waft-make-checkpoint PRIVATE waft)
 target_compile_options(waft-make-checkpoint PRIVATE -Wall -Wextra)
+
+# --- installation: library, headers, programs, CMake package, pkg-config file -------------------
+include(CMakePackageConfigHelpers)
+install(TARGETS waftstereo EXPORT WaftStereoTargets
+        LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+        RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS waft-stereo RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(FILES include/waft/stereo.h include/waft/stereo.hpp include/waft/error.hpp
+              include/waft/export.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/waft)
+set(WAFT_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/WaftStereo)
+install(EXPORT WaftStereoTargets NAMESPACE WaftStereo:: DESTINATION ${WAFT_CMAKE_DIR})
+configure_package_config_file(cmake/WaftStereoConfig.cmake.in
+                              ${CMAKE_BINARY_DIR}/WaftStereoConfig.cmake
+                              INSTALL_DESTINATION ${WAFT_CMAKE_DIR})
+write_basic_package_version_file(${CMAKE_BINARY_DIR}/WaftStereoConfigVersion.cmake
+                                 COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_BINARY_DIR}/WaftStereoConfig.cmake
+              ${CMAKE_BINARY_DIR}/WaftStereoConfigVersion.cmake DESTINATION ${WAFT_CMAKE_DIR})
+# Relocatable: the prefix is found from the .pc file's own folder (cmake --install --prefix).
+file(RELATIVE_PATH WAFT_PC_UP "/p/${CMAKE_INSTALL_LIBDIR}/pkgconfig" "/p")
+configure_file(cmake/waftstereo.pc.in ${CMAKE_BINARY_DIR}/waftstereo.pc @ONLY)
+install(FILES ${CMAKE_BINARY_DIR}/waftstereo.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
 
 # --- benchmarks -----------------------------------------------------------------------------
 if(WAFT_BUILD_BENCH)
@@ -62,6 +104,7 @@ if(WAFT_BUILD_BENCH)
   # OpenBLAS, when present, is the side-by-side reference for GEMM speed.
   find_library(OPENBLAS_LIB NAMES openblas)
   find_path(CBLAS_INCLUDE NAMES cblas.h PATH_SUFFIXES openblas)
+  install(TARGETS waft-bench RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
   if(OPENBLAS_LIB AND CBLAS_INCLUDE)
     target_compile_definitions(waft-bench-ops PRIVATE WAFT_HAVE_CBLAS=1)
     target_include_directories(waft-bench-ops PRIVATE ${CBLAS_INCLUDE})
@@ -85,7 +128,9 @@ if(WAFT_BUILD_TESTS)
   target_compile_definitions(waft-tests PRIVATE WAFT_TEST_DATA="${CMAKE_SOURCE_DIR}/tests/data"
                                                 WAFT_SHARED_DIR="${CMAKE_SOURCE_DIR}/../shared"
                                                 WAFT_CLI="$<TARGET_FILE:waft-stereo>"
-                                                WAFT_BENCH="$<TARGET_FILE:waft-bench>")
+                                                WAFT_BENCH="$<TARGET_FILE:waft-bench>"
+                                                WAFT_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+                                                WAFT_BINARY_DIR="${CMAKE_BINARY_DIR}")
   add_dependencies(waft-tests waft-stereo waft-bench)
   target_compile_options(waft-tests PRIVATE -Wall -Wextra)
   # One CTest entry per test file (doctest's --source-file filter), so failures are located and
@@ -97,4 +142,8 @@ if(WAFT_BUILD_TESTS)
       set_tests_properties(${tname} PROPERTIES TIMEOUT 900)
     endif()
   endforeach()
+  # Install into a temporary prefix and build examples/ out of tree against the package.
+  add_test(NAME test_install COMMAND bash ${CMAKE_SOURCE_DIR}/tests/install_consumer.sh
+                                     ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
+  set_tests_properties(test_install PROPERTIES TIMEOUT 900)
 endif()

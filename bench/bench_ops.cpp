@@ -3,6 +3,7 @@
 // it was found at build time. Figures go to bench/RESULTS.md; nothing here asserts a speed.
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <functional>
@@ -15,6 +16,7 @@
 #include "host/graph.hpp"
 #include "host/ops/attention.hpp"
 #include "host/ops/conv2d.hpp"
+#include "host/ops/eltwise.hpp"
 #include "host/ops/gemm.hpp"
 #ifdef WAFT_HAVE_CBLAS
 #include <cblas.h>
@@ -31,6 +33,8 @@ Usage:
   waft-bench-ops conv3x3 H W CIN COUT [options]  3x3 stride-1 convolution over a 1xHxWxCIN map
   waft-bench-ops attention B T D [options]   flash attention, heads of 64, over a [B, T, 3D] qkv
   waft-bench-ops suite [options]             the shapes recorded in bench/RESULTS.md
+  waft-bench-ops demo [TOKENS WIDTH]         a ViT MLP block (default 2040 x 384) with constant
+                                             weights: memory plan, timings, closed-form check
 
 Options:
   --device SPEC     device index or name substring (default: WAFT_DEVICE, first GPU, first CPU)
@@ -165,6 +169,49 @@ int to_int(const std::string& s) {
   return static_cast<int>(v);
 }
 
+// x + fc2(GELU(fc1(x))) with constant weights: a graph smoke check with a closed-form answer.
+int bench_demo(const std::shared_ptr<Device>& dev, int tokens, int width, int repeat) {
+  Graph g(dev);
+  std::printf("kernel styles: %s\n", g.tuning().describe().c_str());
+  // x + fc2(GELU(fc1(x))): the MLP half of a ViT block with its residual fused.
+  const TensorId x = g.input("x", Shape{1, 1, tokens, width});
+  const auto fc1 =
+      ops::upload_linear(g, "fc1", std::vector<float>(size_t(4) * width * width, 0.01f),
+                         std::vector<float>(4 * width, 0.f), 4 * width, width);
+  const auto fc2 =
+      ops::upload_linear(g, "fc2", std::vector<float>(size_t(4) * width * width, 0.01f),
+                         std::vector<float>(width, 0.f), width, 4 * width);
+  const TensorId h = ops::linear(g, "mlp.fc1", x, fc1, {ops::Act::Gelu});
+  ops::GemmEpilogue res;
+  res.residual = x;
+  const TensorId y = ops::linear(g, "mlp.fc2", h, fc2, res);
+  g.mark_output(y);
+  g.compile();
+  std::printf("graph: %zu nodes, compiled in %.1f ms (programs: %d built, %d from disk)\n",
+              g.nodes().size(), g.compile_seconds() * 1e3, dev->programs().stats().builds,
+              dev->programs().stats().disk_hits);
+  std::printf("memory: peak %.2f MiB planned, %.2f MiB if every tensor had its own buffer\n",
+              g.memory_plan().peak_bytes / 1048576.0, g.memory_plan().sum_bytes / 1048576.0);
+  g.write(x, std::vector<float>(size_t(tokens) * width, 1.f));
+  g.run();  // warm-up (first launches compile work-group functions on PoCL)
+  for (int r = 0; r < repeat; ++r) {
+    g.run();
+    double total = 0;
+    for (const auto& f : g.family_timings()) total += f.ms;
+    std::printf("run %d: %.3f ms on device\n", r + 1, total);
+  }
+  for (const auto& n : g.node_timings())
+    std::printf("  %-10s %-8s %9.3f ms %8.1f GFLOP/s\n", n.name.c_str(), n.family.c_str(), n.ms,
+                n.ms > 0 ? n.flops / (n.ms * 1e6) : 0.0);
+  const auto out = g.read(y);
+  // Every input is 1 and every weight 0.01: y = 1 + 0.01 * 4C * GELU(0.01 * C).
+  const double hval = 0.01 * width;
+  const double gelu = 0.5 * hval * (1 + std::erf(hval / std::sqrt(2.0)));
+  const double expect = 1 + 0.01 * 4 * width * gelu;
+  std::printf("check: y[0] = %.6f, expected %.6f\n", out[0], expect);
+  return std::fabs(out[0] - expect) <= 1e-3 * std::fabs(expect) ? 0 : 1;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -214,6 +261,9 @@ int main(int argc, char** argv) {
       bench_attention(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), o);
     } else if (pos[0] == "conv3x3" && pos.size() == 5) {
       bench_conv3x3(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), to_int(pos[4]), o);
+    } else if (pos[0] == "demo" && (pos.size() == 1 || pos.size() == 3)) {
+      return bench_demo(dev, pos.size() == 3 ? to_int(pos[1]) : 2040,
+                        pos.size() == 3 ? to_int(pos[2]) : 384, o.repeat);
     } else if (pos[0] == "suite") {
       // ViT-S shapes at 544x960 (2040 tokens) and square sizes.
       bench_gemm(dev, 2040, 1152, 384, o);

@@ -2,21 +2,11 @@
 // error name, the file, the flag). The C boundary, if any, maps them to codes.
 #pragma once
 
-#include <stdexcept>
 #include <string>
 
+#include "waft/error.hpp"
+
 namespace waft {
-
-class Error : public std::runtime_error {
- public:
-  explicit Error(const std::string& what, int cl_code = 0)
-      : std::runtime_error(what), cl_code_(cl_code) {}
-  // The OpenCL status code behind the error, or 0 when it did not come from OpenCL.
-  int cl_code() const { return cl_code_; }
-
- private:
-  int cl_code_;
-};
 
 // "CL_OUT_OF_RESOURCES" for -5, "CL_UNKNOWN_ERROR(-1234)" for codes outside the 1.2/3.0 list.
 std::string cl_error_name(int code);

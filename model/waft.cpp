@@ -33,17 +33,17 @@ std::string dims_str(const std::vector<int64_t>& d) {
 
 }  // namespace
 
-std::shared_ptr<WaftModel> WaftModel::load(std::shared_ptr<Device> device, const std::string& path,
-                                           const LoadOptions& options) {
+HostModel load_host_model(const std::string& path, const LoadOptions& options) {
   LoadedWeights w = load_weights(path);
   std::optional<YamlConfig> yaml;
   if (!options.config_path.empty()) yaml = read_yaml_config(options.config_path);
-  const double alpha = resolve_lora_alpha(yaml ? &*yaml : nullptr, options.overrides, w.metadata);
-  const LoraMergeReport rep = merge_lora(w.tensors, alpha);
-  ModelConfig cfg;
+  HostModel m;
+  m.format = w.format;
+  m.lora_alpha = resolve_lora_alpha(yaml ? &*yaml : nullptr, options.overrides, w.metadata);
+  m.lora = merge_lora(w.tensors, m.lora_alpha);
   try {
-    cfg =
-        resolve_config(w.tensors, yaml ? &*yaml : nullptr, options.overrides, w.metadata, rep.rank);
+    m.config = resolve_config(w.tensors, yaml ? &*yaml : nullptr, options.overrides, w.metadata,
+                              m.lora.rank);
   } catch (const Error& e) {
     throw Error(path + ": " + e.what());
   }
@@ -51,16 +51,28 @@ std::shared_ptr<WaftModel> WaftModel::load(std::shared_ptr<Device> device, const
   for (const auto& [name, t] : w.tensors)
     for (float v : t.data)
       if (!std::isfinite(v)) throw Error(path + ": tensor '" + name + "' holds NaN or Inf");
-  return std::make_shared<WaftModel>(std::move(device), std::move(w.tensors), std::move(cfg));
+  m.weights = std::make_shared<const TensorMap>(std::move(w.tensors));
+  return m;
+}
+
+std::shared_ptr<WaftModel> WaftModel::load(std::shared_ptr<Device> device, const std::string& path,
+                                           const LoadOptions& options) {
+  HostModel m = load_host_model(path, options);
+  return std::make_shared<WaftModel>(std::move(device), std::move(m.weights), std::move(m.config));
 }
 
 WaftModel::WaftModel(std::shared_ptr<Device> device, TensorMap merged, ModelConfig config)
+    : WaftModel(std::move(device), std::make_shared<const TensorMap>(std::move(merged)),
+                std::move(config)) {}
+
+WaftModel::WaftModel(std::shared_ptr<Device> device, std::shared_ptr<const TensorMap> merged,
+                     ModelConfig config)
     : device_(std::move(device)), weights_(std::move(merged)), config_(std::move(config)) {}
 
 const HostTensor& WaftModel::weight(const std::string& name,
                                     const std::vector<int64_t>& dims) const {
-  auto it = weights_.find(name);
-  if (it == weights_.end()) throw Error("checkpoint is missing tensor '" + name + "'");
+  auto it = weights_->find(name);
+  if (it == weights_->end()) throw Error("checkpoint is missing tensor '" + name + "'");
   if (it->second.data.empty() && it->second.numel() != 0)
     throw Error("tensor '" + name + "' has dtype " + it->second.dtype + ", expected float");
   if (!dims.empty() && it->second.shape != dims)

@@ -19,16 +19,33 @@ struct LoadOptions {
   Overrides overrides;
 };
 
+// A checkpoint read on the host: LoRA merged, configuration resolved, every value checked
+// finite. Device-independent, so several engines (devices, threads) share one copy.
+struct HostModel {
+  std::shared_ptr<const TensorMap> weights;
+  ModelConfig config;
+  std::string format;     // "pth" or "safetensors"
+  LoraMergeReport lora;   // modules merged and their rank
+  double lora_alpha = 0;  // the alpha they were merged with
+};
+
+// Reads .pth or .safetensors (and the YAML of options.config_path). Throws waft::Error naming
+// the file, the key or the tensor at fault.
+HostModel load_host_model(const std::string& path, const LoadOptions& options = {});
+
 class WaftModel {
  public:
   // Reads .pth or .safetensors, merges LoRA, resolves the configuration.
   static std::shared_ptr<WaftModel> load(std::shared_ptr<Device> device, const std::string& path,
                                          const LoadOptions& options = {});
   WaftModel(std::shared_ptr<Device> device, TensorMap merged, ModelConfig config);
+  // Shares the host weights of a HostModel (no copy).
+  WaftModel(std::shared_ptr<Device> device, std::shared_ptr<const TensorMap> merged,
+            ModelConfig config);
 
   const ModelConfig& config() const { return config_; }
   ModelConfig& mutable_config() { return config_; }
-  const TensorMap& weights() const { return weights_; }
+  const TensorMap& weights() const { return *weights_; }
   // The tensor `name`, checked against the expected dims (empty: any). Throws naming it.
   const HostTensor& weight(const std::string& name, const std::vector<int64_t>& dims = {}) const;
   std::shared_ptr<Device> device() const { return device_; }
@@ -36,7 +53,7 @@ class WaftModel {
 
  private:
   std::shared_ptr<Device> device_;
-  TensorMap weights_;
+  std::shared_ptr<const TensorMap> weights_;
   ModelConfig config_;
   std::shared_ptr<ConstantPool> constants_ = std::make_shared<ConstantPool>();
 };

@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -246,8 +247,39 @@ TEST_CASE("cli: bad input gives a clear message, a non-zero exit and no output f
     CHECK_MESSAGE(rs.output.find("delta_proj.fc2.weight") != std::string::npos, rs.output);
     CHECK(!fs::exists(out));
   }
-  const Result help = sh("--help");
-  CHECK(help.rc == 0);
-  CHECK(help.output.find("--save-iters") != std::string::npos);
   fs::remove_all(d);
+}
+
+TEST_CASE("cli: the --help of every subcommand lists every option it accepts") {
+  const std::vector<std::string> model = {"--config", "--iters", "--max-disp", "--lora-alpha"};
+  const std::vector<std::string> device = {"--device", "--max-mem", "--quiet", "WAFT_DEVICE"};
+  const std::map<std::string, std::vector<std::string>> options = {
+      {"run",
+       {"--weights", "--left", "--right", "--out", "--vis", "--uncertainty", "--save-iters",
+        "--calib", "--depth", "--cloud", "--z-far", "--repeat", "--tile", "--scale",
+        "--hierarchical", "--budget-ms"}},
+      {"eval",
+       {"--dataset", "--root", "--split", "--weights", "--tile", "--max-pairs", "--json", "--csv",
+        "middlebury", "eth3d", "kitti2012", "kitti2015"}},
+      {"video",
+       {"--left-seq", "--right-seq", "--out-dir", "--warm-start", "--format", "--max-frames"}},
+      {"info", {}},
+      {"convert", {"-o", "--half"}},
+      {"devices", {}}};
+  const Result overview = sh("--help");
+  CHECK(overview.rc == 0);
+  for (const auto& [cmd, flags] : options) {
+    CHECK_MESSAGE(overview.output.find("waft-stereo " + cmd) != std::string::npos, cmd);
+    const Result h = sh(cmd + " --help");
+    CHECK(h.rc == 0);
+    std::vector<std::string> all = flags;
+    if (cmd != "devices") all.insert(all.end(), model.begin(), model.end());
+    if (cmd == "run" || cmd == "eval" || cmd == "video")
+      all.insert(all.end(), device.begin(), device.end());
+    for (const auto& f : all) CHECK_MESSAGE(h.output.find(f) != std::string::npos, cmd << " " << f);
+    // And an option the command does not take is refused by name.
+    const Result bad = sh(cmd + " --no-such-flag");
+    CHECK(bad.rc != 0);
+    CHECK_MESSAGE(bad.output.find("--no-such-flag") != std::string::npos, bad.output);
+  }
 }

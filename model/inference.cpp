@@ -315,6 +315,7 @@ WaftOutputs Inference::run(const std::vector<float>& left, const std::vector<flo
   for (TensorId t : last.iter_info) out.iter_info.push_back(last.post->read(t));
   out.disparity = out.iter_disparity.back();
   out.uncertainty = last.post->read(last.uncertainty);
+  out.iterations = model_.config().iters;  // tiles and levels always run every iteration
   return out;
 }
 

@@ -206,6 +206,15 @@ Engine::Engine(const Model& model, const EngineOptions& options) : impl_(std::ma
   if (options.tile_height < 0 || options.tile_width < 0 ||
       (options.tile_height == 0) != (options.tile_width == 0))
     throw Error("tile size must give both a height and a width (or neither)");
+  if (options.tile_height && (options.tile_height <= 16 || options.tile_width <= 16 ||
+                              options.tile_height % 16 || options.tile_width % 16))
+    throw Error("tile " + std::to_string(options.tile_height) + "x" +
+                std::to_string(options.tile_width) +
+                ": tiles must be multiples of 16 larger than 16");
+  for (size_t i = 0; i < options.scales.size(); ++i)
+    if (!(options.scales[i] > 0 && options.scales[i] <= 1) ||
+        (i && !(options.scales[i] > options.scales[i - 1])))
+      throw Error("scales must lie in (0, 1] and increase (coarse to fine)");
   if (!(options.max_device_mib >= 0)) throw Error("max_device_mib must not be negative");
   impl_->model = model;
   impl_->options = options;

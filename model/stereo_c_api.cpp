@@ -104,14 +104,38 @@ const char* waft_last_error(void) {
   return last_error.c_str();
 }
 
-waft_status waft_model_load(const char* path, const char* config, waft_model** model) {
+int waft_device_count(void) {
+  int n = 0;
+  guard([&] { n = int(devices().size()); });
+  return n;
+}
+
+const char* waft_device_name(int index) {
+  thread_local std::string name;
+  name.clear();
+  guard([&] {
+    const auto all = devices();
+    if (index >= 0 && size_t(index) < all.size())
+      name = all[size_t(index)].platform + " / " + all[size_t(index)].name;
+  });
+  return name.c_str();
+}
+
+waft_status waft_model_load_ex(const char* path, const char* config, int iterations,
+                               double max_disp, waft_model** model) {
   if (!path || !model) return invalid("waft_model_load: path and model must not be NULL");
   *model = nullptr;
   return guard([&] {
     ModelOptions o;
     if (config) o.config = config;
+    if (iterations >= 0) o.iterations = iterations;
+    if (max_disp > 0) o.max_disp = max_disp;
     *model = owned(waft_model{Model::load(path, o)});
   });
+}
+
+waft_status waft_model_load(const char* path, const char* config, waft_model** model) {
+  return waft_model_load_ex(path, config, -1, 0, model);
 }
 
 void waft_model_free(waft_model* model) {
@@ -122,12 +146,38 @@ int waft_model_iterations(const waft_model* model) {
   return model ? model->model.iterations() : -1;
 }
 
+waft_engine_options waft_engine_options_default(void) {
+  waft_engine_options o;
+  o.device = nullptr;
+  o.tile_height = o.tile_width = 0;
+  o.max_device_mib = 0;
+  o.profile = 1;
+  return o;
+}
+
 waft_status waft_engine_create(const waft_model* model, const char* device, waft_engine** engine) {
-  if (!model || !engine) return invalid("waft_engine_create: model and engine must not be NULL");
+  waft_engine_options o = waft_engine_options_default();
+  o.device = device;
+  return waft_engine_create_ex(model, &o, engine);
+}
+
+waft_status waft_engine_create_ex(const waft_model* model, const waft_engine_options* options,
+                                  waft_engine** engine) {
+  if (!model || !options || !engine)
+    return invalid("waft_engine_create: model, options and engine must not be NULL");
   *engine = nullptr;
+  const int th = options->tile_height, tw = options->tile_width;
+  if ((th || tw) && (th <= 16 || tw <= 16 || th % 16 || tw % 16))
+    return invalid("waft_engine_create: tiles must be multiples of 16 larger than 16 (or 0)");
+  if (!(options->max_device_mib >= 0))
+    return invalid("waft_engine_create: max_device_mib must not be negative");
   return guard([&] {
     EngineOptions o;
-    if (device) o.device = device;
+    if (options->device) o.device = options->device;
+    o.tile_height = options->tile_height;
+    o.tile_width = options->tile_width;
+    o.max_device_mib = options->max_device_mib;
+    o.profile = options->profile != 0;
     Engine e(model->model, o);
     const std::string name = e.device().platform + " / " + e.device().name;
     *engine = owned(waft_engine{std::move(e), name});

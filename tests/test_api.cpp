@@ -101,6 +101,45 @@ TEST_CASE("api: Model and Engine reproduce the official disparity; sizes change;
     waft_model_free(m);
   }
 
+  SUBCASE("C API options: devices, iterations, tiles; the same bytes as the C++ API") {
+    REQUIRE(waft_device_count() >= 1);
+    CHECK(std::string(waft_device_name(0)).find(engine.device().name) != std::string::npos);
+    CHECK(std::string(waft_device_name(9999)).empty());
+    waft_model* m = nullptr;
+    REQUIRE(waft_model_load_ex((kRoot + "/model.pth").c_str(), (kRoot + "/config.yaml").c_str(), 1,
+                               0, &m) == WAFT_OK);
+    CHECK(waft_model_iterations(m) == 1);
+    waft_engine_options o = waft_engine_options_default();
+    o.tile_height = 50;
+    waft_engine* e = nullptr;
+    CHECK(waft_engine_create_ex(m, &o, &e) == WAFT_ERROR_INVALID_ARGUMENT);
+    CHECK(std::string(waft_last_error()).find("multiples of 16") != std::string::npos);
+    o.tile_height = 48;
+    o.tile_width = 64;
+    REQUIRE(waft_engine_create_ex(m, &o, &e) == WAFT_OK);
+    waft_image *li = nullptr, *ri = nullptr;
+    REQUIRE(waft_image_load((kRoot + "/in_64x96/left.png").c_str(), &li) == WAFT_OK);
+    REQUIRE(waft_image_load((kRoot + "/in_64x96/right.png").c_str(), &ri) == WAFT_OK);
+    waft_result* res = nullptr;
+    REQUIRE(waft_engine_run(e, li, ri, &res) == WAFT_OK);
+    CHECK(waft_result_iterations(res) == 1);
+    ModelOptions one = tiny_options();
+    one.iterations = 1;
+    EngineOptions tiles;
+    tiles.tile_height = 48;
+    tiles.tile_width = 64;
+    Engine tiled(Model::load(kRoot + "/model.pth", one), tiles);
+    const Result want = tiled.run(load_image(kRoot + "/in_64x96/left.png"),
+                                  load_image(kRoot + "/in_64x96/right.png"));
+    const float* d = waft_result_disparity(res);
+    CHECK(std::vector<float>(d, d + want.disparity.size()) == want.disparity);
+    waft_result_free(res);
+    waft_image_free(li);
+    waft_image_free(ri);
+    waft_engine_free(e);
+    waft_model_free(m);
+  }
+
   SUBCASE("warm start and an iteration callback that stops after the first iteration") {
     const Image l = load_image(kRoot + "/in_64x96/left.png");
     const Image r = load_image(kRoot + "/in_64x96/right.png");
@@ -136,6 +175,13 @@ TEST_CASE("api: failures are waft::Error in C++ and statuses with messages in C"
   unknown.device = "no-such-device-name";
   CHECK_THROWS_WITH_AS(Engine(model, unknown), doctest::Contains("no-such-device-name"),
                        waft::Error);
+  EngineOptions odd;
+  odd.tile_height = 40;
+  odd.tile_width = 64;
+  CHECK_THROWS_WITH_AS(Engine(model, odd), doctest::Contains("multiples of 16"), waft::Error);
+  EngineOptions down;
+  down.scales = {1, 0.5};
+  CHECK_THROWS_WITH_AS(Engine(model, down), doctest::Contains("increase"), waft::Error);
   Engine engine(model);
   Image a, b;
   a.height = b.height = 32;

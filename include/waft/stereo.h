@@ -51,6 +51,29 @@ WAFT_API waft_status waft_model_load(const char* path, const char* config, waft_
 WAFT_API void waft_model_free(waft_model* model);
 WAFT_API int waft_model_iterations(const waft_model* model);
 
+/* The OpenCL devices (index order of the device option), as "platform / device name"; the
+   string stays valid until the next call of waft_device_name on this thread. */
+WAFT_API int waft_device_count(void);
+WAFT_API const char* waft_device_name(int index);
+
+/* A model with options: iterations < 0 and max_disp <= 0 keep the config's values. */
+WAFT_API waft_status waft_model_load_ex(const char* path, const char* config, int iterations,
+                                        double max_disp, waft_model** model);
+
+/* Engine options; waft_engine_options_default() gives the defaults. */
+typedef struct waft_engine_options {
+  const char* device; /* index or name substring; NULL/"": the default device */
+  int tile_height;    /* overlapping tiles (multiples of 16); 0: the whole input */
+  int tile_width;
+  double max_device_mib; /* memory to plan for; 0: 90 % of the device's (then tiles) */
+  int profile;           /* non-zero: per-stage device times in results */
+} waft_engine_options;
+
+WAFT_API waft_engine_options waft_engine_options_default(void);
+WAFT_API waft_status waft_engine_create_ex(const waft_model* model,
+                                           const waft_engine_options* options,
+                                           waft_engine** engine);
+
 /* device: index or name substring, NULL/"": WAFT_DEVICE, else the first GPU, else CPU. */
 WAFT_API waft_status waft_engine_create(const waft_model* model, const char* device,
                                         waft_engine** engine);

@@ -3,7 +3,8 @@
 # prefix, builds examples/ against the installed package twice (find_package(WaftStereo) and
 # pkg-config waftstereo), runs the C and C++ programs on the tiny fixture and checks that their
 # disparities are byte-identical to what the installed waft-stereo writes for the same pair.
-# Usage: install_consumer.sh SOURCE_DIR BUILD_DIR
+# Usage: install_consumer.sh SOURCE_DIR BUILD_DIR. CFLAGS, CXXFLAGS and LDFLAGS reach both
+# builds (CMake reads them at configure time), so a sanitized library gets sanitized consumers.
 set -euo pipefail
 src=$1
 build=$2
@@ -26,10 +27,12 @@ cmake --build "$tmp/ex" -j2 > "$tmp/build.log"
 # 2. pkg-config, with plain compiler calls (an rpath so the programs find the library).
 export PKG_CONFIG_PATH=$(dirname "$pc")
 libdir=$(pkg-config --variable=libdir waftstereo)
-cc -std=c99 -Wall -Wextra -o "$tmp/stereo_c_pc" "$src/examples/stereo_c.c" \
-  $(pkg-config --cflags --libs waftstereo) -Wl,-rpath,"$libdir"
-c++ -std=c++17 -Wall -Wextra -o "$tmp/stereo_cpp_pc" "$src/examples/stereo_cpp.cpp" \
-  $(pkg-config --cflags --libs waftstereo) -Wl,-rpath,"$libdir"
+# shellcheck disable=SC2086  # the flag variables are lists of words
+cc -std=c99 -Wall -Wextra ${CFLAGS:-} -o "$tmp/stereo_c_pc" "$src/examples/stereo_c.c" \
+  $(pkg-config --cflags --libs waftstereo) ${LDFLAGS:-} -Wl,-rpath,"$libdir"
+# shellcheck disable=SC2086
+c++ -std=c++17 -Wall -Wextra ${CXXFLAGS:-} -o "$tmp/stereo_cpp_pc" "$src/examples/stereo_cpp.cpp" \
+  $(pkg-config --cflags --libs waftstereo) ${LDFLAGS:-} -Wl,-rpath,"$libdir"
 
 fx=$src/tests/data/official-tiny-s
 in=$fx/in_64x96

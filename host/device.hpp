@@ -25,8 +25,8 @@ struct DeviceInfo {
   unsigned base_addr_align_bytes = 0;   // sub-buffer origins must be multiples of this
   bool local_mem_is_dedicated = false;  // CL_LOCAL (true on GPUs), CL_GLOBAL on PoCL
   unsigned native_float_width = 1;  // CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT (8: AVX2, 16: AVX-512)
-  bool fp16 = false;                    // cl_khr_fp16
-  bool subgroups = false;               // cl_khr_subgroups or cl_intel_subgroups
+  bool fp16 = false;                // cl_khr_fp16
+  bool subgroups = false;           // cl_khr_subgroups or cl_intel_subgroups
   cl::Device device;
   cl::Platform platform;
 

@@ -145,8 +145,7 @@ GroundTruth load_ground_truth(const Sample& s) {
     if (h != g.height || w != g.width) throw Error(s.gt_noc + ": size differs from " + s.gt_all);
     for (size_t i = 0; i < n; ++i) g.valid_noc[i] = valid_value(noc[i]) && g.valid_all[i];
   } else if (!s.mask_noc.empty()) {
-    const cv::Mat m = cv::imread(s.mask_noc, cv::IMREAD_GRAYSCALE);
-    if (m.empty()) throw Error(s.mask_noc + ": not an image OpenCV can read");
+    const cv::Mat m = read_image_checked(s.mask_noc, cv::IMREAD_GRAYSCALE);
     if (m.rows != g.height || m.cols != g.width)
       throw Error(s.mask_noc + ": size differs from " + s.gt_all);
     for (int y = 0; y < g.height; ++y)

@@ -15,14 +15,25 @@ size_t align_up(size_t v, size_t a) {
 }  // namespace
 
 cl::Buffer ConstantPool::find(const std::string& name, const Shape& shape) const {
+  std::lock_guard<std::mutex> lock(mutex_);
   auto it = buffers_.find(name);
   if (it == buffers_.end() || it->second.first != shape) return cl::Buffer();
   return it->second.second;
 }
 
-void ConstantPool::add(const std::string& name, const Shape& shape, cl::Buffer buffer) {
+cl::Buffer ConstantPool::add(const std::string& name, const Shape& shape, cl::Buffer buffer) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto it = buffers_.find(name);
+  if (it != buffers_.end() && it->second.first == shape) return it->second.second;
+  if (it != buffers_.end()) bytes_ -= it->second.first.numel() * sizeof(float);
   bytes_ += shape.numel() * sizeof(float);
-  buffers_[name] = {shape, std::move(buffer)};
+  buffers_[name] = {shape, buffer};
+  return buffer;
+}
+
+size_t ConstantPool::bytes() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return bytes_;
 }
 
 Graph::Graph(std::shared_ptr<Device> device, GraphOptions options)
@@ -88,7 +99,7 @@ TensorId Graph::constant(const std::string& name, Shape shape, const std::vector
     return cl::Buffer(device_->context(), CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR,
                       data.size() * sizeof(float), const_cast<float*>(data.data()));
   });
-  if (options_.constants) options_.constants->add(name, shape, buf);
+  if (options_.constants) buf = options_.constants->add(name, shape, buf);
   return external(name, shape, std::move(buf));
 }
 
@@ -218,9 +229,13 @@ void Graph::compile() {
                 " MiB at once but " + info.name + " allows buffers of at most " +
                 std::to_string(info.max_alloc_bytes >> 20) + " MiB");
   if (plan_.peak_bytes > 0) {
-    arena_ =
-        cl_try("allocating the " + std::to_string(plan_.peak_bytes >> 20) + " MiB activation arena",
-               [&] { return cl::Buffer(device_->context(), CL_MEM_READ_WRITE, plan_.peak_bytes); });
+    // On CPU devices the arena is host memory; CL_MEM_ALLOC_HOST_PTR makes the driver allocate
+    // it now, so that a shortage is this error rather than a failure inside a later enqueue
+    // (PoCL 3.1 allocates plain buffers lazily and aborts when that allocation fails).
+    const cl_mem_flags flags = CL_MEM_READ_WRITE | (device_->is_cpu() ? CL_MEM_ALLOC_HOST_PTR : 0);
+    arena_ = cl_try("allocating the " + std::to_string(plan_.peak_bytes >> 20) +
+                        " MiB activation arena (a smaller input, --tile or --max-mem needs less)",
+                    [&] { return cl::Buffer(device_->context(), flags, plan_.peak_bytes); });
     for (TensorDesc& t : tensors_) {
       if (t.is_external || t.view_of != kNoTensor) continue;
       cl_buffer_region region{t.offset, t.bytes()};
@@ -305,9 +320,8 @@ void Graph::write(TensorId t, const std::vector<float>& data) {
 void Graph::write_async(TensorId t, const float* data) {
   if (!compiled_) compile();
   TensorDesc& d = tensors_.at(check(t));
-  cl_try("writing tensor '" + d.name + "'", [&] {
-    device_->queue().enqueueWriteBuffer(d.buffer, CL_FALSE, 0, d.bytes(), data);
-  });
+  cl_try("writing tensor '" + d.name + "'",
+         [&] { device_->queue().enqueueWriteBuffer(d.buffer, CL_FALSE, 0, d.bytes(), data); });
 }
 
 std::vector<float> Graph::read(TensorId t) {
@@ -319,7 +333,9 @@ std::vector<float> Graph::read(TensorId t) {
   return out;
 }
 
-void Graph::enqueue() { enqueue(0, nodes_.size()); }
+void Graph::enqueue() {
+  enqueue(0, nodes_.size());
+}
 
 void Graph::enqueue(size_t first, size_t last) {
   if (!compiled_) compile();
@@ -343,8 +359,8 @@ void Graph::enqueue(size_t first, size_t last) {
       q.enqueueNDRangeKernel(kernels_[i], cl::NullRange, range(n.global), range(n.local), nullptr,
                              options_.profile ? &events_[i] : nullptr);
     } catch (const cl::Error& e) {
-      throw Error("enqueueing node '" + n.name + "' (" + n.family + "/" + n.kernel + "): " +
-                      e.what() + " returned " + cl_error_name(e.err()),
+      throw Error("enqueueing node '" + n.name + "' (" + n.family + "/" + n.kernel +
+                      "): " + e.what() + " returned " + cl_error_name(e.err()),
                   e.err());
     }
   }

@@ -6,6 +6,7 @@
 
 #include <map>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -66,14 +67,18 @@ struct TensorDesc {
 
 // Device buffers of constants (packed weights) shared by the graphs of one model, so that a
 // graph built for a new input size uploads nothing twice. Keyed by constant name and shape.
+// Safe to share between graphs built from several threads at once (one lock per call).
 class ConstantPool {
  public:
   // The buffer stored under (name, shape), or a null buffer.
   cl::Buffer find(const std::string& name, const Shape& shape) const;
-  void add(const std::string& name, const Shape& shape, cl::Buffer buffer);
-  size_t bytes() const { return bytes_; }
+  // Stores `buffer` unless a buffer of that name and shape is already there (another thread's
+  // upload won the race); returns the stored one.
+  cl::Buffer add(const std::string& name, const Shape& shape, cl::Buffer buffer);
+  size_t bytes() const;
 
  private:
+  mutable std::mutex mutex_;
   std::map<std::string, std::pair<Shape, cl::Buffer>> buffers_;
   size_t bytes_ = 0;
 };
@@ -144,7 +149,7 @@ class Graph {
   // Nodes [first, last) only (a run in segments, e.g. one iteration at a time); a segment
   // starting at node 0 begins a new run for the timings.
   void enqueue(size_t first, size_t last);
-  void finish();   // the one wait
+  void finish();  // the one wait
   void run() {
     enqueue();
     finish();

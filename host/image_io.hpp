@@ -3,6 +3,7 @@
 // Every writer goes through a temporary file, so a failed run leaves no partial output.
 #pragma once
 
+#include <opencv2/core/mat.hpp>
 #include <string>
 #include <utility>
 #include <vector>
@@ -17,6 +18,14 @@ struct RgbImage {
 
 // Throws waft::Error naming the file when it is missing, not an image, or empty.
 RgbImage load_rgb(const std::string& path);
+
+// Throws unless `path` is a file in a supported image format (PNG, JPEG, TIFF, BMP, PNM, WebP,
+// by its first bytes) whose header claims no more pixels than the reader's limit: checked before
+// any decoder sees the file (Debian's OpenCV hands unknown formats to decoders that abort).
+void check_image_file(const std::string& path);
+
+// cv::imread(path, flags) after check_image_file, with the decoded size checked too.
+cv::Mat read_image_checked(const std::string& path, int flags);
 
 // [H, W] float disparity. The format follows the extension: .npy (float32), .pfm (Middlebury,
 // float32, bottom row first), .png (16-bit, disparity x 256 rounded, the KITTI convention;

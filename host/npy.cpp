@@ -27,27 +27,45 @@ NpyArray read_npy(const std::string& path) {
   }
   if (!in || hlen > (1u << 20)) throw Error(path + ": bad .npy header");
   std::string h(hlen, '\0');
-  in.read(h.data(), hlen);
+  if (!in.read(h.data(), hlen)) throw Error(path + ": bad .npy header");
   NpyArray a;
   auto field = [&](const std::string& key) {
     const auto k = h.find("'" + key + "'");
-    if (k == std::string::npos) throw Error(path + ": .npy header lacks '" + key + "'");
-    return h.substr(h.find(':', k) + 1);
+    const auto colon = k == std::string::npos ? k : h.find(':', k);
+    if (colon == std::string::npos) throw Error(path + ": .npy header lacks '" + key + "'");
+    return h.substr(colon + 1);
   };
   const std::string descr = field("descr");
-  const auto q1 = descr.find('\''), q2 = descr.find('\'', q1 + 1);
+  const auto q1 = descr.find('\'');
+  const auto q2 = q1 == std::string::npos ? q1 : descr.find('\'', q1 + 1);
+  if (q2 == std::string::npos) throw Error(path + ": bad .npy dtype");
   a.dtype = descr.substr(q1 + 1, q2 - q1 - 1);
   if (a.dtype != "<f4" && a.dtype != "<f8") throw Error(path + ": unsupported dtype " + a.dtype);
   if (field("fortran_order").find("False") > 2) throw Error(path + ": Fortran order unsupported");
   std::string shape = field("shape");
-  shape = shape.substr(shape.find('(') + 1, shape.find(')') - shape.find('(') - 1);
+  const auto open = shape.find('('), close = shape.find(')');
+  if (open == std::string::npos || close == std::string::npos || close < open)
+    throw Error(path + ": bad .npy shape");
+  shape = shape.substr(open + 1, close - open - 1);
+  // The element count is bounded by the bytes the file holds (no allocation beyond it).
+  in.seekg(0, std::ios::end);
+  const auto end = in.tellg();
+  in.seekg(std::streamoff(10 + (magic[6] == 1 ? 0 : 2)) + hlen, std::ios::beg);
+  const size_t bytes = end > in.tellg() ? size_t(end - in.tellg()) : 0;
+  const size_t esize = a.dtype == "<f4" ? 4 : 8;
   size_t n = 1;
   for (size_t p = 0; p < shape.size();) {
     const auto c = shape.find(',', p);
     const std::string tok = shape.substr(p, c == std::string::npos ? std::string::npos : c - p);
-    if (tok.find_first_of("0123456789") != std::string::npos) {
-      a.shape.push_back(std::stoll(tok));
-      n *= size_t(a.shape.back());
+    const auto d0 = tok.find_first_not_of(" "), d1 = tok.find_last_not_of(" ");
+    if (d0 != std::string::npos) {
+      const std::string num = tok.substr(d0, d1 - d0 + 1);
+      if (num.size() > 12 || num.find_first_not_of("0123456789") != std::string::npos)
+        throw Error(path + ": bad .npy shape");
+      a.shape.push_back(std::stoll(num));
+      const size_t dim = size_t(a.shape.back());
+      if (dim != 0 && n > bytes / esize / dim) throw Error(path + ": truncated .npy data");
+      n *= dim;
     }
     if (c == std::string::npos) break;
     p = c + 1;

@@ -14,6 +14,10 @@ namespace {
 constexpr size_t kMaxStack = 1 << 24;
 constexpr size_t kMaxMemo = 1 << 24;
 constexpr uint64_t kMaxString = 1ull << 30;
+// Every opcode may create a value of about 250 bytes: without a cap a small compressed data.pkl
+// of repeated one-byte opcodes would ask for hundreds of GB. The official checkpoints need a few
+// hundred thousand at most (the tiny-s fixture: 24 thousand opcodes in all).
+constexpr size_t kMaxValues = 1 << 22;
 
 const std::vector<std::string> kAllowed = {
     "collections.OrderedDict",
@@ -37,6 +41,7 @@ class Unpickler {
   Unpickler(const uint8_t* d, size_t n, PickleDocument& doc) : d_(d), n_(n), doc_(doc) {}
 
   PyRef make(PyValue::Kind k) {
+    if (++made_ > kMaxValues) fail(pos_, "more than " + std::to_string(kMaxValues) + " values");
     PyValue* v = doc_.make();
     v->kind = k;
     return v;
@@ -418,6 +423,7 @@ class Unpickler {
 
   const uint8_t* d_;
   size_t n_;
+  size_t made_ = 0;
   size_t pos_ = 0;
   std::vector<PyRef> stack_;
   std::vector<size_t> marks_;

@@ -1,5 +1,8 @@
 #include "host/program_cache.hpp"
 
+#include <unistd.h>
+
+#include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
@@ -133,7 +136,10 @@ const cl::Program& ProgramCache::get(const std::string& family, const std::strin
         auto bins = program.getInfo<CL_PROGRAM_BINARIES>();
         if (!bins.empty() && !bins[0].empty()) {
           fs::create_directories(dir_);
-          const std::string tmp = file + ".tmp" + std::to_string(std::rand());
+          // pid and a counter: processes sharing the folder never write the same temporary.
+          static std::atomic<unsigned> serial{0};
+          const std::string tmp =
+              file + ".tmp" + std::to_string(::getpid()) + "-" + std::to_string(serial++);
           {
             std::ofstream out(tmp, std::ios::binary);
             out.write(reinterpret_cast<const char*>(bins[0].data()),

@@ -102,6 +102,13 @@ std::vector<uint8_t> read_entry(zip_t* z, zip_int64_t index, const std::string& 
                   zip_file_strerror(f.get()) + ")");
     got += static_cast<zip_uint64_t>(r);
   }
+  // libzip checks the entry's CRC-32 only when a read reaches the end: one more read does.
+  uint8_t past_end = 0;
+  const zip_int64_t r = zip_fread(f.get(), &past_end, 1);
+  if (r != 0)
+    throw Error(path + ": archive entry " + name + " is corrupt (" +
+                (r < 0 ? std::string(zip_file_strerror(f.get())) : "longer than its stated size") +
+                ")");
   return buf;
 }
 
@@ -221,10 +228,19 @@ LoadedWeights load_pth(const std::string& path) {
       continue;
     }
     // Highest element index the view touches must lie inside the storage.
+    // The last element the view reaches, with overflow checks (a huge stride must not wrap
+    // round to an offset inside the storage).
     uint64_t last = static_cast<uint64_t>(t.offset);
-    for (size_t d = 0; d < t.shape.size(); ++d)
-      if (t.shape[d] > 0)
-        last += static_cast<uint64_t>(t.shape[d] - 1) * static_cast<uint64_t>(t.stride[d]);
+    bool overflow = false;
+    for (size_t d = 0; d < t.shape.size(); ++d) {
+      if (t.shape[d] <= 0) continue;
+      uint64_t span = 0;
+      overflow |= __builtin_mul_overflow(static_cast<uint64_t>(t.shape[d] - 1),
+                                         static_cast<uint64_t>(t.stride[d]), &span);
+      overflow |= __builtin_add_overflow(last, span, &last);
+    }
+    if (numel > 0 && overflow)
+      throw Error(what + ": offset and strides overflow (a view beyond any storage)");
     if (numel > 0 && last >= static_cast<uint64_t>(t.storage_numel))
       throw Error(what + " reaches element " + std::to_string(last) + " of a storage of " +
                   std::to_string(t.storage_numel));
@@ -248,7 +264,8 @@ LoadedWeights load_pth(const std::string& path) {
     std::vector<int64_t> idx(t.shape.size(), 0);
     for (uint64_t i = 0; i < numel; ++i) {
       uint64_t off = static_cast<uint64_t>(t.offset);
-      for (size_t d = 0; d < idx.size(); ++d) off += static_cast<uint64_t>(idx[d] * t.stride[d]);
+      for (size_t d = 0; d < idx.size(); ++d)
+        off += static_cast<uint64_t>(idx[d]) * static_cast<uint64_t>(t.stride[d]);
       h.data[i] = element_to_float(base + off * es, dt);
       for (size_t d = idx.size(); d-- > 0;) {
         if (++idx[d] < t.shape[d]) break;
@@ -426,7 +443,9 @@ struct PickleWriter {
       for (int k = 0; k < 8; ++k) out += static_cast<char>((uint64_t(v) >> (8 * k)) & 0xff);
     }
   }
-  void global(const std::string& module, const std::string& name) { out += "c" + module + "\n" + name + "\n"; }
+  void global(const std::string& module, const std::string& name) {
+    out += "c" + module + "\n" + name + "\n";
+  }
   void tuple(const std::vector<int64_t>& v) {
     op('(');
     for (int64_t x : v) integer(x);
@@ -448,7 +467,8 @@ void save_pth(const std::string& path, const TensorMap& tensors,
   p.op('(');
   for (size_t i = 0; i < order.size(); ++i) {
     const HostTensor& t = tensors.at(order[i]);
-    if (t.data.size() != t.numel()) throw Error("save_pth: tensor '" + order[i] + "' has no values");
+    if (t.data.size() != t.numel())
+      throw Error("save_pth: tensor '" + order[i] + "' has no values");
     p.str(order[i]);
     p.global("torch._utils", "_rebuild_tensor_v2");
     p.op('(');

@@ -339,8 +339,7 @@ std::vector<float> read_disparity(const std::string& path, int& height, int& wid
     return std::move(a.data);
   }
   if (e == ".png") {
-    const cv::Mat m = cv::imread(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
-    if (m.empty()) throw Error(path + ": not an image OpenCV can read");
+    const cv::Mat m = read_image_checked(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE);
     if (m.depth() != CV_16U || m.channels() != 1)
       throw Error(path + ": a disparity PNG must be 16-bit with one channel (KITTI)");
     height = m.rows;

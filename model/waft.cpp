@@ -40,7 +40,11 @@ HostModel load_host_model(const std::string& path, const LoadOptions& options) {
   HostModel m;
   m.format = w.format;
   m.lora_alpha = resolve_lora_alpha(yaml ? &*yaml : nullptr, options.overrides, w.metadata);
-  m.lora = merge_lora(w.tensors, m.lora_alpha);
+  try {
+    m.lora = merge_lora(w.tensors, m.lora_alpha);
+  } catch (const Error& e) {
+    throw Error(path + ": " + e.what());
+  }
   try {
     m.config = resolve_config(w.tensors, yaml ? &*yaml : nullptr, options.overrides, w.metadata,
                               m.lora.rank);

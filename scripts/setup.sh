@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages the engine, its tests and benchmarks need (run as root, or
-# with sudo available). Safe to run again: apt-get skips what is installed.
+# with sudo available). Safe to run again: apt-get skips what is installed. clang and its
+# runtime (libFuzzer, sanitizers) are for the fuzz targets (fuzz/, scripts/test_fuzz.sh).
 set -euo pipefail
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
@@ -9,4 +10,5 @@ $SUDO apt-get update
 $SUDO apt-get install -y --no-install-recommends \
   build-essential cmake pkg-config \
   ocl-icd-opencl-dev opencl-c-headers opencl-clhpp-headers pocl-opencl-icd clinfo \
-  libeigen3-dev doctest-dev libopenblas-dev libzip-dev nlohmann-json3-dev libyaml-cpp-dev libssl-dev libopencv-dev
+  libeigen3-dev doctest-dev libopenblas-dev libzip-dev nlohmann-json3-dev libyaml-cpp-dev libssl-dev libopencv-dev \
+  clang libclang-rt-14-dev

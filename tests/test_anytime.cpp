@@ -31,7 +31,8 @@ TEST_CASE("anytime: the budget rule") {
 
 TEST_CASE("anytime: callback per iteration, stopping, and the budget with injected timings") {
   auto model = tiny_model(4);
-  const RgbImage left = load_rgb(kTiny + "/in_53x75/left.png"), right = load_rgb(kTiny + "/in_53x75/right.png");
+  const RgbImage left = load_rgb(kTiny + "/in_53x75/left.png"),
+                 right = load_rgb(kTiny + "/in_53x75/right.png");
   WaftGraph g(*model, left.height, left.width);
   const WaftOutputs full = g.run(left.data, right.data);
   REQUIRE(full.iter_disparity.size() == 4);
@@ -52,8 +53,8 @@ TEST_CASE("anytime: callback per iteration, stopping, and the budget with inject
 
   // Injected clock: the encoder and classification take 500 ms, each iteration 100 ms.
   // Calls: start, then per iteration its start and end.
-  for (auto [budget, expect] : {std::pair{650.0, 1}, std::pair{750.0, 2}, std::pair{900.0, 4},
-                                std::pair{10.0, 1}}) {
+  for (auto [budget, expect] :
+       {std::pair{650.0, 1}, std::pair{750.0, 2}, std::pair{900.0, 4}, std::pair{10.0, 1}}) {
     const double script[] = {0, 500, 600, 600, 700, 700, 800, 800, 900};
     size_t call = 0;
     AnytimeOptions b;
@@ -67,7 +68,8 @@ TEST_CASE("anytime: callback per iteration, stopping, and the budget with inject
 
 TEST_CASE("warm start: the regression steps get exactly the resized previous disparity") {
   auto model = tiny_model(2);
-  const RgbImage left = load_rgb(kTiny + "/in_53x75/left.png"), right = load_rgb(kTiny + "/in_53x75/right.png");
+  const RgbImage left = load_rgb(kTiny + "/in_53x75/left.png"),
+                 right = load_rgb(kTiny + "/in_53x75/right.png");
   const int H = left.height, W = left.width;
   WaftGraphOptions wo;
   wo.disp_init = true;
@@ -95,7 +97,8 @@ TEST_CASE("warm start: the regression steps get exactly the resized previous dis
   for (int i = 0; i < Hh; ++i)
     for (int j = 0; j < Wh; ++j) {
       const double sy = i * double(Hp - 1) / (Hh - 1), sx = j * double(Wp - 1) / (Wh - 1);
-      const int y0 = int(sy), x0 = int(sx), y1 = std::min(y0 + 1, Hp - 1), x1 = std::min(x0 + 1, Wp - 1);
+      const int y0 = int(sy), x0 = int(sx), y1 = std::min(y0 + 1, Hp - 1),
+                x1 = std::min(x0 + 1, Wp - 1);
       const double fy = sy - y0, fx = sx - x0;
       const double v = (1 - fy) * ((1 - fx) * padded(y0, x0) + fx * padded(y0, x1)) +
                        fy * ((1 - fx) * padded(y1, x0) + fx * padded(y1, x1));

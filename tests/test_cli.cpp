@@ -9,6 +9,8 @@
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <sstream>
 
 #include "host/image_io.hpp"
@@ -189,6 +191,11 @@ TEST_CASE("cli: bad input gives a clear message, a non-zero exit and no output f
        "unknown option '--bogus'"},
       {"run --weights " + T + "/model.pth" + pair + " --out " + out + " --iters -1",
        "--iters expects"},
+      {"run --weights " + T + "/model.pth" + pair + " --out " + out + " --iters 0",
+       "--iters expects an integer from 1"},
+      {"run --weights " + T + "/model.pth --left " + (d / "empty.png").string() + " --right " + T +
+           "/in_53x75/right.png --out " + out,
+       "not an image (empty"},
       {"run --weights " + T + "/model.pth" + pair + " --out " + (d / "out.tiff").string(),
        "unsupported extension"},
       {"run --weights " + T + "/model.pth" + pair, "needs --out"},
@@ -210,6 +217,7 @@ TEST_CASE("cli: bad input gives a clear message, a non-zero exit and no output f
        "--budget-ms must be positive"},
       {"frobnicate", "unknown command"},
   };
+  std::ofstream(d / "empty.png").close();
   for (const Case& c : cases) {
     const Result r = sh(c.args);
     CHECK_MESSAGE(r.rc != 0, c.args);
@@ -282,4 +290,40 @@ TEST_CASE("cli: the --help of every subcommand lists every option it accepts") {
     CHECK(bad.rc != 0);
     CHECK_MESSAGE(bad.output.find("--no-such-flag") != std::string::npos, bad.output);
   }
+}
+
+TEST_CASE("cli: gray, RGBA and 16-bit images are converted with a notice, to the same result") {
+  const std::string T = std::string(WAFT_TEST_DATA) + "/official-tiny-s";
+  const std::string in = T + "/in_53x75";
+  const fs::path d = scratch();
+  const cv::Mat l = cv::imread(in + "/left.png", cv::IMREAD_COLOR);
+  const cv::Mat r = cv::imread(in + "/right.png", cv::IMREAD_COLOR);
+  REQUIRE(!l.empty());
+  cv::Mat rgba, l16;
+  cv::cvtColor(l, rgba, cv::COLOR_BGR2BGRA);
+  l.convertTo(l16, CV_16U, 257.0);  // v * 257 / 257 = v: the same image in 16 bits
+  cv::imwrite((d / "rgba.png").string(), rgba);
+  cv::imwrite((d / "l16.png").string(), l16);
+  auto run = [&](const std::string& left, const std::string& name) {
+    const Result res =
+        sh("run --weights " + T + "/model.pth --config " + T + "/config.yaml" + " --left " + left +
+           " --right " + in + "/right.png --out " + (d / (name + ".pfm")).string());
+    REQUIRE_MESSAGE(res.rc == 0, res.output);
+    int h = 0, w = 0;
+    return std::make_pair(res.output, read_pfm((d / (name + ".pfm")).string(), h, w));
+  };
+  const auto base = run(in + "/left.png", "base");
+  const auto a = run((d / "rgba.png").string(), "rgba");
+  CHECK_MESSAGE(a.first.find("notice:") != std::string::npos, a.first);
+  CHECK(a.second == base.second);  // the alpha channel is dropped, nothing else changes
+  const auto b = run((d / "l16.png").string(), "l16");
+  CHECK_MESSAGE(b.first.find("16-bit") != std::string::npos, b.first);
+  CHECK(b.second == base.second);
+  cv::Mat gray;
+  cv::cvtColor(l, gray, cv::COLOR_BGR2GRAY);
+  cv::imwrite((d / "gray.png").string(), gray);
+  const auto g = run((d / "gray.png").string(), "gray");
+  CHECK_MESSAGE(g.first.find("notice:") != std::string::npos, g.first);
+  CHECK(g.second.size() == base.second.size());
+  fs::remove_all(d);
 }

@@ -270,6 +270,38 @@ TEST_CASE("weights: hostile and broken files are refused with the cause named") 
     CHECK(error_of([&] { load_weights(f); }).find("outside") != std::string::npos);
     fs::remove(f);
   }
+  // A stored entry changed after zipping: the CRC-32 check refuses it (libzip verifies it only
+  // when a read reaches the end of the entry).
+  {
+    const fs::path f = temp_path("crc.pth");
+    const std::string pkl =
+        std::string("\x80\x02") + "}" + pkl_str("w") + pkl_tensor("0", 1000) + "s.";
+    std::string data(4000, '\0');  // incompressible, so that it is stored as it is
+    uint32_t x = 12345;
+    for (char& c : data) c = static_cast<char>((x = x * 1664525u + 1013904223u) >> 24);
+    write_zip(f, pkl, {{"archive/data/0", data}});
+    std::string bytes = read_text(f.string());
+    const auto at = bytes.find(data.substr(1000, 64));
+    REQUIRE(at != std::string::npos);
+    bytes[at + 10] = 'B';
+    std::ofstream(f, std::ios::binary | std::ios::trunc) << bytes;
+    const std::string e = error_of([&] { load_weights(f); });
+    CHECK_MESSAGE(e.find("archive/data/0 is corrupt (CRC error)") != std::string::npos, e);
+    fs::remove(f);
+  }
+  // A view whose stride wraps round 2^64 (5 elements, stride 2^62, on a 4-element storage).
+  {
+    std::string pkl = std::string("\x80\x02") + "}" + pkl_str("w") + pkl_tensor("0", 4) + "s.";
+    const std::string size_stride = "(" + pkl_int(4) + "t(" + pkl_int(1) + "t";
+    const std::string wrapped =
+        "(" + pkl_int(5) + "t(" + std::string("\x8a\x08\x00\x00\x00\x00\x00\x00\x00\x40", 10) + "t";
+    pkl.replace(pkl.find(size_stride), size_stride.size(), wrapped);
+    const fs::path f = temp_path("stride.pth");
+    write_zip(f, pkl, {{"archive/data/0", std::string(16, '\0')}});
+    const std::string e = error_of([&] { load_weights(f); });
+    CHECK_MESSAGE(e.find("offset and strides overflow") != std::string::npos, e);
+    fs::remove(f);
+  }
   CHECK(error_of([] { load_weights("/nonexistent/model.pth"); }).find("/nonexistent/model.pth") ==
         0);
 }

@@ -48,7 +48,7 @@ const char* kModelOptions = R"(
 Model options (run, eval, video, info, convert):
   --config CFG.yaml   the official YAML (MAX_DISP, LOSS, TASK, LoRA alpha); without it a
                       converted file's metadata is used, else the official values, with a notice
-  --iters T           regression iterations, 0 to 64 (default: len(TASK) of the config)
+  --iters T           regression iterations, 1 to 64 (default: len(TASK) of the config)
   --max-disp D        MAX_DISP, positive (default: the config's)
   --lora-alpha A      LoRA alpha for the merge (default: the config's, else 16)
   MODEL is an official .pth (peft LoRA keys unmerged) or a converted .safetensors.
@@ -267,8 +267,11 @@ Flags parse(const std::vector<std::string>& args) {
       }
       const auto x = v.find('x');
       char *e1 = nullptr, *e2 = nullptr;
-      const long th = x == std::string::npos ? 0 : std::strtol(v.substr(0, x).c_str(), &e1, 10);
-      const long tw = x == std::string::npos ? 0 : std::strtol(v.substr(x + 1).c_str(), &e2, 10);
+      // Named copies: the end pointers strtol sets must point into strings that still live.
+      const std::string hs = x == std::string::npos ? "" : v.substr(0, x);
+      const std::string ws = x == std::string::npos ? "" : v.substr(x + 1);
+      const long th = x == std::string::npos ? 0 : std::strtol(hs.c_str(), &e1, 10);
+      const long tw = x == std::string::npos ? 0 : std::strtol(ws.c_str(), &e2, 10);
       if (x == std::string::npos || *e1 || *e2 || th <= 16 || tw <= 16 || th % 16 || tw % 16 ||
           th > 16384 || tw > 16384)
         throw Error(
@@ -349,8 +352,10 @@ Flags parse(const std::vector<std::string>& args) {
       const char* v = value();
       char* end = nullptr;
       const long x = std::strtol(v, &end, 10);
-      if (!*v || *end || x < 0 || x > 64)
-        throw Error("--iters expects an integer from 0 to 64, got '" + std::string(v) + "'");
+      // Zero iterations would return the classification estimate alone: refused as a flag
+      // value (the API still allows it, for inspecting that stage).
+      if (!*v || *end || x < 1 || x > 64)
+        throw Error("--iters expects an integer from 1 to 64, got '" + std::string(v) + "'");
       f.model.iterations = static_cast<int>(x);
     } else if (a == "--max-disp") {
       const double x = parse_double(a, value());

@@ -146,6 +146,20 @@ struct Engine::Impl {
   Plan plan;
   std::vector<std::string> notices;
 
+  // The warm-start graph of the current (untiled) size, built on first use.
+  WaftGraph& warm_graph_for(int h, int w) {
+    if (inference)
+      throw Error("warm starts work on untiled, unscaled inputs only (this input is " +
+                  std::string(plan.tiled ? "tiled" : "scaled") + ")");
+    if (!warm_graph) {
+      WaftGraphOptions wo;
+      wo.disp_init = true;
+      wo.profile = options.profile;
+      warm_graph = std::make_unique<WaftGraph>(*net, h, w, wo);
+    }
+    return *warm_graph;
+  }
+
   void build(int h, int w) {
     if (h == height && w == width && (graph || inference)) return;
     if (h < 1 || w < 1 || h > 65536 || w > 65536)
@@ -235,8 +249,9 @@ const Model& Engine::model() const {
   return impl_->model;
 }
 
-Plan Engine::prepare(int height, int width) {
+Plan Engine::prepare(int height, int width, bool warm_start) {
   impl_->build(height, width);
+  if (warm_start) impl_->warm_graph_for(height, width);
   return impl_->plan;
 }
 
@@ -265,13 +280,7 @@ Result Engine::run(const float* left, const float* right, int height, int width,
   } else {
     used = m.graph.get();
     if (options.disparity_init) {
-      if (!m.warm_graph) {
-        WaftGraphOptions wo;
-        wo.disp_init = true;
-        wo.profile = m.options.profile;
-        m.warm_graph = std::make_unique<WaftGraph>(*m.net, height, width, wo);
-      }
-      used = m.warm_graph.get();
+      used = &m.warm_graph_for(height, width);
     }
     if (anytime) {
       AnytimeOptions ao;

@@ -752,7 +752,7 @@ int cmd_video(const Flags& f) {
     if (frame == 0) {
       height = l.rows;
       width = l.cols;
-      engine.prepare(height, width);
+      engine.prepare(height, width, f.warm_start);  // no graph build inside a timed frame
       say("size " + std::to_string(width) + "x" + std::to_string(height) + ", graphs built");
     } else if (l.rows != height || l.cols != width) {
       throw Error("frame " + std::to_string(frame) + " changes size");

@@ -142,8 +142,9 @@ class WAFT_API Engine {
 
   const DeviceDescription& device() const;
   const Model& model() const;
-  // Builds (once) the graphs for an input of this size, so the first run is not slowed by it.
-  Plan prepare(int height, int width);
+  // Builds (once) the graphs for an input of this size, so the first run is not slowed by it;
+  // warm_start: also the graph that starts from RunOptions::disparity_init (video).
+  Plan prepare(int height, int width, bool warm_start = false);
 
   Result run(const float* left, const float* right, int height, int width,
              const RunOptions& options = {});

@@ -8,6 +8,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "host/atomic_file.hpp"
 #include "host/error.hpp"
 #include "waft/stereo.hpp"
 
@@ -78,8 +79,7 @@ size_t write_point_cloud(const std::string& path, int height, int width,
                      float((v - calib.cy()) * z / calib.fy()), float(z), c8(0), c8(1), c8(2)});
     }
   // Through a temporary file: a failed write leaves nothing behind.
-  const std::string tmp = path + ".tmp.ply";
-  {
+  write_atomically(path, ".ply", [&](const std::string& tmp) {
     std::ofstream out(tmp, std::ios::binary);
     if (!out) throw Error(path + ": cannot write");
     out << "ply\nformat binary_little_endian 1.0\ncomment waft-stereo point cloud\nelement vertex "
@@ -95,17 +95,8 @@ size_t write_point_cloud(const std::string& path, int height, int width,
       const char c[3] = {char(p.r), char(p.g), char(p.b)};
       out.write(c, 3);
     }
-    if (!out) {
-      std::remove(tmp.c_str());
-      throw Error(path + ": cannot write");
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::remove(tmp.c_str());
-    throw Error(path + ": cannot write (" + ec.message() + ")");
-  }
+    if (!out) throw Error(path + ": cannot write");
+  });
   return pts.size();
 }
 

@@ -9,6 +9,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "host/atomic_file.hpp"
 #include "host/error.hpp"
 #include "host/npy.hpp"
 
@@ -20,24 +21,6 @@ std::string extension(const std::string& path) {
   std::string e = std::filesystem::path(path).extension().string();
   std::transform(e.begin(), e.end(), e.begin(), [](unsigned char c) { return std::tolower(c); });
   return e;
-}
-
-// Writes through `write(tmp)` and renames; removes the temporary file on failure.
-template <class F>
-void atomic_write(const std::string& path, const std::string& ext, F&& write) {
-  const std::string tmp = path + ".tmp" + ext;
-  try {
-    write(tmp);
-  } catch (...) {
-    std::remove(tmp.c_str());
-    throw;
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::remove(tmp.c_str());
-    throw Error(path + ": cannot write (" + ec.message() + ")");
-  }
 }
 
 // The formats a stereo pair comes in, by their first bytes: PNG, JPEG, TIFF, BMP, PNM (P1-P6)
@@ -181,7 +164,7 @@ void write_disparity(const std::string& path, int height, int width, const std::
   if (ext == ".npy") {
     write_npy(path, {height, width}, d);
   } else if (ext == ".pfm") {
-    atomic_write(path, ".pfm", [&](const std::string& tmp) {
+    write_atomically(path, ".pfm", [&](const std::string& tmp) {
       std::ofstream out(tmp, std::ios::binary);
       out << "Pf\n" << width << " " << height << "\n-1\n";
       for (int y = height - 1; y >= 0; --y)
@@ -197,7 +180,7 @@ void write_disparity(const std::string& path, int height, int width, const std::
         m.at<uint16_t>(y, x) = static_cast<uint16_t>(
             std::isfinite(v) ? std::clamp(std::nearbyint(v * 256.f), 0.f, 65535.f) : 0.f);
       }
-    atomic_write(path, ".png", [&](const std::string& tmp) {
+    write_atomically(path, ".png", [&](const std::string& tmp) {
       if (!cv::imwrite(tmp, m)) throw Error(path + ": cannot write PNG");
     });
   } else {
@@ -228,7 +211,7 @@ std::pair<float, float> write_colormap(const std::string& path, int height, int 
   cv::Mat color;
   cv::applyColorMap(gray, color, cv::COLORMAP_TURBO);
   const std::string ext = extension(path);
-  atomic_write(path, ext, [&](const std::string& tmp) {
+  write_atomically(path, ext, [&](const std::string& tmp) {
     bool ok = false;
     try {
       ok = cv::imwrite(tmp, color);

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "host/atomic_file.hpp"
 #include "host/error.hpp"
 
 namespace waft {
@@ -91,8 +92,7 @@ void write_npy(const std::string& path, const std::vector<int64_t>& shape,
   std::string h = "{'descr': '<f4', 'fortran_order': False, 'shape': " + s + ", }";
   while ((10 + h.size() + 1) % 64) h += ' ';
   h += '\n';
-  const std::string tmp = path + ".tmp";
-  {
+  write_atomically(path, "", [&](const std::string& tmp) {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     if (!out) throw Error(path + ": cannot write");
     out.write("\x93NUMPY\x01\x00", 8);
@@ -101,13 +101,8 @@ void write_npy(const std::string& path, const std::vector<int64_t>& shape,
     out.put(static_cast<char>(len >> 8));
     out << h;
     out.write(reinterpret_cast<const char*>(data.data()), std::streamsize(data.size() * 4));
-    if (!out) {
-      out.close();
-      std::remove(tmp.c_str());
-      throw Error(path + ": write failed");
-    }
-  }
-  std::filesystem::rename(tmp, path);
+    if (!out) throw Error(path + ": write failed");
+  });
 }
 
 }  // namespace waft

@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "host/atomic_file.hpp"
 #include "host/error.hpp"
 #include "host/pickle.hpp"
 
@@ -389,8 +390,7 @@ void save_safetensors(const std::string& path, const TensorMap& tensors,
   }
   std::string header = j.dump();
   while ((header.size() + 8) % 8) header += ' ';  // keep the data 8-byte aligned
-  const std::string tmp = path + ".tmp";
-  {
+  write_atomically(path, "", [&](const std::string& tmp) {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     if (!out) throw Error(path + ": cannot write (" + std::strerror(errno) + ")");
     uint64_t n = header.size();
@@ -408,18 +408,8 @@ void save_safetensors(const std::string& path, const TensorMap& tensors,
                   static_cast<std::streamsize>(t.data.size() * 4));
       }
     }
-    if (!out) {
-      out.close();
-      std::remove(tmp.c_str());
-      throw Error(path + ": write failed (disk full?)");
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    std::remove(tmp.c_str());
-    throw Error(path + ": cannot rename the temporary file: " + ec.message());
-  }
+    if (!out) throw Error(path + ": write failed (disk full?)");
+  });
 }
 
 namespace {
@@ -495,38 +485,34 @@ void save_pth(const std::string& path, const TensorMap& tensors,
   p.op('u');
   p.op('s');
   p.op('.');
-  const std::string tmp = path + ".tmp";
-  std::remove(tmp.c_str());
-  int err = 0;
-  zip_t* z = zip_open(tmp.c_str(), ZIP_CREATE | ZIP_TRUNCATE, &err);
-  if (!z) throw Error(path + ": cannot create the archive");
-  const std::string prefix = std::filesystem::path(path).stem().string() + "/";
-  auto add = [&](const std::string& name, const void* data, size_t n) {
-    zip_source_t* src = zip_source_buffer(z, data, n, 0);
-    if (!src || zip_file_add(z, name.c_str(), src, ZIP_FL_OVERWRITE) < 0) {
-      if (src) zip_source_free(src);
-      zip_discard(z);
-      std::remove(tmp.c_str());
-      throw Error(path + ": cannot add " + name + " to the archive");
-    }
-    // torch stores entries uncompressed (its reader maps them); do the same.
-    zip_set_file_compression(z, zip_name_locate(z, name.c_str(), 0), ZIP_CM_STORE, 0);
-  };
-  static const char version[] = "3\n";
-  add(prefix + "data.pkl", p.out.data(), p.out.size());
-  for (size_t i = 0; i < order.size(); ++i) {
-    const HostTensor& t = tensors.at(order[i]);
-    add(prefix + "data/" + std::to_string(i), t.data.data(), t.data.size() * sizeof(float));
-  }
-  add(prefix + "version", version, 2);
-  if (zip_close(z) != 0) {
-    zip_discard(z);
+  write_atomically(path, "", [&](const std::string& tmp) {
     std::remove(tmp.c_str());
-    throw Error(path + ": writing the archive failed");
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) throw Error(path + ": cannot rename the temporary file: " + ec.message());
+    int err = 0;
+    zip_t* z = zip_open(tmp.c_str(), ZIP_CREATE | ZIP_TRUNCATE, &err);
+    if (!z) throw Error(path + ": cannot create the archive");
+    const std::string prefix = std::filesystem::path(path).stem().string() + "/";
+    auto add = [&](const std::string& name, const void* data, size_t n) {
+      zip_source_t* src = zip_source_buffer(z, data, n, 0);
+      if (!src || zip_file_add(z, name.c_str(), src, ZIP_FL_OVERWRITE) < 0) {
+        if (src) zip_source_free(src);
+        zip_discard(z);
+        throw Error(path + ": cannot add " + name + " to the archive");
+      }
+      // torch stores entries uncompressed (its reader maps them); do the same.
+      zip_set_file_compression(z, zip_name_locate(z, name.c_str(), 0), ZIP_CM_STORE, 0);
+    };
+    static const char version[] = "3\n";
+    add(prefix + "data.pkl", p.out.data(), p.out.size());
+    for (size_t i = 0; i < order.size(); ++i) {
+      const HostTensor& t = tensors.at(order[i]);
+      add(prefix + "data/" + std::to_string(i), t.data.data(), t.data.size() * sizeof(float));
+    }
+    add(prefix + "version", version, 2);
+    if (zip_close(z) != 0) {
+      zip_discard(z);
+      throw Error(path + ": writing the archive failed");
+    }
+  });
 }
 
 LoraMergeReport merge_lora(TensorMap& tensors, double alpha) {

@@ -146,6 +146,9 @@ struct Engine::Impl {
   Plan plan;
   std::vector<std::string> notices;
 
+  Result run(const std::vector<float>& l, const std::vector<float>& r, int height, int width,
+             const RunOptions& options, std::chrono::steady_clock::time_point t);
+
   // The warm-start graph of the current (untiled) size, built on first use.
   WaftGraph& warm_graph_for(int h, int w) {
     if (inference)
@@ -255,14 +258,13 @@ Plan Engine::prepare(int height, int width, bool warm_start) {
   return impl_->plan;
 }
 
-Result Engine::run(const float* left, const float* right, int height, int width,
-                   const RunOptions& options) {
-  if (!left || !right) throw Error("run: no image data (null pointer)");
-  const auto t = std::chrono::steady_clock::now();
-  Impl& m = *impl_;
+// One inference on [H, W, 3] images already in vectors (the Image overload passes its own: no
+// copy); t is when the caller's run began, for the latency.
+Result Engine::Impl::run(const std::vector<float>& l, const std::vector<float>& r, int height,
+                         int width, const RunOptions& options,
+                         std::chrono::steady_clock::time_point t) {
+  Impl& m = *this;
   m.build(height, width);
-  const size_t n = size_t(height) * width * 3;
-  const std::vector<float> l(left, left + n), r(right, right + n);
   const bool anytime = options.budget_ms > 0 || bool(options.on_iteration);
   if (options.budget_ms < 0) throw Error("run: budget_ms must not be negative");
   if (options.disparity_init && options.disparity_init->size() != size_t(height) * width)
@@ -305,6 +307,18 @@ Result Engine::run(const float* left, const float* right, int height, int width,
   return res;
 }
 
+Result Engine::run(const float* left, const float* right, int height, int width,
+                   const RunOptions& options) {
+  if (!left || !right) throw Error("run: no image data (null pointer)");
+  if (height < 1 || width < 1 || height > 65536 || width > 65536)
+    throw Error("input size " + std::to_string(width) + "x" + std::to_string(height) +
+                " out of range");
+  const auto t = std::chrono::steady_clock::now();
+  const size_t n = size_t(height) * width * 3;
+  return impl_->run(std::vector<float>(left, left + n), std::vector<float>(right, right + n),
+                    height, width, options, t);
+}
+
 Result Engine::run(const Image& left, const Image& right, const RunOptions& options) {
   if (left.height != right.height || left.width != right.width)
     throw Error("the images differ in size: left is " + std::to_string(left.width) + "x" +
@@ -313,7 +327,8 @@ Result Engine::run(const Image& left, const Image& right, const RunOptions& opti
   const size_t n = size_t(left.height) * left.width * 3;
   if (left.rgb.size() != n || right.rgb.size() != n)
     throw Error("run: an image holds " + std::to_string(left.rgb.size()) + " values, not H*W*3");
-  return run(left.rgb.data(), right.rgb.data(), left.height, left.width, options);
+  return impl_->run(left.rgb, right.rgb, left.height, left.width, options,
+                    std::chrono::steady_clock::now());
 }
 
 // ---- images and files ----------------------------------------------------------------------

@@ -11,6 +11,14 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(WAFT_BUILD_TESTS "Build the doctest suite" ON)
 option(WAFT_BUILD_BENCH "Build the benchmarks" ON)
+# The Python module waft_stereo (python/): on under scikit-build-core (pip install .), which sets
+# SKBUILD; needs nanobind (PyPI) in the Python that builds it.
+if(DEFINED SKBUILD)
+  set(WAFT_PYTHON_DEFAULT ON)
+else()
+  set(WAFT_PYTHON_DEFAULT OFF)
+endif()
+option(WAFT_PYTHON "Build the Python module waft_stereo" ${WAFT_PYTHON_DEFAULT})
 
 # The project targets OpenCL 1.2 devices; the C++ bindings are told so explicitly.
 find_package(OpenCL REQUIRED)
@@ -20,18 +28,22 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 find_package(nlohmann_json REQUIRED)
 find_package(yaml-cpp REQUIRED)
+# cmake/FindOpenCV.cmake: only these four modules, from their own Debian -dev packages (the
+# CMake package of Debian's OpenCV comes only with libopencv-dev, which pulls every module).
+list(APPEND CMAKE_MODULE_PATH "${CMAKE_SOURCE_DIR}/cmake")
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
 include(GNUInstallDirs)
 
 # --- kernels embedded into the binary -------------------------------------------------------
-file(GLOB WAFT_CL_SOURCES CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/kernels/*.cl")
+file(GLOB WAFT_CL_SOURCES CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/kernels/*.cl"
+     "${CMAKE_SOURCE_DIR}/kernels/tuning/*.json")
 set(WAFT_EMBEDDED "${CMAKE_BINARY_DIR}/generated/embedded_kernels.cpp")
 add_custom_command(
   OUTPUT "${WAFT_EMBEDDED}"
   COMMAND ${CMAKE_COMMAND} -DKERNEL_DIR=${CMAKE_SOURCE_DIR}/kernels -DOUTPUT=${WAFT_EMBEDDED}
           -P ${CMAKE_SOURCE_DIR}/cmake/embed_kernels.cmake
   DEPENDS ${WAFT_CL_SOURCES} ${CMAKE_SOURCE_DIR}/cmake/embed_kernels.cmake
-  COMMENT "Embedding OpenCL kernels")
+  COMMENT "Embedding OpenCL kernels and tuning tables")
 
 # --- the engine library ---------------------------------------------------------------------
 # One set of objects, two libraries: `waft` (static, every internal header; tests and benchmarks)
@@ -93,12 +105,17 @@ file(RELATIVE_PATH WAFT_PC_UP "/p/${CMAKE_INSTALL_LIBDIR}/pkgconfig" "/p")
 configure_file(cmake/waftstereo.pc.in ${CMAKE_BINARY_DIR}/waftstereo.pc @ONLY)
 install(FILES ${CMAKE_BINARY_DIR}/waftstereo.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
 
+# --- the Python module (python/, pip install .) ------------------------------------------------
+if(WAFT_PYTHON)
+  add_subdirectory(python)
+endif()
+
 # --- benchmarks -----------------------------------------------------------------------------
 if(WAFT_BUILD_BENCH)
   add_executable(waft-bench-ops bench/bench_ops.cpp)
   target_link_libraries(waft-bench-ops PRIVATE waft)
   target_compile_options(waft-bench-ops PRIVATE -Wall -Wextra)
-  add_executable(waft-bench bench/waft_bench.cpp)
+  add_executable(waft-bench bench/waft_bench.cpp bench/plot.cpp)
   target_link_libraries(waft-bench PRIVATE waft nlohmann_json::nlohmann_json)
   target_compile_options(waft-bench PRIVATE -Wall -Wextra)
   # OpenBLAS, when present, is the side-by-side reference for GEMM speed.
@@ -121,7 +138,8 @@ if(WAFT_BUILD_TESTS)
   find_package(doctest REQUIRED)
   find_package(Eigen3 REQUIRED NO_MODULE)
   file(GLOB WAFT_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/tests/*.cpp")
-  add_executable(waft-tests ${WAFT_TEST_SOURCES})
+  # bench/plot.cpp: the plot's line fit is tested (tests/test_peak.cpp).
+  add_executable(waft-tests ${WAFT_TEST_SOURCES} ${CMAKE_SOURCE_DIR}/bench/plot.cpp)
   find_package(OpenSSL REQUIRED)  # SHA-256 of the fixture's state dict (the digest it records)
   target_link_libraries(waft-tests PRIVATE waft doctest::doctest Eigen3::Eigen PkgConfig::LIBZIP
                                            OpenSSL::Crypto ${OpenCV_LIBS})

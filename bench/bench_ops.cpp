@@ -9,6 +9,7 @@
 #include <functional>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -18,6 +19,13 @@
 #include "host/ops/conv2d.hpp"
 #include "host/ops/eltwise.hpp"
 #include "host/ops/gemm.hpp"
+#include "host/peak.hpp"
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#endif
+#include <atomic>
+#include <cstring>
+#include <thread>
 #ifdef WAFT_HAVE_CBLAS
 #include <cblas.h>
 #endif
@@ -33,6 +41,9 @@ Usage:
   waft-bench-ops conv3x3 H W CIN COUT [options]  3x3 stride-1 convolution over a 1xHxWxCIN map
   waft-bench-ops attention B T D [options]   flash attention, heads of 64, over a [B, T, 3D] qkv
   waft-bench-ops suite [options]             the shapes recorded in bench/RESULTS.md
+  waft-bench-ops peak [options]              FP32 FMA throughput and copy bandwidth of the device
+                                             (kernels/peak.cl), beside a native FMA loop and
+                                             memcpy on the host's cores; stores them in the cache
   waft-bench-ops demo [TOKENS WIDTH]         a ViT MLP block (default 2040 x 384) with constant
                                              weights: memory plan, timings, closed-form check
 
@@ -40,7 +51,9 @@ Options:
   --device SPEC     device index or name substring (default: WAFT_DEVICE, first GPU, first CPU)
   --repeat N        timed runs (default 5); the median is reported
   --style cpu|tiled force the kernel style (default: the device's)
-  --gemm-tile RxC   CPU GEMM micro-tile, R in 1..8 rows, C in {16, 32} columns
+  --gemm-tile RxC   CPU GEMM micro-tile, R in 1..12 rows, C in {16, 32, 48, 64} columns
+  --winograd M      conv3x3: also Winograd F(M x M, 3x3), M = 2 or 4, timed interleaved with
+                    the direct kernel (GFLOP/s are direct-equivalent: direct FLOPs / time)
 )";
 
 double median(std::vector<double> v) {
@@ -53,6 +66,7 @@ struct Options {
   int repeat = 5;
   std::string style;
   int tile_rows = 0, tile_cols = 0;  // CPU GEMM micro-tile override (0: the device's)
+  int winograd = 0;                  // conv3x3: also time Winograd F(m x m, 3x3)
 };
 
 // Runs the graph once to warm up, then `repeat` times; returns the median device time of the
@@ -113,9 +127,9 @@ void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options&
   g.write(x, std::vector<float>(size_t(M) * K, 1.f));
   const double ms = time_graph(g, o.repeat);
   const double flop = 2.0 * M * N * K;
-  std::printf("gemm %dx%dx%d (%s %dx%d): %.3f ms, %.1f GFLOP/s", M, N, K,
-              style_name(g.tuning().gemm), g.tuning().gemm_cpu_rows,
-              16 * g.tuning().gemm_cpu_col_vectors, ms, flop / ms * 1e-6);
+  std::printf("gemm %dx%dx%d (%s %s): %.3f ms, %.1f GFLOP/s", M, N, K,
+              style_name(g.tuning().gemm), w.tile.valid() ? w.tile.str().c_str() : "tiled", ms,
+              flop / ms * 1e-6);
   const double blas = bench_blas(M, N, K, o.repeat);
   if (blas > 0)
     std::printf(" | OpenBLAS %.3f ms, %.1f GFLOP/s | ratio %.2fx", blas, flop / blas * 1e-6,
@@ -123,19 +137,53 @@ void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options&
   std::printf("\n");
 }
 
+// With --winograd M, the direct kernel and F(M x M, 3x3) on the same data, timed interleaved in
+// one run; GFLOP/s are direct-equivalent (the direct convolution's FLOPs over the time).
 void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, const Options& o) {
-  Graph g(dev);
-  apply_style(g, o);
-  const TensorId x = g.input("x", Shape{1, H, W, CI});
-  const auto w = ops::upload_conv2d(g, "w", std::vector<float>(size_t(CO) * CI * 9, 0.01f),
-                                    std::vector<float>(CO, 0.f), CO, CI, 3);
-  g.mark_output(ops::conv2d(g, "conv", x, w, 1, 1));
-  g.compile();
-  g.write(x, std::vector<float>(size_t(H) * W * CI, 1.f));
-  const double ms = time_graph(g, o.repeat);
+  std::vector<float> xv(size_t(H) * W * CI), wv(size_t(CO) * CI * 9);
+  for (size_t i = 0; i < xv.size(); ++i) xv[i] = float((i * 7919) % 1000) * 1e-3f - 0.5f;
+  for (size_t i = 0; i < wv.size(); ++i) wv[i] = (float((i * 104729) % 1000) * 1e-3f - 0.5f) * 0.1f;
+  struct Path {
+    std::unique_ptr<Graph> g;
+    TensorId y;
+    std::vector<double> ms;
+  };
+  std::vector<Path> paths;
+  for (int m : {0, o.winograd}) {
+    if (m == 0 && !paths.empty()) break;
+    Path p{std::make_unique<Graph>(dev), kNoTensor, {}};
+    apply_style(*p.g, o);
+    Tuning t = p.g->tuning();
+    t.conv_winograd = m;
+    p.g->set_tuning(t);
+    const TensorId x = p.g->input("x", Shape{1, H, W, CI});
+    const auto w = ops::upload_conv2d(*p.g, "w", wv, std::vector<float>(CO, 0.f), CO, CI, 3);
+    p.y = ops::conv2d(*p.g, "conv", x, w, 1, 1);
+    p.g->mark_output(p.y);
+    p.g->compile();
+    p.g->write(x, xv);
+    p.g->run();
+    paths.push_back(std::move(p));
+  }
+  for (int r = 0; r < o.repeat; ++r)
+    for (auto& p : paths) {
+      p.g->run();
+      p.ms.push_back(p.g->node_timings().at(0).ms);
+    }
   const double flop = 2.0 * H * W * CO * CI * 9;
-  std::printf("conv3x3 %dx%d %d->%d (%s): %.3f ms, %.1f GFLOP/s\n", H, W, CI, CO,
-              style_name(g.tuning().conv), ms, flop / ms * 1e-6);
+  const double ms0 = median(paths[0].ms);
+  std::printf("conv3x3 %dx%d %d->%d (%s): direct %.3f ms, %.1f GFLOP/s", H, W, CI, CO,
+              style_name(paths[0].g->tuning().conv), ms0, flop / ms0 * 1e-6);
+  if (paths.size() > 1) {
+    const double ms1 = median(paths[1].ms);
+    const auto a = paths[0].g->read(paths[0].y), b = paths[1].g->read(paths[1].y);
+    double diff = 0;
+    for (size_t i = 0; i < a.size(); ++i) diff = std::max(diff, double(std::fabs(a[i] - b[i])));
+    std::printf(
+        " | winograd F(%d,3) %.3f ms, %.1f direct-equivalent GFLOP/s, %.2fx, max |diff| %.2g",
+        o.winograd, ms1, flop / ms1 * 1e-6, ms0 / ms1, diff);
+  }
+  std::printf("\n");
 }
 
 void bench_attention(std::shared_ptr<Device> dev, int B, int T, int D, const Options& o) {
@@ -167,6 +215,205 @@ int to_int(const std::string& s) {
   const long v = std::strtol(s.c_str(), &end, 10);
   if (s.empty() || *end || v <= 0) throw Error("expected a positive integer, got '" + s + "'");
   return static_cast<int>(v);
+}
+
+// --- native reference for `peak` ---------------------------------------------------------------
+// The FMA loop a C++ programmer would write for this CPU: one thread per core, each running
+// independent chains of register-resident vector FMAs (x = x * a + b) chosen at run time from
+// what the CPU supports. The OpenCL figure of kernels/peak.cl is checked against it each run.
+
+#if defined(__x86_64__) || defined(__i386__)
+// 16 zmm accumulators + 2 operands of 32 registers: 16 chains cover the 4-cycle latency of 2
+// FMA pipes. 512 flops per iteration.
+__attribute__((target("avx512f"))) float fma_loop_avx512(long iters) {
+  const __m512 a = _mm512_set1_ps(0.999999f), b = _mm512_set1_ps(1e-7f);
+  // clang-format off
+#define WAFT_ACC(i) __m512 x##i = _mm512_set1_ps(0.01f * (i + 1));
+  WAFT_ACC(0) WAFT_ACC(1) WAFT_ACC(2) WAFT_ACC(3) WAFT_ACC(4) WAFT_ACC(5) WAFT_ACC(6) WAFT_ACC(7)
+  WAFT_ACC(8) WAFT_ACC(9) WAFT_ACC(10) WAFT_ACC(11) WAFT_ACC(12) WAFT_ACC(13) WAFT_ACC(14)
+  WAFT_ACC(15)
+#undef WAFT_ACC
+  for (long i = 0; i < iters; ++i) {
+#define WAFT_FMA(i) x##i = _mm512_fmadd_ps(x##i, a, b);
+    WAFT_FMA(0) WAFT_FMA(1) WAFT_FMA(2) WAFT_FMA(3) WAFT_FMA(4) WAFT_FMA(5) WAFT_FMA(6)
+    WAFT_FMA(7) WAFT_FMA(8) WAFT_FMA(9) WAFT_FMA(10) WAFT_FMA(11) WAFT_FMA(12) WAFT_FMA(13)
+    WAFT_FMA(14) WAFT_FMA(15)
+#undef WAFT_FMA
+  }
+  // clang-format on
+  const __m512 s =
+      _mm512_add_ps(_mm512_add_ps(_mm512_add_ps(_mm512_add_ps(x0, x1), _mm512_add_ps(x2, x3)),
+                                  _mm512_add_ps(_mm512_add_ps(x4, x5), _mm512_add_ps(x6, x7))),
+                    _mm512_add_ps(_mm512_add_ps(_mm512_add_ps(x8, x9), _mm512_add_ps(x10, x11)),
+                                  _mm512_add_ps(_mm512_add_ps(x12, x13), _mm512_add_ps(x14, x15))));
+  // (Not _mm512_reduce_add_ps: GCC 12's header warns -Wuninitialized inside it.)
+  float v[16];
+  _mm512_storeu_ps(v, s);
+  float t = 0;
+  for (float x : v) t += x;
+  return t;
+}
+
+// 12 ymm accumulators + 2 operands of 16 registers. 192 flops per iteration.
+__attribute__((target("avx2,fma"))) float fma_loop_avx2(long iters) {
+  const __m256 a = _mm256_set1_ps(0.999999f), b = _mm256_set1_ps(1e-7f);
+  // clang-format off
+#define WAFT_ACC(i) __m256 x##i = _mm256_set1_ps(0.01f * (i + 1));
+  WAFT_ACC(0) WAFT_ACC(1) WAFT_ACC(2) WAFT_ACC(3) WAFT_ACC(4) WAFT_ACC(5) WAFT_ACC(6) WAFT_ACC(7)
+  WAFT_ACC(8) WAFT_ACC(9) WAFT_ACC(10) WAFT_ACC(11)
+#undef WAFT_ACC
+  for (long i = 0; i < iters; ++i) {
+#define WAFT_FMA(i) x##i = _mm256_fmadd_ps(x##i, a, b);
+    WAFT_FMA(0) WAFT_FMA(1) WAFT_FMA(2) WAFT_FMA(3) WAFT_FMA(4) WAFT_FMA(5) WAFT_FMA(6)
+    WAFT_FMA(7) WAFT_FMA(8) WAFT_FMA(9) WAFT_FMA(10) WAFT_FMA(11)
+#undef WAFT_FMA
+  }
+  // clang-format on
+  __m256 s = _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(x0, x1), _mm256_add_ps(x2, x3)),
+                           _mm256_add_ps(_mm256_add_ps(x4, x5), _mm256_add_ps(x6, x7)));
+  s = _mm256_add_ps(s, _mm256_add_ps(_mm256_add_ps(x8, x9), _mm256_add_ps(x10, x11)));
+  float v[8];
+  _mm256_storeu_ps(v, s);
+  return v[0] + v[1] + v[2] + v[3] + v[4] + v[5] + v[6] + v[7];
+}
+#endif
+
+// Any other CPU: 8 scalar chains (the compiler's fma() of the target's default ISA).
+float fma_loop_scalar(long iters) {
+  float x[8] = {0.01f, 0.02f, 0.03f, 0.04f, 0.05f, 0.06f, 0.07f, 0.08f};
+  for (long i = 0; i < iters; ++i)
+    for (float& v : x) v = std::fma(v, 0.999999f, 1e-7f);
+  return x[0] + x[1] + x[2] + x[3] + x[4] + x[5] + x[6] + x[7];
+}
+
+struct NativeFma {
+  const char* isa;
+  double flops_per_iter;
+  float (*loop)(long);
+};
+
+NativeFma native_fma() {
+#if defined(__x86_64__) || defined(__i386__)
+  if (__builtin_cpu_supports("avx512f")) return {"avx512f, 16 x zmm", 512, fma_loop_avx512};
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
+    return {"avx2+fma, 12 x ymm", 192, fma_loop_avx2};
+#endif
+  return {"scalar fma, 8 chains", 16, fma_loop_scalar};
+}
+
+// Runs f(thread index) on `threads` threads released together; returns the wall time in ms
+// from the release to the last thread's end.
+template <class F>
+double run_threads(int threads, F f) {
+  std::atomic<bool> go{false};
+  std::atomic<int> ready{0};
+  std::vector<std::thread> pool;
+  for (int t = 0; t < threads; ++t)
+    pool.emplace_back([&, t] {
+      ++ready;
+      while (!go.load(std::memory_order_acquire)) std::this_thread::yield();
+      f(t);
+    });
+  while (ready.load() < threads) std::this_thread::yield();
+  const auto t0 = std::chrono::steady_clock::now();
+  go.store(true, std::memory_order_release);
+  for (auto& th : pool) th.join();
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+struct Figures {
+  double best = 0, median = 0;
+};
+
+Figures summarise(const std::vector<double>& v) {
+  return {*std::max_element(v.begin(), v.end()), median(v)};
+}
+
+// GFLOP/s of the native loop on `threads` threads, each running it about target_ms.
+Figures native_fma_gflops(int threads, int repeat, double target_ms = 150) {
+  const NativeFma n = native_fma();
+  std::atomic<float> sink{0};
+  long iters = 1 << 20;
+  const double ms = run_threads(1, [&](int) { sink = sink + n.loop(iters); });
+  iters = std::max(1L << 16, static_cast<long>(iters * target_ms / std::max(ms, 1e-3)));
+  std::vector<double> g;
+  for (int r = 0; r < repeat; ++r) {
+    const double t = run_threads(threads, [&](int) { sink = sink + n.loop(iters); });
+    g.push_back(n.flops_per_iter * iters * threads / (t * 1e6));
+  }
+  if (!std::isfinite(sink.load())) std::printf("(native FMA loop diverged)\n");
+  return summarise(g);
+}
+
+// memcpy of `bytes` split over `threads` threads, GB/s counting read + write.
+Figures native_copy_gbps(size_t bytes, int threads, int repeat) {
+  std::vector<char> src(bytes, 1), dst(bytes, 0);
+  const size_t part = bytes / threads;
+  auto copy = [&](int t) { std::memcpy(dst.data() + t * part, src.data() + t * part, part); };
+  run_threads(threads, copy);
+  std::vector<double> g;
+  for (int r = 0; r < repeat; ++r)
+    g.push_back(2.0 * double(part) * threads / (run_threads(threads, copy) * 1e6));
+  return summarise(g);
+}
+
+// The OpenCL kernels and the native loop in alternating rounds, so that a change of load on a
+// shared machine hits both; the best of all rounds is reported and stored for waft-bench.
+int bench_peak(const std::shared_ptr<Device>& dev, int repeat) {
+  const DeviceInfo& di = dev->info();
+  const bool cpu = di.device_class == DeviceClass::CPU;
+  // The host's cores are the device's only when the device is this CPU: PoCL runs one thread
+  // per compute unit, so the native loop gets as many.
+  const int threads = static_cast<int>(di.compute_units);
+  PeakOptions po;
+  po.repeat = repeat;
+  PeakFigures best;
+  Figures nat, one, mem;
+  std::vector<double> cl_medians, bw_medians;
+  const int rounds = 3;
+  for (int r = 0; r < rounds; ++r) {
+    const PeakFigures p = measure_peak(*dev, po);
+    std::printf(
+        "round %d: OpenCL FMA %.1f GFLOP/s (median %.1f of %d), copy %.1f GB/s (median %.1f)",
+        r + 1, p.gflops, p.gflops_median, p.runs, p.gbps, p.gbps_median);
+    const PeakFigures before = best;
+    best = p;  // the sizes and the time of the last round, the best figures of all
+    best.gflops = std::max(before.gflops, p.gflops);
+    best.gbps = std::max(before.gbps, p.gbps);
+    cl_medians.push_back(p.gflops_median);
+    bw_medians.push_back(p.gbps_median);
+    if (cpu) {
+      const Figures n = native_fma_gflops(threads, repeat);
+      std::printf(" | native FMA %.1f (median %.1f)", n.best, n.median);
+      nat.best = std::max(nat.best, n.best);
+      nat.median = std::max(nat.median, n.median);
+    }
+    std::printf("\n");
+  }
+  best.gflops_median = median(cl_medians);
+  best.gbps_median = median(bw_medians);
+  best.runs = rounds * repeat;
+  std::printf(
+      "OpenCL (kernels/peak.cl, %u compute units): FMA %.1f GFLOP/s (best of %d runs; median of "
+      "the "
+      "rounds' medians %.1f), copy %.1f GB/s (%.1f; 2 x %.0f MiB, read + write counted)\n",
+      di.compute_units, best.gflops, best.runs, best.gflops_median, best.gbps, best.gbps_median,
+      best.copy_bytes / 1048576.0);
+  const PeakFigures stored = store_peak(*dev, best);
+  if (!stored.cache_file.empty()) std::printf("stored in %s\n", stored.cache_file.c_str());
+  if (!cpu) return 0;
+  one = native_fma_gflops(1, repeat);
+  mem = native_copy_gbps(best.copy_bytes, threads, repeat);
+  std::printf(
+      "native (%s): FMA %.1f GFLOP/s on %d threads (best of %d runs), %.1f on 1 thread; memcpy "
+      "%.1f GB/s (median %.1f)\n",
+      native_fma().isa, nat.best, threads, rounds * repeat, one.best, mem.best, mem.median);
+  const double ratio = best.gflops / nat.best;
+  std::printf("OpenCL / native FMA: %.3f (%s)%s; OpenCL copy / memcpy: %.3f\n", ratio,
+              ratio >= 0.9 ? "reaches 90 % of the native loop" : "BELOW 90 % of the native loop",
+              ratio > 1.1 ? " (above it by more than 10 %: the load changed, measure again)" : "",
+              best.gbps / mem.best);
+  return 0;
 }
 
 // x + fc2(GELU(fc1(x))) with constant weights: a graph smoke check with a closed-form answer.
@@ -240,8 +487,12 @@ int main(int argc, char** argv) {
         if (x == std::string::npos) throw Error("--gemm-tile expects RxC, e.g. 6x16");
         o.tile_rows = to_int(v.substr(0, x));
         o.tile_cols = to_int(v.substr(x + 1));
-        if (o.tile_rows > 8 || (o.tile_cols != 16 && o.tile_cols != 32))
-          throw Error("--gemm-tile: rows 1..8, columns 16 or 32");
+        if (o.tile_rows < 1 || o.tile_rows > 12 || o.tile_cols % 16 != 0 || o.tile_cols < 16 ||
+            o.tile_cols > 64)
+          throw Error("--gemm-tile: rows 1..12, columns 16, 32, 48 or 64");
+      } else if (a == "--winograd") {
+        o.winograd = to_int(value());
+        if (o.winograd != 2 && o.winograd != 4) throw Error("--winograd expects 2 or 4");
       } else if (!a.empty() && a[0] == '-') {
         throw Error("unknown option '" + a + "'");
       } else {
@@ -261,6 +512,8 @@ int main(int argc, char** argv) {
       bench_attention(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), o);
     } else if (pos[0] == "conv3x3" && pos.size() == 5) {
       bench_conv3x3(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), to_int(pos[4]), o);
+    } else if (pos[0] == "peak" && pos.size() == 1) {
+      return bench_peak(dev, o.repeat);
     } else if (pos[0] == "demo" && (pos.size() == 1 || pos.size() == 3)) {
       return bench_demo(dev, pos.size() == 3 ? to_int(pos[1]) : 2040,
                         pos.size() == 3 ? to_int(pos[2]) : 384, o.repeat);

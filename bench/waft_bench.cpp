@@ -2,6 +2,9 @@
 // (encoder, classification, each regression iteration, output) and per kernel family, with the
 // memory plan and the build costs reported apart from inference. --arch builds an official
 // architecture with seeded random weights in memory (latency does not depend on the values).
+// Each family's speed is set against the device's measured ceilings (host/peak.hpp): GFLOP/s
+// and % of the FMA peak for the compute-bound families, GB/s and % of the copy bandwidth for
+// the memory-bound ones. --plot draws the breakdown (and --iters-sweep) with OpenCV.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -10,10 +13,16 @@
 #include <iostream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
 #include <string>
 #include <vector>
 
+#include "bench/plot.hpp"
+#include "host/atomic_file.hpp"
 #include "host/device.hpp"
+#include "host/peak.hpp"
+#include "host/tuning_db.hpp"
 #include "model/arch.hpp"
 #include "model/waft.hpp"
 
@@ -26,6 +35,7 @@ const char* kUsage = R"(waft-bench: WAFT-Stereo latency on an OpenCL device
 Usage:
   waft-bench (--arch dav2s-4|dav2b-4|dav2l-5 | --weights MODEL [--config CFG]) --size HxW
              [--iters T] [--warmup N] [--repeat N] [--device SPEC] [--json FILE]
+             [--plot FILE.png] [--iters-sweep 1,2,4,8] [--remeasure-peak]
 
   --arch NAME     an official architecture with seeded random weights (no download)
   --weights FILE  a checkpoint (.pth or .safetensors), with --config its YAML
@@ -36,7 +46,18 @@ Usage:
   --device SPEC   device index or name substring (default: WAFT_DEVICE, first GPU, first CPU)
   --json FILE     also write the results as JSON (keys: device, size, iters, total_ms
                   {median,min,max}, stages [{name,ms}], iterations [{index,ms}], kernels
-                  [{family,ms,gflops}], peak_device_bytes, ...)
+                  [{family,ms,gflops,gbps,bound,pct_peak}], peak_gflops, peak_gbps,
+                  gflops, pct_peak, tuning, iters_sweep [{iters,median_ms}],
+                  peak_device_bytes, ...)
+  --plot FILE     draw the per-stage and per-family breakdown (and the sweep) as a PNG
+  --iters-sweep L also time the whole inference at each iteration count of the list L
+                  (e.g. 1,2,4,8: latency against iterations, in the table, JSON and plot)
+  --remeasure-peak  measure the device's FMA peak and copy bandwidth again (they are cached
+                  per device in WAFT_CACHE_DIR; waft-bench-ops peak measures them too)
+
+Memory-bound families (normalisation, element-wise, layout, resampling) are reported against
+the copy bandwidth, with the bytes their tensor arguments hold (inputs + outputs); the others
+against the FMA peak.
 )";
 
 double median(std::vector<double> v) {
@@ -58,12 +79,36 @@ double ms_since(std::chrono::steady_clock::time_point t) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t).count();
 }
 
+std::vector<int> int_list(const std::string& flag, const std::string& s) {
+  std::vector<int> out;
+  std::stringstream in(s);
+  std::string item;
+  while (std::getline(in, item, ',')) out.push_back(to_int(flag, item, 1));
+  if (out.empty()) throw Error(flag + " expects a comma-separated list, e.g. 1,2,4,8");
+  return out;
+}
+
+// Families whose cost is moving bytes, not arithmetic: set against the copy bandwidth. A family
+// not named here (a new one) is classed by its arithmetic intensity against the ridge point of
+// the device's roofline.
+bool memory_bound(const std::string& family, double flops, double bytes, const PeakFigures& p) {
+  static const std::set<std::string> memory = {
+      "instancenorm", "layernorm", "eltwise", "channels", "softmax",        "resize",
+      "image",        "layout",    "warp",    "tiling",   "convex_upsample"};
+  static const std::set<std::string> compute = {"gemm", "conv2d", "attention", "conv_transpose"};
+  if (memory.count(family)) return true;
+  if (compute.count(family)) return false;
+  return bytes > 0 && p.gbps > 0 && flops / bytes < p.gflops / p.gbps;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   try {
-    std::string arch, weights, config, device, json_path;
+    std::string arch, weights, config, device, json_path, plot_path;
     int H = 0, W = 0, warmup = 1, repeat = 3, iters = -1;
+    std::vector<int> sweep;
+    bool remeasure_peak = false;
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
       auto value = [&]() -> std::string {
@@ -83,6 +128,12 @@ int main(int argc, char** argv) {
         device = value();
       else if (a == "--json")
         json_path = value();
+      else if (a == "--plot")
+        plot_path = value();
+      else if (a == "--iters-sweep")
+        sweep = int_list(a, value());
+      else if (a == "--remeasure-peak")
+        remeasure_peak = true;
       else if (a == "--warmup")
         warmup = to_int(a, value(), 0);
       else if (a == "--repeat")
@@ -106,6 +157,16 @@ int main(int argc, char** argv) {
     const DeviceInfo& di = dev->info();
     std::printf("device: %s | %s | driver %s\n", di.name.c_str(), di.platform_name.c_str(),
                 di.driver_version.c_str());
+    if (!plot_path.empty() && !plot_can_write(plot_path))
+      throw Error("--plot " + plot_path + ": expected a .png file name");
+    // The ceilings the families are set against, from the cache after the first run.
+    const PeakFigures peak = device_peak(*dev, remeasure_peak);
+    std::string peak_from = "measured now with kernels/peak.cl";
+    if (peak.from_cache)
+      peak_from = (peak.measured_utc.empty() ? "" : "measured " + peak.measured_utc + ", ") +
+                  "cached in " + peak.cache_file + "; --remeasure-peak to measure again";
+    std::printf("device peak: FMA %.1f GFLOP/s, copy %.1f GB/s (%s)\n", peak.gflops, peak.gbps,
+                peak_from.c_str());
     auto t = std::chrono::steady_clock::now();
     std::shared_ptr<WaftModel> model;
     Overrides ov;
@@ -141,6 +202,13 @@ int main(int argc, char** argv) {
     const MemoryPlan& plan = graph->graph().memory_plan();
     const size_t launches = graph->graph().nodes().size();
     std::printf("size: %dx%d (H x W); %zu kernel launches per inference\n", H, W, launches);
+    const std::string tuning = graph->graph().tuning().describe();
+    std::printf("kernel choices in force: %s\n", tuning.c_str());
+    // The measured choices the graph's launchers found (or tuned while it was built).
+    const nlohmann::json tuned = dev->tuning_db().entries();
+    if (!tuned.empty()) std::printf("tuned (%s):\n", dev->tuning_db().path().c_str());
+    for (auto it = tuned.begin(); it != tuned.end(); ++it)
+      std::printf("  %s: %s\n", it.key().c_str(), describe_choice(it.value()).c_str());
     std::printf(
         "graph build: %.0f ms first (of which programs %.0f ms: %d compiled, %d from disk "
         "cache), %.0f ms with programs cached\n",
@@ -195,30 +263,75 @@ int main(int argc, char** argv) {
     j["stages"] = nlohmann::json::array();
     j["iterations"] = nlohmann::json::array();
     std::printf("\nstage (device time, median)\n");
+    std::vector<PlotBar> stage_bars;
     for (const std::string& s : stage_order) {
       const double ms = median(stage_ms[s]);
       std::printf("  %-16s %9.1f ms\n", s.c_str(), ms);
+      stage_bars.push_back({s, ms, 0, false});
       j["stages"].push_back({{"name", s}, {"ms", ms}});
       if (s.rfind("iteration ", 0) == 0)
         j["iterations"].push_back({{"index", std::stoi(s.substr(10))}, {"ms", ms}});
     }
     std::vector<std::pair<double, std::string>> fams;
-    double device_total = 0;
+    double device_total = 0, total_flops = 0;
     for (const auto& [f, v] : fam_ms) {
       fams.emplace_back(median(v), f);
       device_total += median(v);
+      total_flops += fam_flops[f];
     }
     std::sort(fams.rbegin(), fams.rend());
+    // Bytes per family from the nodes' tensor arguments (the same every run).
+    std::map<std::string, double> fam_bytes;
+    const auto& nodes = graph->graph().nodes();
+    for (size_t i = 0; i < nodes.size(); ++i)
+      fam_bytes[nodes[i].family] += graph->graph().node_bytes(i);
     j["kernels"] = nlohmann::json::array();
-    std::printf("\nkernel family    time (ms)  share   GFLOP/s\n");
+    std::vector<PlotBar> fam_bars;
+    std::printf(
+        "\nkernel family    time (ms)  share   GFLOP/s      GB/s  of peak (C: FMA, M: copy "
+        "bandwidth)\n");
     for (const auto& [ms, f] : fams) {
       const double gflops = ms > 0 ? fam_flops[f] / (ms * 1e6) : 0;
-      std::printf("  %-14s %9.1f %6.1f%% %9.1f\n", f.c_str(), ms, 100 * ms / device_total, gflops);
-      j["kernels"].push_back(
-          {{"family", f}, {"ms", ms}, {"gflops", gflops}, {"share", ms / device_total}});
+      const double gbps = ms > 0 ? fam_bytes[f] / (ms * 1e6) : 0;
+      const bool mem = memory_bound(f, fam_flops[f], fam_bytes[f], peak);
+      const double pct = mem ? (peak.gbps > 0 ? 100 * gbps / peak.gbps : 0)
+                             : (peak.gflops > 0 ? 100 * gflops / peak.gflops : 0);
+      std::printf("  %-14s %9.1f %6.1f%% %9.1f %9.1f %6.1f%% %c\n", f.c_str(), ms,
+                  100 * ms / device_total, gflops, gbps, pct, mem ? 'M' : 'C');
+      j["kernels"].push_back({{"family", f},
+                              {"ms", ms},
+                              {"gflops", gflops},
+                              {"share", ms / device_total},
+                              {"bytes", fam_bytes[f]},
+                              {"gbps", gbps},
+                              {"bound", mem ? "memory" : "compute"},
+                              {"pct_peak", pct}});
+      fam_bars.push_back({f, ms, pct, mem});
     }
-    std::printf("  %-14s %9.1f\n", "device total", device_total);
+    const double inf_gflops = device_total > 0 ? total_flops / (device_total * 1e6) : 0;
+    const double inf_pct = peak.gflops > 0 ? 100 * inf_gflops / peak.gflops : 0;
+    const double e2e_gflops = tmed > 0 ? total_flops / (tmed * 1e6) : 0;
+    std::printf("  %-14s %9.1f         %9.1f           %6.1f%% C\n", "device total", device_total,
+                inf_gflops, inf_pct);
+    std::printf(
+        "\ninference: %.4g GFLOP, %.1f GFLOP/s over the device time = %.1f %% of the %.1f GFLOP/s "
+        "peak; %.1f GFLOP/s over the end-to-end median (%.1f %%); the FLOP limit is %.0f ms\n",
+        total_flops * 1e-9, inf_gflops, inf_pct, peak.gflops, e2e_gflops,
+        peak.gflops > 0 ? 100 * e2e_gflops / peak.gflops : 0.0,
+        peak.gflops > 0 ? total_flops / (peak.gflops * 1e6) : 0.0);
     j["device_ms"] = device_total;
+    j["peak_gflops"] = peak.gflops;
+    j["peak_gbps"] = peak.gbps;
+    j["peak_from_cache"] = peak.from_cache;
+    j["peak_measured_utc"] = peak.measured_utc;
+    j["flops"] = total_flops;
+    j["gflops"] = inf_gflops;
+    j["pct_peak"] = inf_pct;
+    j["gflops_end_to_end"] = e2e_gflops;
+    j["tuning"] = tuning;
+    j["tuned"] = nlohmann::json::object();
+    for (auto it = tuned.begin(); it != tuned.end(); ++it)
+      j["tuned"][it.key()] = describe_choice(it.value());
     int fused = 0;
     double fused_bytes = 0;
     for (const auto& n : graph->graph().nodes()) {
@@ -240,6 +353,70 @@ int main(int argc, char** argv) {
     j["programs_compiled"] = after.builds - before.builds;
     j["programs_from_disk"] = after.disk_hits - before.disk_hits;
     j["weights_ready_ms"] = load_ms;
+
+    // Latency against the number of regression iterations: one graph per count, built on the
+    // same weights (the constant pool is shared), timed end to end like the main runs.
+    std::vector<SweepPoint> sweep_points;
+    if (!sweep.empty()) {
+      graph.reset();  // its memory is not needed any more
+      const int keep_iters = model->config().iters;
+      std::printf("\nlatency against iterations (end to end, median of %d after %d warm-up)\n",
+                  repeat, warmup);
+      std::printf("  %4s %12s %10s %10s\n", "T", "median (ms)", "min", "max");
+      j["iters_sweep"] = nlohmann::json::array();
+      for (const int T : sweep) {
+        model->mutable_config().iters = T;
+        WaftGraph g(*model, H, W);
+        for (int r = 0; r < warmup; ++r) g.run(left, right);
+        std::vector<double> ts;
+        for (int r = 0; r < repeat; ++r) {
+          const auto t0 = std::chrono::steady_clock::now();
+          g.run(left, right);
+          ts.push_back(ms_since(t0));
+        }
+        const SweepPoint pt{T, median(ts), *std::min_element(ts.begin(), ts.end()),
+                            *std::max_element(ts.begin(), ts.end())};
+        std::printf("  %4d %12.1f %10.1f %10.1f\n", T, pt.median_ms, pt.min_ms, pt.max_ms);
+        j["iters_sweep"].push_back({{"iters", T},
+                                    {"median_ms", pt.median_ms},
+                                    {"min_ms", pt.min_ms},
+                                    {"max_ms", pt.max_ms}});
+        sweep_points.push_back(pt);
+      }
+      model->mutable_config().iters = keep_iters;
+      const LineFit fit = fit_line(sweep_points);
+      if (sweep_points.size() >= 2) {
+        std::printf("  fit: %.1f ms + %.1f ms per iteration (largest deviation %.1f %%)\n",
+                    fit.intercept, fit.slope, 100 * fit.max_rel_dev);
+        j["iters_fit"] = {{"intercept_ms", fit.intercept},
+                          {"ms_per_iteration", fit.slope},
+                          {"max_rel_deviation", fit.max_rel_dev}};
+      }
+    }
+
+    if (!plot_path.empty()) {
+      PlotData pd;
+      char title[256];
+      char lat[32];
+      if (tmed >= 1000)
+        std::snprintf(lat, sizeof lat, "%.2f s", tmed / 1e3);
+      else
+        std::snprintf(lat, sizeof lat, "%.0f ms", tmed);
+      std::snprintf(title, sizeof title, "%s %dx%d, T = %d: %s end to end (median of %d)",
+                    c.name.empty() ? "custom" : c.name.c_str(), H, W, c.iters, lat, repeat);
+      pd.title = title;
+      char sub[256];
+      std::snprintf(sub, sizeof sub,
+                    "%s | peak %.0f GFLOP/s FMA, %.1f GB/s copy | inference %.0f GFLOP/s = %.0f%% "
+                    "of peak",
+                    di.name.c_str(), peak.gflops, peak.gbps, inf_gflops, inf_pct);
+      pd.subtitle = sub;
+      pd.stages = stage_bars;
+      pd.families = fam_bars;
+      pd.sweep = sweep_points;
+      write_plot(plot_path, pd);
+      std::printf("wrote %s\n", plot_path.c_str());
+    }
     if (!json_path.empty()) {
       const std::string tmp = json_path + ".tmp";
       {

@@ -1,13 +1,24 @@
-# Turns every kernels/*.cl file into a C++ string table (run at build time by CMakeLists.txt).
+# Turns every kernels/*.cl file, and every committed tuning table kernels/tuning/*.json, into C++
+# string tables (run at build time by CMakeLists.txt).
 # Inputs: KERNEL_DIR, OUTPUT. The raw-string delimiter cannot occur in OpenCL C.
 file(GLOB CL_FILES "${KERNEL_DIR}/*.cl")
 list(SORT CL_FILES)
 set(body "// Generated from kernels/*.cl by cmake/embed_kernels.cmake. Do not edit.\n")
-string(APPEND body "#include \"host/kernel_source.hpp\"\n\nnamespace waft {\n\n")
+string(APPEND body "#include \"host/kernel_source.hpp\"\n#include \"host/tuning_db.hpp\"\n\nnamespace waft {\n\n")
 string(APPEND body "const std::vector<EmbeddedKernel>& embedded_kernels() {\n")
 string(APPEND body "  static const std::vector<EmbeddedKernel> table = {\n")
 foreach(f ${CL_FILES})
   get_filename_component(name "${f}" NAME_WE)
+  file(READ "${f}" src)
+  string(APPEND body "    {\"${name}\", R\"WAFTCL(${src})WAFTCL\"},\n")
+endforeach()
+string(APPEND body "  };\n  return table;\n}\n\n")
+file(GLOB JSON_FILES "${KERNEL_DIR}/tuning/*.json")
+list(SORT JSON_FILES)
+string(APPEND body "const std::vector<EmbeddedTuningTable>& embedded_tuning_tables() {\n")
+string(APPEND body "  static const std::vector<EmbeddedTuningTable> table = {\n")
+foreach(f ${JSON_FILES})
+  get_filename_component(name "${f}" NAME)
   file(READ "${f}" src)
   string(APPEND body "    {\"${name}\", R\"WAFTCL(${src})WAFTCL\"},\n")
 endforeach()

@@ -13,6 +13,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 find_package(nlohmann_json REQUIRED)
 find_package(yaml-cpp REQUIRED)
+list(APPEND CMAKE_MODULE_PATH "${ROOT}/cmake")  # only these modules (cmake/FindOpenCV.cmake)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 set(SAN -fsanitize=address,undefined -fno-sanitize-recover=undefined -g -O1)
 add_library(waft_loaders STATIC ${ROOT}/host/error.cpp ${ROOT}/host/pickle.cpp

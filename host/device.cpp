@@ -42,6 +42,8 @@ DeviceInfo describe(const cl::Platform& p, const cl::Device& d, int index) {
   i.local_mem_bytes = d.getInfo<CL_DEVICE_LOCAL_MEM_SIZE>();
   i.max_alloc_bytes = d.getInfo<CL_DEVICE_MAX_MEM_ALLOC_SIZE>();
   i.max_work_group_size = d.getInfo<CL_DEVICE_MAX_WORK_GROUP_SIZE>();
+  const std::vector<size_t> items = d.getInfo<CL_DEVICE_MAX_WORK_ITEM_SIZES>();
+  for (size_t k = 0; k < 3; ++k) i.max_work_item_sizes[k] = k < items.size() ? items[k] : 1;
   i.base_addr_align_bytes = std::max<unsigned>(d.getInfo<CL_DEVICE_MEM_BASE_ADDR_ALIGN>() / 8, 4);
   i.local_mem_is_dedicated = d.getInfo<CL_DEVICE_LOCAL_MEM_TYPE>() == CL_LOCAL;
   i.native_float_width = d.getInfo<CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT>();
@@ -129,6 +131,7 @@ Device::Device(const DeviceInfo& info) : info_(info) {
     queue_ = cl::CommandQueue(context_, info_.device, CL_QUEUE_PROFILING_ENABLE);
   });
   programs_ = std::make_unique<ProgramCache>(*this, ProgramCache::default_dir());
+  tuning_db_ = std::make_unique<TuningDb>(info_, ProgramCache::default_dir());
 }
 
 std::shared_ptr<Device> Device::open(const std::string& spec) {

@@ -9,6 +9,7 @@
 
 #include "host/cl.hpp"
 #include "host/program_cache.hpp"
+#include "host/tuning_db.hpp"
 
 namespace waft {
 
@@ -22,8 +23,9 @@ struct DeviceInfo {
   unsigned compute_units = 0;
   uint64_t global_mem_bytes = 0, local_mem_bytes = 0, max_alloc_bytes = 0;
   size_t max_work_group_size = 0;
-  unsigned base_addr_align_bytes = 0;   // sub-buffer origins must be multiples of this
-  bool local_mem_is_dedicated = false;  // CL_LOCAL (true on GPUs), CL_GLOBAL on PoCL
+  size_t max_work_item_sizes[3] = {0, 0, 0};  // per dimension of a work-group
+  unsigned base_addr_align_bytes = 0;         // sub-buffer origins must be multiples of this
+  bool local_mem_is_dedicated = false;        // CL_LOCAL (true on GPUs), CL_GLOBAL on PoCL
   unsigned native_float_width = 1;  // CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT (8: AVX2, 16: AVX-512)
   bool fp16 = false;                // cl_khr_fp16
   bool subgroups = false;           // cl_khr_subgroups or cl_intel_subgroups
@@ -62,12 +64,15 @@ class Device {
   bool is_cpu() const { return info_.device_class == DeviceClass::CPU; }
   // Programs built for this device (memory and disk cache, ProgramCache::default_dir()).
   ProgramCache& programs() { return *programs_; }
+  // Kernel choices measured on this device (same folder as the program cache).
+  TuningDb& tuning_db() { return *tuning_db_; }
 
  private:
   DeviceInfo info_;
   cl::Context context_;
   cl::CommandQueue queue_;
   std::unique_ptr<ProgramCache> programs_;
+  std::unique_ptr<TuningDb> tuning_db_;
 };
 
 }  // namespace waft

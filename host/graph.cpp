@@ -12,6 +12,27 @@ size_t align_up(size_t v, size_t a) {
   return (v + a - 1) / a * a;
 }
 
+// What the compiled kernel itself allows on this device (CL_KERNEL_WORK_GROUP_SIZE can be below
+// the device's limit, e.g. for register pressure on a GPU) and the local memory it declares.
+void check_kernel_limits(const NodeDesc& n, const cl::Kernel& k, const DeviceInfo& info) {
+  size_t wg = 0;
+  cl_ulong local = 0;
+  cl_try("querying kernel " + n.kernel + " of kernels/" + n.family + ".cl", [&] {
+    wg = k.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(info.device);
+    local = k.getWorkGroupInfo<CL_KERNEL_LOCAL_MEM_SIZE>(info.device);
+  });
+  size_t items = 1;
+  for (size_t d : n.local) items *= d;
+  if (!n.local.empty() && items > wg)
+    throw Error("graph: node '" + n.name + "' (" + n.family + "/" + n.kernel +
+                "): " + std::to_string(items) + " work-items a group, the kernel allows " +
+                std::to_string(wg) + " on " + info.name + " (CL_KERNEL_WORK_GROUP_SIZE)");
+  if (local > info.local_mem_bytes)
+    throw Error("graph: node '" + n.name + "' (" + n.family + "/" + n.kernel +
+                "): " + std::to_string(local) + " bytes of local memory, " + info.name + " has " +
+                std::to_string(info.local_mem_bytes) + " (CL_KERNEL_LOCAL_MEM_SIZE)");
+}
+
 }  // namespace
 
 cl::Buffer ConstantPool::find(const std::string& name, const Shape& shape) const {
@@ -142,6 +163,23 @@ int Graph::add_node(NodeDesc node) {
         throw Error("graph: node '" + node.name + "': global size " +
                     std::to_string(node.global[d]) + " is not a multiple of local size " +
                     std::to_string(node.local[d]) + " (OpenCL 1.2 has no partial work-groups)");
+    // The device's limits, named here rather than left to CL_INVALID_WORK_GROUP_SIZE at enqueue.
+    const DeviceInfo& info = device_->info();
+    size_t items = 1;
+    for (size_t d = 0; d < node.local.size(); ++d) {
+      items *= node.local[d];
+      if (node.local[d] > info.max_work_item_sizes[d])
+        throw Error("graph: node '" + node.name + "' (" + node.family + "/" + node.kernel +
+                    "): local size " + std::to_string(node.local[d]) + " in dimension " +
+                    std::to_string(d) + " exceeds CL_DEVICE_MAX_WORK_ITEM_SIZES[" +
+                    std::to_string(d) + "] = " + std::to_string(info.max_work_item_sizes[d]) +
+                    " of " + info.name);
+    }
+    if (items > info.max_work_group_size)
+      throw Error("graph: node '" + node.name + "' (" + node.family + "/" + node.kernel +
+                  "): " + std::to_string(items) +
+                  " work-items a group exceed CL_DEVICE_MAX_WORK_GROUP_SIZE = " +
+                  std::to_string(info.max_work_group_size) + " of " + info.name);
   }
   const int index = static_cast<int>(nodes_.size());
   for (const Arg& a : node.args) {
@@ -275,6 +313,7 @@ void Graph::compile() {
     const cl::Program& program = device_->programs().get(n.family, n.options);
     cl::Kernel k = cl_try("creating kernel " + n.kernel + " of kernels/" + n.family + ".cl",
                           [&] { return cl::Kernel(program, n.kernel.c_str()); });
+    check_kernel_limits(n, k, device_->info());
     for (size_t i = 0; i < n.args.size(); ++i) {
       const Arg& a = n.args[i];
       const cl_uint idx = static_cast<cl_uint>(i);
@@ -400,6 +439,15 @@ std::vector<FamilyTiming> Graph::family_timings() const {
   for (auto& [k, v] : by) out.push_back(v);
   std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.ms > b.ms; });
   return out;
+}
+
+double Graph::node_bytes(size_t i) const {
+  double bytes = 0;
+  for (const Arg& a : nodes_.at(i).args) {
+    if (!a.is_tensor()) continue;
+    bytes += double(desc(a.tensor).bytes()) * (a.kind == Arg::Kind::InOut ? 2 : 1);
+  }
+  return bytes;
 }
 
 bool Graph::share_memory(TensorId a, TensorId b) const {

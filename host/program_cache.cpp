@@ -19,9 +19,7 @@ namespace waft {
 
 namespace fs = std::filesystem;
 
-namespace {
-
-uint64_t fnv1a(const std::string& s, uint64_t h = 1469598103934665603ull) {
+uint64_t fnv1a(const std::string& s, uint64_t h) {
   for (unsigned char c : s) {
     h ^= c;
     h *= 1099511628211ull;
@@ -34,6 +32,8 @@ std::string hex(uint64_t v) {
   std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(v));
   return buf;
 }
+
+namespace {
 
 bool verbose() {
   const char* v = std::getenv("WAFT_VERBOSE");

@@ -3,6 +3,7 @@
 // driver versions, the build options and the source, so any change rebuilds.
 #pragma once
 
+#include <cstdint>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -47,6 +48,11 @@ class ProgramCache {
   double build_seconds_ = 0;
   std::mutex mutex_;
 };
+
+// FNV-1a, the hash of the on-disk cache keys (program binaries, tuning, peak), and its 16 hex
+// digits.
+uint64_t fnv1a(const std::string& s, uint64_t h = 1469598103934665603ull);
+std::string hex(uint64_t v);
 
 // The options every program is built with, before the per-family ones.
 std::string base_build_options();

@@ -1,5 +1,6 @@
 #include "host/tuning.hpp"
 
+#include <algorithm>
 #include <cstdlib>
 #include <sstream>
 
@@ -31,30 +32,148 @@ Tuning Tuning::for_device(const DeviceInfo& info) {
   Tuning t;
   const bool cpu = info.device_class == DeviceClass::CPU || !info.local_mem_is_dedicated;
   t.gemm = t.conv = t.attention = cpu ? KernelStyle::CPU : KernelStyle::Tiled;
+  t.native_float_width = static_cast<int>(info.native_float_width);
   if (cpu && info.native_float_width < 16) {
-    // 256-bit vectors (16 registers): 6 rows x 16 columns = 12 accumulator registers.
-    t.gemm_cpu_rows = 6;
-    t.gemm_cpu_col_vectors = 1;
     // 48 channels (3 vectors = 6 registers a pixel): 2 pixels; 4 spill (measured 8-10 % slower
     // on 136x240x48 -> 48, bench/RESULTS.md).
     t.conv_cpu_pixels[2] = 2;
   }
   if (!cpu) {
-    // 64x64 tiles, 4x4 per work-item: 256 work-items, 2 x 64 x 16 floats of local memory (8 KiB).
-    // Devices with small work-groups get 32x32 tiles (64 work-items).
-    if (info.max_work_group_size < 256) t.gemm_tm = t.gemm_tn = 32;
+    // Tiles from the device's reported limits. GEMM and convolutions: 64x64 with 4x4 per
+    // work-item (256 work-items, 8.2 KiB of local memory), else 32x32 (64, 4.2 KiB), else 16x16
+    // (16, 2.1 KiB). Attention from BQ=32, BK=32 (32 work-items, 16 KiB): BQ halved to the
+    // work-group limits, BK to the local memory, neither below 8. A device that takes none of
+    // them gets the CPU-style kernels, which need neither local memory nor large work-groups.
+    for (int tile : {64, 32, 16}) {
+      t.gemm_tm = t.gemm_tn = tile;
+      if (tiled_gemm_misfit(t, info).empty()) break;
+    }
+    if (!tiled_gemm_misfit(t, info).empty()) t.gemm = t.conv = KernelStyle::CPU;
+    const size_t max_bq = std::min(info.max_work_group_size, info.max_work_item_sizes[0]);
+    while (size_t(t.attn_block_q) > max_bq && t.attn_block_q > 8) t.attn_block_q /= 2;
+    while (!tiled_attention_misfit(t, info).empty() && t.attn_block_k > 8) t.attn_block_k /= 2;
+    if (!tiled_attention_misfit(t, info).empty()) t.attention = KernelStyle::CPU;
   }
   env_style("WAFT_GEMM", t.gemm);
   env_style("WAFT_CONV", t.conv);
   env_style("WAFT_ATTENTION", t.attention);
+  // WAFT_WINOGRAD=0|2|4: stride-1 3x3 convolutions direct or through F(m x m, 3x3).
+  if (const char* v = std::getenv("WAFT_WINOGRAD"); v && *v) {
+    const std::string x(v);
+    if (x != "0" && x != "2" && x != "4")
+      throw Error("WAFT_WINOGRAD='" + x + "': expected 0, 2 or 4");
+    t.conv_winograd = std::stoi(x);
+  }
   return t;
+}
+
+std::string GemmTile::str() const {
+  return std::to_string(rows) + "x" + std::to_string(16 * col_vectors);
+}
+
+GemmTile Tuning::gemm_cpu_heuristic(int n) const {
+  const bool wide = native_float_width >= 16;
+  // AVX2: a float16 is two of the 16 ymm registers, so one vector per row and 6 rows (12
+  // accumulator registers; bench/RESULTS.md 2026-12-13). AVX-512: 32 zmm registers.
+  if (!wide) return {6, 1};
+  int best_cv = 2;
+  long best_pad = -1;
+  for (int cv : {2, 3, 4, 1}) {
+    const long pad = (n + 16L * cv - 1) / (16L * cv) * 16L * cv - n;
+    if (best_pad < 0 || pad < best_pad) {
+      best_pad = pad;
+      best_cv = cv;
+    }
+  }
+  // rows * cv accumulators + cv weight vectors + 1 broadcast <= 32.
+  static const int rows_for_cv[5] = {0, 12, 8, 8, 6};
+  return {rows_for_cv[best_cv], best_cv};
+}
+
+std::vector<GemmTile> Tuning::gemm_cpu_candidates() const {
+  if (native_float_width >= 16)
+    return {{8, 2}, {12, 2}, {6, 2}, {4, 2},  {8, 3}, {6, 3},
+            {4, 3}, {6, 4},  {4, 4}, {12, 1}, {8, 1}};
+  return {{6, 1}, {4, 1}, {5, 1}, {3, 2}, {2, 2}};
+}
+
+std::pair<int, int> Tuning::attn_cpu_heuristic() const {
+  // 8 queries x 32 keys: 16 accumulators + 2 key vectors, as the GEMM's 8 x 32 (AVX-512); 4 x 16
+  // on AVX2, where 8 queries spilled (0.75x, bench/RESULTS.md 2026-12-13).
+  return native_float_width >= 16 ? std::pair<int, int>{8, 2} : std::pair<int, int>{4, 1};
+}
+
+std::vector<std::pair<int, int>> Tuning::attn_cpu_candidates() const {
+  if (native_float_width >= 16) return {{8, 2}, {8, 1}, {4, 2}, {4, 1}};
+  return {{4, 1}, {8, 1}, {4, 2}};
+}
+
+TuneMode tune_mode() {
+  const char* v = std::getenv("WAFT_TUNE");
+  if (!v || !*v) return TuneMode::On;
+  const std::string x(v);
+  if (x == "off" || x == "0") return TuneMode::Off;
+  if (x == "on" || x == "1") return TuneMode::On;
+  if (x == "force") return TuneMode::Force;
+  throw Error("WAFT_TUNE='" + x + "': expected 'off', 'on' or 'force'");
+}
+
+namespace {
+
+// "" when a work-group of lx x ly x lz work-items and `local_bytes` of local memory fit `info`.
+std::string group_misfit(const DeviceInfo& info, size_t lx, size_t ly, size_t lz,
+                         size_t local_bytes) {
+  std::ostringstream s;
+  const size_t items = lx * ly * lz;
+  if (items > info.max_work_group_size)
+    s << lx << "x" << ly << "x" << lz << " = " << items << " work-items a group, the device allows "
+      << info.max_work_group_size;
+  else if (lx > info.max_work_item_sizes[0] || ly > info.max_work_item_sizes[1] ||
+           lz > info.max_work_item_sizes[2])
+    s << "a " << lx << "x" << ly << "x" << lz << " work-group, the device allows at most "
+      << info.max_work_item_sizes[0] << "x" << info.max_work_item_sizes[1] << "x"
+      << info.max_work_item_sizes[2];
+  else if (local_bytes > info.local_mem_bytes)
+    s << local_bytes << " bytes of local memory, the device has " << info.local_mem_bytes;
+  return s.str();
+}
+
+}  // namespace
+
+std::string tiled_gemm_misfit(const Tuning& t, const DeviceInfo& info) {
+  if (t.gemm_wm < 1 || t.gemm_wn < 1 || t.gemm_tm % t.gemm_wm || t.gemm_tn % t.gemm_wn)
+    return "TM=" + std::to_string(t.gemm_tm) + ", TN=" + std::to_string(t.gemm_tn) +
+           " are not multiples of WM=" + std::to_string(t.gemm_wm) +
+           ", WN=" + std::to_string(t.gemm_wn);
+  // conv2d_tiled and conv_transpose_tiled pad their A tile by one column: the largest of the three.
+  const size_t local = size_t(t.gemm_tk) * (t.gemm_tm + 1 + t.gemm_tn) * sizeof(float);
+  const std::string m =
+      group_misfit(info, size_t(t.gemm_tn / t.gemm_wn), size_t(t.gemm_tm / t.gemm_wm), 1, local);
+  return m.empty() ? m
+                   : "tiles TM=" + std::to_string(t.gemm_tm) + " TN=" + std::to_string(t.gemm_tn) +
+                         " TK=" + std::to_string(t.gemm_tk) + " WM=" + std::to_string(t.gemm_wm) +
+                         " WN=" + std::to_string(t.gemm_wn) + " need " + m + " (" + info.name + ")";
+}
+
+std::string tiled_attention_misfit(const Tuning& t, const DeviceInfo& info) {
+  if (t.attn_block_q < 1 || t.attn_block_k < 1) return "attn_block_q/attn_block_k must be positive";
+  const size_t local = 2 * size_t(t.attn_block_k) * 64 * sizeof(float);  // kAttentionHeadDim
+  const std::string m = group_misfit(info, size_t(t.attn_block_q), 1, 1, local);
+  return m.empty()
+             ? m
+             : "blocks BQ=" + std::to_string(t.attn_block_q) +
+                   " BK=" + std::to_string(t.attn_block_k) + " need " + m + " (" + info.name + ")";
 }
 
 std::string Tuning::describe() const {
   std::ostringstream s;
   s << "gemm=" << style_name(gemm);
-  if (gemm == KernelStyle::CPU)
-    s << "(" << gemm_cpu_rows << "x" << 16 * gemm_cpu_col_vectors << ")";
+  if (gemm == KernelStyle::CPU) {
+    if (gemm_cpu_forced().valid())
+      s << "(" << gemm_cpu_forced().str() << ")";
+    else
+      s << "(per shape: tuned or " << gemm_cpu_heuristic(384).str() << " heuristic)";
+  }
   if (gemm == KernelStyle::Tiled)
     s << "(TM=" << gemm_tm << ",TN=" << gemm_tn << ",TK=" << gemm_tk << ",WM=" << gemm_wm
       << ",WN=" << gemm_wn << ")";
@@ -62,7 +181,18 @@ std::string Tuning::describe() const {
   if (conv == KernelStyle::CPU)
     s << "(px " << conv_cpu_pixels[0] << "/" << conv_cpu_pixels[1] << "/" << conv_cpu_pixels[2]
       << ")";
+  if (conv_winograd > 0)
+    s << " winograd=F(" << conv_winograd << ",3)";
+  else if (conv_winograd < 0 && conv == KernelStyle::CPU)
+    s << " winograd=(tuned or direct)";
   s << " attention=" << style_name(attention);
+  if (attention == KernelStyle::CPU) {
+    if (attn_cpu_queries > 0 && attn_cpu_key_vectors > 0)
+      s << "(" << attn_cpu_queries << "x" << 16 * attn_cpu_key_vectors << ")";
+    else
+      s << "(tuned or " << attn_cpu_heuristic().first << "x" << 16 * attn_cpu_heuristic().second
+        << " heuristic)";
+  }
   if (attention == KernelStyle::Tiled) s << "(BQ=" << attn_block_q << ",BK=" << attn_block_k << ")";
   return s.str();
 }

@@ -1,9 +1,15 @@
 // Per-device kernel variants and their compile-time parameters, chosen once per device (CPU-style
 // kernels for PoCL and other CPU drivers, local-memory tiles for GPUs). The benchmark prints the
 // table; WAFT_GEMM=cpu|tiled overrides the GEMM variant (the tests run both on PoCL).
+//
+// Parameters that depend on the shape as well (the CPU GEMM micro-tile) are measured on the
+// device by the families' tuners (host/ops/gemm.cpp) and kept in the device's TuningDb
+// (host/tuning_db.hpp); what is here is the heuristic those tuners start from and fall back to
+// (WAFT_TUNE=off).
 #pragma once
 
 #include <string>
+#include <vector>
 
 namespace waft {
 
@@ -11,12 +17,24 @@ struct DeviceInfo;
 
 enum class KernelStyle { CPU, Tiled };
 
+// CPU GEMM micro-tile: rows x 16*col_vectors columns per work-item (kernels/gemm.cl RM, CB).
+struct GemmTile {
+  int rows = 0, col_vectors = 0;
+  bool valid() const { return rows >= 1 && rows <= 12 && col_vectors >= 1 && col_vectors <= 4; }
+  std::string str() const;  // "8x32"
+  bool operator==(const GemmTile& o) const {
+    return rows == o.rows && col_vectors == o.col_vectors;
+  }
+};
+
 struct Tuning {
   // GEMM, 1x1 convolutions and everything built on the same micro-kernel.
   KernelStyle gemm = KernelStyle::CPU;
-  // CPU GEMM micro-tile: rows x (16 * col_vectors) columns per work-item, sized to the vector
-  // register file (AVX2: 6 x 16, AVX-512: 8 x 32).
-  int gemm_cpu_rows = 8, gemm_cpu_col_vectors = 2;
+  // CPU GEMM micro-tile forced for every shape (tests and benchmarks set it); 0 x 0: chosen per
+  // shape (tuned, else gemm_cpu_heuristic).
+  int gemm_cpu_rows = 0, gemm_cpu_col_vectors = 0;
+  // CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT: 16 with AVX-512 (32 registers), 8 with AVX2 (16).
+  int native_float_width = 16;
   // Tiled (GPU) GEMM: a work-group computes TM x TN of C, each work-item WM x WN, K step TK.
   int gemm_tm = 64, gemm_tn = 64, gemm_tk = 16, gemm_wm = 4, gemm_wn = 4;
   // Direct/implicit-GEMM convolutions follow the GEMM style.
@@ -24,14 +42,51 @@ struct Tuning {
   // CPU conv2d: output pixels per work-item for 1, 2 and 3 float16 vectors of output channels
   // (2, 3, 4, 6 or 8), sized so the accumulators stay in registers.
   int conv_cpu_pixels[3] = {8, 4, 4};
+  // Stride-1 3x3 convolutions (pad 1) through Winograd F(m x m, 3x3): 0 = direct, else m (2 or
+  // 4). Chosen per device by the tuner, as direct vs Winograd is a matter of each CPU's memory
+  // bandwidth against its FMA throughput.
+  // -1: chosen per device (ops::conv3x3_winograd_choice: measured direct vs Winograd).
+  int conv_winograd = -1;
   // Attention: queries per work-group (tiled) and key block length.
   KernelStyle attention = KernelStyle::CPU;
   int attn_block_q = 32, attn_block_k = 32;
+  // CPU attention (kernels/attention.cl QB, KV): queries per work-item and key/channel vectors
+  // per step; forced when both are set, else tuned per device (0 x 0).
+  int attn_cpu_queries = 0, attn_cpu_key_vectors = 0;
 
   static Tuning for_device(const DeviceInfo& info);
   std::string describe() const;
+
+  // The forced tile when set.
+  GemmTile gemm_cpu_forced() const { return {gemm_cpu_rows, gemm_cpu_col_vectors}; }
+  // The register-file heuristic for n output columns: the column-vector count with the least
+  // padding of n (ties to 2 vectors), then as many rows as keep accumulators in registers.
+  GemmTile gemm_cpu_heuristic(int n) const;
+  // Every tile the GEMM tuner may pick on this device (each is covered by tests/test_gemm.cpp).
+  std::vector<GemmTile> gemm_cpu_candidates() const;
+  // The same for the CPU attention's (queries, key vectors): heuristic and tuner candidates.
+  std::pair<int, int> attn_cpu_heuristic() const;
+  std::vector<std::pair<int, int>> attn_cpu_candidates() const;
 };
 
+// WAFT_TUNE: "off" (heuristics only, no measuring and no stored choices), "on" (default: stored
+// choices, measuring on first use), "force" (measure again, replacing stored choices).
+enum class TuneMode { Off, On, Force };
+// A candidate replaces the heuristic only when it measured at least 5 % faster: the tuners time
+// kernels alone, with their operands hot in the caches, and smaller differences did not carry
+// over to the whole network (2026-12-15: attention 4x32 measured 3 % faster alone, and was 28 %
+// slower in DAv2S-4 at 544x960).
+constexpr double kTuneMargin = 0.95;
+TuneMode tune_mode();
+
 const char* style_name(KernelStyle s);
+
+// Why the tiled GEMM-style kernels (gemm_tiled, conv2d_tiled, conv_transpose_tiled) with t's
+// TM/TN/TK/WM/WN cannot run on `info`: the (TN/WN) x (TM/WM) work-group against the device's
+// work-group and work-item limits, the TK x (TM + 1 + TN) floats of local memory against its
+// local memory; "" when they fit.
+std::string tiled_gemm_misfit(const Tuning& t, const DeviceInfo& info);
+// The same for attention_tiled: BQ x 1 x 1 work-groups, 2 x BK x 64 floats of local memory.
+std::string tiled_attention_misfit(const Tuning& t, const DeviceInfo& info);
 
 }  // namespace waft

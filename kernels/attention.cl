@@ -22,7 +22,7 @@
 #define SCALE 0.125f
 
 // Per-head copies that attention_cpu streams sequentially (Tp = T rounded up to a multiple of
-// 16; entries past T are zeros):
+// 16 * KV; entries past T are zeros):
 //   kt[bh][j / 16][d][j % 16] = k[b, j, h*64 + d]   (16 keys' d-th components contiguous)
 //   vp[bh][j][d]              = v[b, j, h*64 + d]
 // with bh = b * heads + h. One work-item per (16 keys, d, bh).
@@ -61,17 +61,24 @@ inline float hsum16(float16 v) {
 }
 
 // attention_cpu: QB queries (4 or 8, a build option) of one head per work-item, keys in blocks
-// of KB = 128 (64 was 3 % slower), each block in two phases so that only about a dozen vector
-// registers are live (AVX2 has 16, AVX-512 32; named accumulators beyond that spill):
-//  A. scores of QB queries x KB keys, 16 keys at a time in QB float16 accumulators (q entries
-//     broadcast from memory, 16 keys' d-th components one vload16 of kt); scaled, masked, and
-//     turned into probabilities with the block's new running maxima, into the private array p.
-//  B. o = o * alpha + p @ v, 16 output channels at a time: QB float16 accumulators loaded from
-//     the private array o, one vload16 of v per key.
+// of KB = 128 (64 was 3 % slower), each block in two phases, each a register-blocked product like
+// the GEMM micro-kernel (kernels/gemm.cl): QB x (16 * KV) accumulators, KV vector loads and QB
+// broadcasts per step, so that loads do not outnumber FMAs (QB = 4, KV = 1 issued 5 loads per
+// 4 FMAs). QB * KV accumulators + KV operands must fit the vector registers (AVX-512: 32,
+// AVX2: 16 of half the width): the tuner picks among those that do (host/ops/attention.cpp).
+//  A. scores of QB queries x KB keys, 16 * KV keys at a time (q entries broadcast from memory,
+//     16 keys' d-th components one vload16 of kt); scaled, masked, and turned into
+//     probabilities with the block's new running maxima, into the private array p.
+//  B. o = o * alpha + p @ v, 16 * KV output channels at a time: QB x KV accumulators loaded
+//     from the private array o, KV vload16 of v per key.
 #ifndef QB
 #define QB 4
 #endif
+#ifndef KV
+#define KV 1
+#endif
 #define KB 128
+#define KSTEP (16 * KV)
 
 #if QB == 4
 #define FOR_Q(X) X(0) X(1) X(2) X(3)
@@ -79,6 +86,13 @@ inline float hsum16(float16 v) {
 #define FOR_Q(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7)
 #else
 #error "QB must be 4 or 8"
+#endif
+#if KV == 1
+#define KV1(x)
+#elif KV == 2
+#define KV1(x) x
+#else
+#error "KV must be 1 or 2"
 #endif
 
 __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const float* qkv,
@@ -103,33 +117,45 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const floa
 
   for (int j0 = 0; j0 < T; j0 += KB) {
     const int nk = min(KB, T - j0);
-    // Phase A: raw scores into p, block maxima in bm.
+    // Phase A: raw scores into p, block maxima in bm. kt is padded with zero keys to Tp, a
+    // multiple of 16 * KV (the host's choice), so every vector read is inside this head's keys.
 #define BMDECL(i) float16 bm##i = (float16)(-INFINITY);
     FOR_Q(BMDECL)
-    for (int jb = 0; jb < nk; jb += 16) {
-#define SDECL(i) float16 s##i = (float16)(0.0f);
+    for (int jb = 0; jb < nk; jb += KSTEP) {
+#define SDECL(i) float16 s##i = (float16)(0.0f); KV1(float16 t##i = (float16)(0.0f);)
       FOR_Q(SDECL)
       __global const float* kp = kth + (j0 + jb) * HEAD_DIM;
       for (int d = 0; d < HEAD_DIM; ++d) {
         const float16 k = vload16(d, kp);
-#define SFMA(i) s##i = fma((float16)q##i[d], k, s##i);
+        KV1(const float16 k2 = vload16(d, kp + 16 * HEAD_DIM);)
+#define SFMA(i)                        \
+  {                                    \
+    const float16 qd = (float16)q##i[d]; \
+    s##i = fma(qd, k, s##i);           \
+    KV1(t##i = fma(qd, k2, t##i);)     \
+  }
         FOR_Q(SFMA)
       }
       // Keys past T (zero padding of kt) get -inf, so probability exactly 0.
       const int16 valid = lane + (j0 + jb) < T;
-#define SSTORE(i)                                           \
-  s##i = select((float16)(-INFINITY), s##i * SCALE, valid); \
-  bm##i = fmax(bm##i, s##i);                                \
-  vstore16(s##i, 0, p + i * KB + jb);
+      KV1(const int16 valid2 = lane + (j0 + jb + 16) < T;)
+#define SSTORE(i)                                                 \
+  s##i = select((float16)(-INFINITY), s##i * SCALE, valid);       \
+  bm##i = fmax(bm##i, s##i);                                      \
+  vstore16(s##i, 0, p + i * KB + jb);                             \
+  KV1(t##i = select((float16)(-INFINITY), t##i * SCALE, valid2);  \
+      bm##i = fmax(bm##i, t##i); vstore16(t##i, 0, p + i * KB + jb + 16);)
       FOR_Q(SSTORE)
     }
-    // Online softmax: new maxima, rescale factors, probabilities in place.
+    // Online softmax: new maxima, rescale factors, probabilities in place. Entries of p past
+    // nk (up to the last KSTEP boundary) hold -inf scores: probability 0.
+    const int nkp = (nk + KSTEP - 1) / KSTEP * KSTEP;
 #define SOFTMAX(i)                                             \
   {                                                            \
     const float mn = fmax(m##i, hmax16(bm##i));                \
     alpha##i = exp(m##i - mn);                                 \
     float16 sum = (float16)(0.0f);                             \
-    for (int jb = 0; jb < nk; jb += 16) {                      \
+    for (int jb = 0; jb < nkp; jb += 16) {                     \
       const float16 e = exp(vload16(0, p + i * KB + jb) - mn); \
       sum += e;                                                \
       vstore16(e, 0, p + i * KB + jb);                         \
@@ -138,18 +164,28 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const floa
     m##i = mn;                                                 \
   }
     FOR_Q(SOFTMAX)
-    // Phase B: o = o * alpha + p @ v, 16 channels at a time.
-    for (int c = 0; c < HEAD_DIM; c += 16) {
-#define ALOAD(i) \
-  float16 a##i = j0 == 0 ? (float16)(0.0f) : vload16(0, o + i * HEAD_DIM + c) * alpha##i;
+    // Phase B: o = o * alpha + p @ v, 16 * KV channels at a time.
+    for (int c = 0; c < HEAD_DIM; c += 16 * KV) {
+#define ALOAD(i)                                                                         \
+  float16 a##i = j0 == 0 ? (float16)(0.0f) : vload16(0, o + i * HEAD_DIM + c) * alpha##i; \
+  KV1(float16 b##i =                                                                     \
+          j0 == 0 ? (float16)(0.0f) : vload16(0, o + i * HEAD_DIM + c + 16) * alpha##i;)
       FOR_Q(ALOAD)
       __global const float* vc = vh + c;
       for (int jj = 0; jj < nk; ++jj) {
         const float16 v = vload16(0, vc + (j0 + jj) * HEAD_DIM);
-#define AFMA(i) a##i = fma((float16)p[i * KB + jj], v, a##i);
+        KV1(const float16 v2 = vload16(0, vc + (j0 + jj) * HEAD_DIM + 16);)
+#define AFMA(i)                                \
+  {                                            \
+    const float16 pj = (float16)p[i * KB + jj]; \
+    a##i = fma(pj, v, a##i);                   \
+    KV1(b##i = fma(pj, v2, b##i);)             \
+  }
         FOR_Q(AFMA)
       }
-#define ASTORE(i) vstore16(a##i, 0, o + i * HEAD_DIM + c);
+#define ASTORE(i)                             \
+  vstore16(a##i, 0, o + i * HEAD_DIM + c); \
+  KV1(vstore16(b##i, 0, o + i * HEAD_DIM + c + 16);)
       FOR_Q(ASTORE)
     }
   }

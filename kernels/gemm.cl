@@ -45,48 +45,12 @@ inline float epilogue1(float v, int j, __global const float* bias, __global cons
   return v;
 }
 
-// Finishes 32 columns [c0, c0+32) of one row. Vector path when all 32 are inside N.
-inline void store_row32(float16 x, float16 y, int row, int c0, int N,
-                        __global const float* bias, __global const float* scale,
-                        __global const float* R, int r_off, int ldr, __global float* C, int c_off,
-                        int ldc) {
-  __global float* crow = C + c_off + (size_t)row * ldc + c0;
-  if (c0 + 32 <= N) {
-#if HAS_BIAS
-    x += vload16(0, bias + c0);
-    y += vload16(0, bias + c0 + 16);
-#endif
-    x = apply_act16(x, ACT);
-    y = apply_act16(y, ACT);
-#if HAS_SCALE
-    x *= vload16(0, scale + c0);
-    y *= vload16(0, scale + c0 + 16);
-#endif
-#if HAS_RES
-    __global const float* rrow = R + r_off + (size_t)row * ldr + c0;
-    x += vload16(0, rrow);
-    y += vload16(0, rrow + 16);
-#endif
-    vstore16(x, 0, crow);
-    vstore16(y, 0, crow + 16);
-  } else {
-    float t[32];
-    vstore16(x, 0, t);
-    vstore16(y, 0, t + 16);
-    for (int j = 0; j < N - c0; ++j) {
-      float v = epilogue1(t[j], c0 + j, bias, scale);
-#if HAS_RES
-      v += R[r_off + (size_t)row * ldr + c0 + j];
-#endif
-      crow[j] = v;
-    }
-  }
-}
-
-// The same for 16 columns [c0, c0+16).
-inline void store_row16(float16 x, int row, int c0, int N, __global const float* bias,
+// Finishes 16 columns [c0, c0+16) of one row: the vector path when all 16 are inside N, a
+// scalar tail otherwise (only the last block of a row whose N is not a multiple of 16).
+inline void store_vec16(float16 x, int row, int c0, int N, __global const float* bias,
                         __global const float* scale, __global const float* R, int r_off, int ldr,
                         __global float* C, int c_off, int ldc) {
+  if (c0 >= N) return;
   __global float* crow = C + c_off + (size_t)row * ldc + c0;
   if (c0 + 16 <= N) {
 #if HAS_BIAS
@@ -113,10 +77,10 @@ inline void store_row16(float16 x, int row, int c0, int N, __global const float*
   }
 }
 
-
-// CPU micro-tile: RM rows (1..8) x 16*CB columns (CB = 1 or 2 float16 vectors per row), picked
-// per device so that the accumulators fill the vector registers without spilling (AVX2: 16 x
-// 256-bit -> 6 x 16; AVX-512: 32 x 512-bit -> 8 x 32).
+// CPU micro-tile: RM rows (1..12) x 16*CB columns (CB = 1..4 float16 vectors per row), chosen
+// per device and per GEMM shape (host/tuning.hpp) so that the RM*CB accumulators, CB weight
+// vectors and one broadcast fill the vector registers without spilling (AVX-512 has 32,
+// AVX2 16 of half the width) and N needs little padding (48 columns: CB = 3).
 #ifndef RM
 #define RM 8
 #endif
@@ -126,46 +90,92 @@ inline void store_row16(float16 x, int row, int c0, int N, __global const float*
 #define CN (16 * CB)
 
 #if RM > 0
-#define IF0(x) x
+#define R0(x) x
 #else
-#define IF0(x)
+#define R0(x)
 #endif
 #if RM > 1
-#define IF1(x) x
+#define R1(x) x
 #else
-#define IF1(x)
+#define R1(x)
 #endif
 #if RM > 2
-#define IF2(x) x
+#define R2(x) x
 #else
-#define IF2(x)
+#define R2(x)
 #endif
 #if RM > 3
-#define IF3(x) x
+#define R3(x) x
 #else
-#define IF3(x)
+#define R3(x)
 #endif
 #if RM > 4
-#define IF4(x) x
+#define R4(x) x
 #else
-#define IF4(x)
+#define R4(x)
 #endif
 #if RM > 5
-#define IF5(x) x
+#define R5(x) x
 #else
-#define IF5(x)
+#define R5(x)
 #endif
 #if RM > 6
-#define IF6(x) x
+#define R6(x) x
 #else
-#define IF6(x)
+#define R6(x)
 #endif
 #if RM > 7
-#define IF7(x) x
+#define R7(x) x
 #else
-#define IF7(x)
+#define R7(x)
 #endif
-#define FOR_ROWS(M_) IF0(M_(0)) IF1(M_(1)) IF2(M_(2)) IF3(M_(3)) IF4(M_(4)) IF5(M_(5)) IF6(M_(6)) IF7(M_(7))
+#if RM > 8
+#define R8(x) x
+#else
+#define R8(x)
+#endif
+#if RM > 9
+#define R9(x) x
+#else
+#define R9(x)
+#endif
+#if RM > 10
+#define R10(x) x
+#else
+#define R10(x)
+#endif
+#if RM > 11
+#define R11(x) x
+#else
+#define R11(x)
+#endif
+#if RM > 12
+#error "RM must be at most 12"
+#endif
+#define FOR_ROWS(M_)                                                                            \
+  R0(M_(0)) R1(M_(1)) R2(M_(2)) R3(M_(3)) R4(M_(4)) R5(M_(5)) R6(M_(6)) R7(M_(7)) R8(M_(8)) \
+      R9(M_(9)) R10(M_(10)) R11(M_(11))
+
+// Per-vector pieces of the CB column vectors: V0..V3 expand for the vectors that exist.
+#define V0(x) x
+#if CB > 1
+#define V1(x) x
+#else
+#define V1(x)
+#endif
+#if CB > 2
+#define V2(x) x
+#else
+#define V2(x)
+#endif
+#if CB > 3
+#define V3(x) x
+#else
+#define V3(x)
+#endif
+#if CB > 4
+#error "CB must be at most 4"
+#endif
 
 __kernel void gemm_cpu(GEMM_ARGS) {
   const int c0 = get_global_id(0) * CN;
@@ -176,39 +186,33 @@ __kernel void gemm_cpu(GEMM_ARGS) {
   __global const float* a = A + a_off;
 #define ROWPTR(i) __global const float* a##i = a + (size_t)min(r0 + i, M - 1) * lda;
   FOR_ROWS(ROWPTR)
-#define DECL(i) float16 x##i = (float16)(0.0f), y##i = (float16)(0.0f);
+#define DECL(i)                                                               \
+  V0(float16 x##i = (float16)(0.0f);) V1(float16 y##i = (float16)(0.0f);) \
+      V2(float16 z##i = (float16)(0.0f);) V3(float16 w##i = (float16)(0.0f);)
   FOR_ROWS(DECL)
   // B in column panels [N/CN][K][CN] (ldb = CN): this work-item's panel is contiguous.
   __global const float* bp = B + (size_t)(c0 / CN) * K * CN;
   for (int k = 0; k < K; ++k) {
-    const float16 b0 = vload16(0, bp);
-#if CB == 2
-    const float16 b1 = vload16(0, bp + 16);
-#endif
+    V0(const float16 b0 = vload16(0, bp);)
+    V1(const float16 b1 = vload16(0, bp + 16);)
+    V2(const float16 b2 = vload16(0, bp + 32);)
+    V3(const float16 b3 = vload16(0, bp + 48);)
     bp += ldb;
-#if CB == 2
-#define STEP(i)                          \
-  {                                      \
-    const float16 av = (float16)a##i[k]; \
-    x##i = fma(av, b0, x##i);            \
-    y##i = fma(av, b1, y##i);            \
+#define STEP(i)                                                                      \
+  {                                                                                  \
+    const float16 av = (float16)a##i[k];                                             \
+    V0(x##i = fma(av, b0, x##i);) V1(y##i = fma(av, b1, y##i);) V2(z##i = fma(av, b2, z##i);) \
+        V3(w##i = fma(av, b3, w##i);)                                                \
   }
-#else
-#define STEP(i)                          \
-  {                                      \
-    const float16 av = (float16)a##i[k]; \
-    x##i = fma(av, b0, x##i);            \
-  }
-#endif
     FOR_ROWS(STEP)
   }
-#if CB == 2
-#define STORE(i) \
-  if (r0 + i < M) store_row32(x##i, y##i, r0 + i, c0, N, bias, scale, R, r_off, ldr, C, c_off, ldc);
-#else
-#define STORE(i) \
-  if (r0 + i < M) store_row16(x##i, r0 + i, c0, N, bias, scale, R, r_off, ldr, C, c_off, ldc);
-#endif
+#define STORE(i)                                                                           \
+  if (r0 + i < M) {                                                                        \
+    V0(store_vec16(x##i, r0 + i, c0, N, bias, scale, R, r_off, ldr, C, c_off, ldc);)       \
+    V1(store_vec16(y##i, r0 + i, c0 + 16, N, bias, scale, R, r_off, ldr, C, c_off, ldc);)  \
+    V2(store_vec16(z##i, r0 + i, c0 + 32, N, bias, scale, R, r_off, ldr, C, c_off, ldc);)  \
+    V3(store_vec16(w##i, r0 + i, c0 + 48, N, bias, scale, R, r_off, ldr, C, c_off, ldc);)  \
+  }
   FOR_ROWS(STORE)
 #undef ROWPTR
 #undef DECL

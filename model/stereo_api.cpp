@@ -13,7 +13,9 @@
 #include "host/image_io.hpp"
 #include "host/npy.hpp"
 #include "host/tuning.hpp"
+#include "host/tuning_db.hpp"
 #include "host/weights.hpp"
+#include "model/arch.hpp"
 #include "model/inference.hpp"
 #include "model/waft.hpp"
 #include "waft/stereo.hpp"
@@ -46,6 +48,13 @@ DeviceDescription describe(const DeviceInfo& d) {
   o.fp16 = d.fp16;
   o.subgroups = d.subgroups;
   o.kernel_styles = Tuning::for_device(d).describe();
+  if (tune_mode() != TuneMode::Off) {
+    TuningDb db(d, ProgramCache::default_dir());
+    o.tuning_file = db.path();
+    const nlohmann::json entries = db.entries();
+    for (auto it = entries.begin(); it != entries.end(); ++it)
+      o.tuned.push_back(it.key() + ": " + describe_choice(it.value()));
+  }
   return o;
 }
 
@@ -72,6 +81,18 @@ std::vector<DeviceDescription> devices() {
 struct Model::Impl {
   HostModel host;
 };
+
+Model Model::official_architecture(const std::string& name, unsigned seed) {
+  const ArchSpec spec = official_arch(name);
+  auto impl = std::make_shared<Impl>();
+  TensorMap w = random_weights(spec, seed);
+  impl->host.config = resolve_config(w, nullptr, Overrides{}, arch_metadata(spec), 0);
+  impl->host.weights = std::make_shared<const TensorMap>(std::move(w));
+  impl->host.format = "random";
+  Model m;
+  m.impl_ = std::move(impl);
+  return m;
+}
 
 Model Model::load(const std::string& path, const ModelOptions& options) {
   LoadOptions lo;

@@ -107,10 +107,12 @@ class WaftBuilder {
     return ops::upload_linear(g_, p, w.data,
                               bias ? values(p + ".bias", {out}) : std::vector<float>{}, out, in);
   }
-  ops::Conv2dWeights conv_w(const std::string& p, int cin, int cout, int k, bool bias = true) {
+  // stride and pad of the convolution the weights are for (0 / -1: not said).
+  ops::Conv2dWeights conv_w(const std::string& p, int cin, int cout, int k, bool bias = true,
+                            int stride = 0, int pad = -1) {
     return ops::upload_conv2d(g_, p, values(p + ".weight", {cout, cin, k, k}),
                               bias ? values(p + ".bias", {cout}) : std::vector<float>{}, cout, cin,
-                              k);
+                              k, stride, pad);
   }
   TensorId channel_vector(const std::string& n, int c) {
     return g_.constant(n, Shape{1, 1, 1, ops::gemm_ldb(c)},
@@ -151,8 +153,8 @@ class WaftBuilder {
                    TensorId extra = kNoTensor) {
     const int cin = g_.shape(x).c;
     const TensorId a = ops::instance_norm(g_, p + ".in0", x, kInstanceNormEps, ops::Act::Silu);
-    const TensorId b =
-        ops::conv2d(g_, p + ".conv.2", a, conv_w(p + ".conv.2", cin, cout, 3), stride, 1);
+    const TensorId b = ops::conv2d(g_, p + ".conv.2", a,
+                                   conv_w(p + ".conv.2", cin, cout, 3, true, stride, 1), stride, 1);
     const TensorId c = ops::instance_norm(g_, p + ".in3", b, kInstanceNormEps, ops::Act::Silu);
     TensorId skip = x;
     if (cin != cout || stride != 1)
@@ -161,7 +163,8 @@ class WaftBuilder {
     if (extra != kNoTensor) skip = ops::add(g_, p + ".skip_plus", skip, extra);
     ops::ConvEpilogue e;
     e.residual = skip;
-    return ops::conv2d(g_, p + ".conv.5", c, conv_w(p + ".conv.5", cout, cout, 3), 1, 1, e);
+    return ops::conv2d(g_, p + ".conv.5", c, conv_w(p + ".conv.5", cout, cout, 3, true, 1, 1), 1, 1,
+                       e);
   }
 
   // A pre-norm ViT block on tokens [N, ., ., dim]; layer-scale when the encoder has it.
@@ -217,7 +220,7 @@ class WaftBuilder {
     std::vector<TensorId> s(levels);
     for (int i = 0; i < levels; ++i) {
       const std::string si = p + ".scratch." + std::to_string(i);
-      s[i] = ops::conv2d(g_, si, maps[i], conv_w(si, g_.shape(maps[i]).c, F, 3, false), 1, 1);
+      s[i] = ops::conv2d(g_, si, maps[i], conv_w(si, g_.shape(maps[i]).c, F, 3, false, 1, 1), 1, 1);
     }
     TensorId y = kNoTensor;
     for (int i = levels - 1; i >= 0; --i) {

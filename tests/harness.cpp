@@ -8,9 +8,37 @@
 
 namespace waft::test {
 
-std::shared_ptr<Device> device() {
-  static std::shared_ptr<Device> d = Device::open();
+namespace {
+std::shared_ptr<Device>& device_slot() {
+  static std::shared_ptr<Device> d;
   return d;
+}
+}  // namespace
+
+std::shared_ptr<Device> device() {
+  std::shared_ptr<Device>& d = device_slot();
+  if (!d) d = Device::open();
+  return d;
+}
+
+void release_device() {
+  device_slot().reset();
+}
+
+bool small_shapes() {
+  const char* v = std::getenv("WAFT_TEST_SMALL");
+  return v && std::string(v) == "1";
+}
+
+bool skip_large(double work, const std::string& label, bool tiled) {
+  if (!small_shapes() || work <= (tiled ? kSmallWorkTiled : kSmallWork)) return false;
+  MESSAGE("WAFT_TEST_SMALL: skipped " << label << " (work " << work << ")");
+  return true;
+}
+
+std::string data_dir() {
+  const char* v = std::getenv("WAFT_TEST_DATA_DIR");
+  return v && *v ? std::string(v) : std::string(WAFT_TEST_DATA);
 }
 
 std::vector<float> random_vector(size_t n, unsigned seed, float lo, float hi) {

@@ -15,6 +15,25 @@ namespace waft::test {
 
 // The device the suite runs on: WAFT_DEVICE, else the default choice. Opened once per process.
 std::shared_ptr<Device> device();
+// Drops the suite's reference to the device (tests/test_main.cpp, after the last test), so that
+// its OpenCL objects are released before exit() rather than by a static destructor: Oclgrind
+// 21.10 corrupts its heap on an OpenCL call made after exit() began (scripts/test_oclgrind.sh).
+void release_device();
+
+// WAFT_TEST_SMALL=1 (set by scripts/test_oclgrind.sh): the GPU simulator runs a work-item about
+// four orders of magnitude slower than PoCL, so the kernel tests keep the cases whose work
+// (multiply-adds or elements, as each test counts it) is at most kSmallWork, or kSmallWorkTiled
+// for the tiled variants (the simulator's reason to be: local memory, barriers, several groups
+// and partial tiles), and the model test runs the smallest fixture input only. Unset, every case
+// runs.
+bool small_shapes();
+constexpr double kSmallWork = 2e5, kSmallWorkTiled = 1.5e6;
+// True, with a MESSAGE naming `label`, when small_shapes() and work exceeds the limit.
+bool skip_large(double work, const std::string& label, bool tiled = false);
+
+// The committed test data (tests/data): WAFT_TEST_DATA_DIR when set (a tree carried to another
+// machine, bench/gpu_check.sh), else the source tree this binary was built from.
+std::string data_dir();
 
 // n values uniform in [lo, hi), deterministic in seed.
 std::vector<float> random_vector(size_t n, unsigned seed, float lo = -1.f, float hi = 1.f);

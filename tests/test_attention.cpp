@@ -1,5 +1,6 @@
 // kernels/attention.cl (both variants) against a double-precision reference that materialises
 // the scores and runs a plain max-subtracted softmax.
+#include <algorithm>
 #include <cmath>
 
 #include "host/ops/attention.hpp"
@@ -44,14 +45,33 @@ struct Case {
   int rows = 1;        // tokens laid out as a [rows, t / rows] map (same memory as [1, t])
 };
 
-void run_case(const Case& c, KernelStyle style) {
+void run_case(const Case& c, KernelStyle style, int cpu_queries = 4, int cpu_key_vectors = 1) {
+  if (test::skip_large(2.0 * c.b * c.t * c.t * c.d,
+                       std::string("attention ") + style_name(style) + " T=" + std::to_string(c.t) +
+                           " D=" + std::to_string(c.d),
+                       style == KernelStyle::Tiled))
+    return;
   Graph g(test::device());
   Tuning t = g.tuning();
   t.attention = style;
+  t.attn_cpu_queries = cpu_queries;
+  t.attn_cpu_key_vectors = cpu_key_vectors;
   if (c.bq) t.attn_block_q = c.bq;
   if (c.bk) t.attn_block_k = c.bk;
   g.set_tuning(t);
   const TensorId qkv = g.input("qkv", Shape{c.b, c.rows, c.t / c.rows, 3 * c.d});
+  if (style == KernelStyle::Tiled) {
+    // Blocks this device cannot take (BK=64 with 16 KiB of local memory: Oclgrind
+    // --local-mem-size 16384) are refused by name when the graph is built.
+    const std::string misfit = tiled_attention_misfit(t, g.device().info());
+    if (!misfit.empty()) {
+      CHECK_THROWS_WITH_AS(ops::attention(g, "attn", qkv), doctest::Contains(misfit.c_str()),
+                           Error);
+      MESSAGE("attention tiled BQ=" << t.attn_block_q << " BK=" << t.attn_block_k
+                                    << " refused on this device: " << misfit);
+      return;
+    }
+  }
   const TensorId y = ops::attention(g, "attn", qkv);
   g.mark_output(y);
   const auto xv =
@@ -78,9 +98,21 @@ const Case kCases[] = {
 
 }  // namespace
 
-TEST_CASE("attention: CPU-style variant") {
-  for (const Case& c : kCases) run_case(c, KernelStyle::CPU);
-  run_case({1, 1025, 64, 1}, KernelStyle::CPU);
+TEST_CASE("attention: CPU-style variant, every blocking the tuner may pick") {
+  std::vector<std::pair<int, int>> blockings;
+  for (int width : {16, 8}) {
+    Tuning t;
+    t.native_float_width = width;
+    for (const auto& c : t.attn_cpu_candidates())
+      if (std::find(blockings.begin(), blockings.end(), c) == blockings.end())
+        blockings.push_back(c);
+  }
+  for (const auto& [qb, kv] : blockings) {
+    CAPTURE(qb);
+    CAPTURE(kv);
+    for (const Case& c : kCases) run_case(c, KernelStyle::CPU, qb, kv);
+    run_case({1, 1025, 64, 1}, KernelStyle::CPU, qb, kv);
+  }
 }
 
 TEST_CASE("attention: tiled variant") {

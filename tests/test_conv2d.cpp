@@ -59,6 +59,7 @@ Graph make_graph(KernelStyle style, bool small_tiles = false, std::array<int, 3>
   Graph g(test::device());
   Tuning t = g.tuning();
   t.conv = style;
+  t.conv_winograd = 0;  // the direct kernels, also under WAFT_WINOGRAD (tests/test_winograd.cpp)
   if (small_tiles) t.gemm_tm = t.gemm_tn = 32;
   for (int i = 0; i < 3; ++i)
     if (px[i]) t.conv_cpu_pixels[i] = px[i];
@@ -68,9 +69,15 @@ Graph make_graph(KernelStyle style, bool small_tiles = false, std::array<int, 3>
 
 void run_case(const Case& c, KernelStyle style, bool small_tiles = false,
               std::array<int, 3> px = {0, 0, 0}) {
-  Graph g = make_graph(style, small_tiles, px);
   const int ho = ops::conv2d_out_size(c.h, c.k, c.stride, c.pad);
   const int wo = ops::conv2d_out_size(c.w, c.k, c.stride, c.pad);
+  if (test::skip_large(double(c.n) * ho * wo * c.cout * c.cin * c.k * c.k,
+                       std::string("conv2d ") + style_name(style) + " " + std::to_string(c.h) +
+                           "x" + std::to_string(c.w) + " " + std::to_string(c.cin) + "->" +
+                           std::to_string(c.cout) + " k" + std::to_string(c.k),
+                       style == KernelStyle::Tiled))
+    return;
+  Graph g = make_graph(style, small_tiles, px);
   const auto xv = test::random_vector(size_t(c.n) * c.h * c.w * c.cin, 31);
   const auto wv = test::random_vector(size_t(c.cout) * c.cin * c.k * c.k, 32);
   const auto bv = test::random_vector(c.cout, 33);

@@ -53,6 +53,12 @@ Graph make_graph(KernelStyle style, bool small_tiles = false) {
 }
 
 void run_case(const Case& c, KernelStyle style, bool small_tiles = false) {
+  if (test::skip_large(double(c.n) * c.h * c.w * c.cin * c.cout * c.k * c.k,
+                       std::string("conv_transpose ") + style_name(style) + " " +
+                           std::to_string(c.cin) + "->" + std::to_string(c.cout) + " k" +
+                           std::to_string(c.k),
+                       style == KernelStyle::Tiled))
+    return;
   Graph g = make_graph(style, small_tiles);
   const auto xv = test::random_vector(size_t(c.n) * c.h * c.w * c.cin, 51);
   const auto wv = test::random_vector(size_t(c.cin) * c.cout * c.k * c.k, 52);

@@ -37,6 +37,21 @@ const Variant kVariants[] = {{KernelStyle::CPU, 8, 2},
                              {KernelStyle::CPU, 3, 2},
                              {KernelStyle::Tiled}};
 
+// Every CPU micro-tile the tuner may pick, on 512-bit and on 256-bit devices.
+std::vector<Variant> tuner_candidates() {
+  std::vector<Variant> out;
+  for (int width : {16, 8}) {
+    Tuning t;
+    t.native_float_width = width;
+    for (const GemmTile& c : t.gemm_cpu_candidates()) {
+      bool seen = false;
+      for (const Variant& v : out) seen |= v.rows == c.rows && v.col_vectors == c.col_vectors;
+      if (!seen) out.push_back({KernelStyle::CPU, c.rows, c.col_vectors});
+    }
+  }
+  return out;
+}
+
 void set_variant(Graph& g, const Variant& v) {
   Tuning t = g.tuning();
   t.gemm = v.style;
@@ -46,6 +61,11 @@ void set_variant(Graph& g, const Variant& v) {
 }
 
 void run_case(const Case& c, const Variant& variant) {
+  if (test::skip_large(double(c.m) * c.k * c.n,
+                       "gemm " + variant.label() + " " + std::to_string(c.m) + "x" +
+                           std::to_string(c.k) + "x" + std::to_string(c.n),
+                       variant.style == KernelStyle::Tiled))
+    return;
   Graph g(test::device());
   set_variant(g, variant);
   const auto xv = test::random_vector(size_t(c.m) * c.k, 11);
@@ -111,6 +131,32 @@ TEST_CASE("gemm: shapes, tails and fused epilogues, both variants") {
   };
   for (const Variant& v : kVariants)
     for (const Case& c : cases) run_case(c, v);
+}
+
+TEST_CASE("gemm: every micro-tile the tuner may pick") {
+  // Row and column tails for every tile (m not a multiple of 8 or 12, n of 16, 32, 48 or 64),
+  // and each epilogue once.
+  const Case cases[] = {
+      {37, 48, 130, ops::Act::Gelu, true, false, true},
+      {25, 20, 48, ops::Act::None, true, true, false},
+      {50, 33, 64, ops::Act::Silu, false, false, true},
+  };
+  for (const Variant& v : tuner_candidates())
+    for (const Case& c : cases) run_case(c, v);
+}
+
+TEST_CASE("gemm: heuristic tiles fit the register file and pad little") {
+  Tuning t;
+  t.native_float_width = 16;
+  CHECK(t.gemm_cpu_heuristic(48) == GemmTile{8, 3});   // 48 columns: one 48-wide block
+  CHECK(t.gemm_cpu_heuristic(384) == GemmTile{8, 2});  // multiples of 32: 8 x 32
+  CHECK(t.gemm_cpu_heuristic(1152) == GemmTile{8, 2});
+  for (const GemmTile& c : t.gemm_cpu_candidates())  // accumulators + weights + broadcast
+    CHECK(c.rows * c.col_vectors + c.col_vectors + 1 <= 32);
+  t.native_float_width = 8;
+  CHECK(t.gemm_cpu_heuristic(48) == GemmTile{6, 1});
+  for (const GemmTile& c : t.gemm_cpu_candidates())  // two ymm registers per float16
+    CHECK(2 * (c.rows * c.col_vectors + c.col_vectors) + 1 <= 17);
 }
 
 TEST_CASE("gemm: writes into a channel slice and reads a channel slice") {

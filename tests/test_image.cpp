@@ -81,6 +81,7 @@ TEST_CASE("image: unpad/crop and zero-pad, both variants") {
     for (int c : {1, 4, 41, 48}) {
       const ops::Padding p = ops::pad_to_multiple(85, 117);
       const Shape ps{2, 96, 128, c};
+      if (test::skip_large(double(ps.numel()), "unpad/crop " + ps.str())) continue;
       const Shape fs{1, 7, 5, c};
       const ops::Padding q{2, 0, 3, 1};  // arbitrary sides
       Graph g(test::device());

@@ -90,6 +90,9 @@ void run_case(const Shape& s, bool silu, unsigned seed) {
 }  // namespace
 
 TEST_CASE("instancenorm: shapes, tiny variances, SiLU on and off") {
+  auto run_case = [](const Shape& s, bool silu, unsigned seed) {
+    if (!test::skip_large(double(s.numel()), "instancenorm " + s.str())) ::run_case(s, silu, seed);
+  };
   unsigned seed = 300;
   for (bool silu : {false, true}) {
     run_case(Shape{2, 13, 17, 48}, silu, seed++);  // one block, 3 chunks

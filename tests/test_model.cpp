@@ -57,6 +57,17 @@ void check_fixture(const std::string& root) {
       inputs.push_back(e.path().filename().string());
   std::sort(inputs.begin(), inputs.end());
   REQUIRE(!inputs.empty());
+  if (test::small_shapes()) {
+    // The GPU simulator (scripts/test_oclgrind.sh): the smallest input only.
+    auto pixels = [&](const std::string& in) {
+      const RgbImage l = load_rgb(root + "/" + in + "/left.png");
+      return size_t(l.height) * l.width;
+    };
+    std::sort(inputs.begin(), inputs.end(),
+              [&](const std::string& a, const std::string& b) { return pixels(a) < pixels(b); });
+    inputs.resize(1);
+    MESSAGE("WAFT_TEST_SMALL: only " << root << "/" << inputs[0]);
+  }
   for (const std::string& input : inputs) {
     const std::string dir = root + "/" + input;
     const RgbImage left = load_rgb(dir + "/left.png"), right = load_rgb(dir + "/right.png");
@@ -118,7 +129,7 @@ void check_fixture(const std::string& root) {
 }  // namespace
 
 TEST_CASE("model: official tiny-s (committed) end to end against float64") {
-  check_fixture(std::string(WAFT_TEST_DATA) + "/official-tiny-s");
+  check_fixture(test::data_dir() + "/official-tiny-s");
 }
 
 TEST_CASE("model: official tiny-a (Middlebury crops, ../shared) end to end against float64") {

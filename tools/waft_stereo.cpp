@@ -40,7 +40,9 @@ Usage:
   waft-stereo convert MODEL.pth [--config CFG.yaml] -o MODEL.safetensors [--half]
         merge LoRA and write float32 (or float16) weights with the configuration inside
   waft-stereo devices
-        list every OpenCL device with its capabilities
+        list every OpenCL device with its capabilities and its measured kernel choices
+  waft-stereo tune [--arch NAME | --weights MODEL] [--size HxW] [--device D] [--force]
+        measure the kernel choices for a device ahead of time (else done on first use)
   waft-stereo --help | COMMAND --help | --version
 )";
 
@@ -152,7 +154,26 @@ needs no YAML. --half stores float16 (half the size; the engine computes in floa
     {"devices", R"(waft-stereo devices
 
 Lists every OpenCL device of every platform: index, type, versions, compute units, memories,
-OpenCL C version, fp16, subgroups, and the kernel styles the engine chooses for it.
+OpenCL C version, fp16, subgroups, the kernel styles the engine chooses for it, and the kernel
+choices measured on it (see tune), with the file they are stored in.
+)"},
+    {"tune", R"(waft-stereo tune [--arch NAME | --weights MODEL [--config CFG]] [--size HxW]
+                 [--device D] [--force]
+
+Measures, on the device, the free parameters of the kernel families (GEMM micro-tiles per shape,
+attention blocking, ...) for the shapes a model uses at an input size, and stores the fastest
+in the tuning cache (beside the program cache: WAFT_CACHE_DIR, else ~/.cache/waft-stereo), keyed
+by device name, driver version and kernel source. Without tune, the engine measures on first
+use of each shape (a progress line per shape on stderr); WAFT_TUNE=off keeps the built-in
+heuristics, WAFT_TUNE=force measures again.
+
+  --arch NAME      an official architecture with random weights: dav2s-4 (default), dav2b-4,
+                   dav2l-5 (the shapes are what matters, not the values)
+  --weights MODEL  or a checkpoint's own shapes
+  --size HxW       input size whose shapes are tuned (default 544x960; larger inputs run in
+                   tiles of this size or reuse the same choices)
+  --device D       device index or name substring (default: WAFT_DEVICE, first GPU, first CPU)
+  --force          measure again, replacing stored choices
 )"}};
 
 void print_help(const std::string& cmd) {
@@ -165,7 +186,7 @@ void print_help(const std::string& cmd) {
     return;
   }
   std::fputs(it->second, stdout);
-  if (cmd != "devices") std::fputs(kModelOptions, stdout);
+  if (cmd != "devices" && cmd != "tune") std::fputs(kModelOptions, stdout);
   if (cmd == "run" || cmd == "eval" || cmd == "video") std::fputs(kDeviceOptions, stdout);
 }
 
@@ -202,6 +223,9 @@ struct Flags {
   std::string dataset, root, split, json, csv;
   int max_pairs = 0;
   bool half = false, quiet = false;
+  std::string arch;                // tune --arch
+  int size_h = 544, size_w = 960;  // tune --size
+  bool force = false;              // tune --force
   ModelOptions model;
 };
 
@@ -223,11 +247,14 @@ Flags parse(const std::vector<std::string>& args) {
         "--max-frames"}},
       {"info", {}},
       {"convert", {"-o", "--out", "--output", "--half"}},
-      {"devices", {}}};
+      {"devices", {}},
+      {"tune", {"--arch", "--weights", "--size", "--device", "--force"}}};
   auto acc = accepted.find(f.cmd);
   if (acc == accepted.end())
     throw Error("unknown command '" + f.cmd + "' (see waft-stereo --help)");
-  if (f.cmd != "devices") acc->second.insert(acc->second.end(), model.begin(), model.end());
+  if (f.cmd != "devices" && f.cmd != "tune")
+    acc->second.insert(acc->second.end(), model.begin(), model.end());
+  if (f.cmd == "tune") acc->second.push_back("--config");
   if (f.cmd == "run" || f.cmd == "eval" || f.cmd == "video")
     acc->second.insert(acc->second.end(), device.begin(), device.end());
   for (size_t i = 1; i < args.size(); ++i) {
@@ -297,6 +324,19 @@ Flags parse(const std::vector<std::string>& args) {
     } else if (a == "--budget-ms") {
       f.budget_ms = parse_double(a, value());
       if (!(f.budget_ms > 0)) throw Error("--budget-ms must be positive");
+    } else if (a == "--arch") {
+      f.arch = value();
+    } else if (a == "--size") {
+      const std::string v = value();
+      const auto x = v.find('x');
+      const std::string hs = x == std::string::npos ? "" : v.substr(0, x);
+      const std::string ws = x == std::string::npos ? "" : v.substr(x + 1);
+      if (hs.empty() || ws.empty())
+        throw Error("--size expects HxW (e.g. 544x960), got '" + v + "'");
+      f.size_h = parse_positive(a, hs.c_str());
+      f.size_w = parse_positive(a, ws.c_str());
+    } else if (a == "--force") {
+      f.force = true;
     } else if (a == "--left-seq") {
       f.left_seq = value();
     } else if (a == "--right-seq") {
@@ -447,7 +487,41 @@ int cmd_devices() {
     std::printf("   fp16           %s\n", d.fp16 ? "yes (cl_khr_fp16)" : "no");
     std::printf("   subgroups      %s\n", d.subgroups ? "yes" : "no");
     std::printf("   kernel styles  %s\n", d.kernel_styles.c_str());
+    if (!d.tuning_file.empty()) {
+      std::printf("   tuned          %zu choice%s in %s%s\n", d.tuned.size(),
+                  d.tuned.size() == 1 ? "" : "s", d.tuning_file.c_str(),
+                  d.tuned.empty() ? " (none yet: measured on first use, or waft-stereo tune)" : "");
+      for (const auto& t : d.tuned) std::printf("     %s\n", t.c_str());
+    }
   }
+  return 0;
+}
+
+int cmd_tune(const Flags& f) {
+  if (!f.arch.empty() && !f.weights.empty()) throw Error("give --arch or --weights, not both");
+  if (f.force) ::setenv("WAFT_TUNE", "force", 1);
+  if (const char* v = std::getenv("WAFT_TUNE"); v && std::string(v) == "off")
+    throw Error("WAFT_TUNE=off disables tuning: unset it to run waft-stereo tune");
+  const auto t0 = std::chrono::steady_clock::now();
+  const Model model = f.weights.empty()
+                          ? Model::official_architecture(f.arch.empty() ? "dav2s-4" : f.arch)
+                          : Model::load(f.weights, f.model);
+  EngineOptions eo;
+  eo.device = f.device;
+  Engine engine(model, eo);
+  std::fprintf(stderr, "tuning %s at %dx%d on %s\n",
+               model.name().empty() ? "the model" : model.name().c_str(), f.size_h, f.size_w,
+               engine.device().name.c_str());
+  engine.prepare(f.size_h, f.size_w);
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  for (const auto& d : devices()) {
+    if (d.index != engine.device().index) continue;
+    std::printf("%s: %zu stored choices in %s\n", d.name.c_str(), d.tuned.size(),
+                d.tuning_file.c_str());
+    for (const auto& t : d.tuned) std::printf("  %s\n", t.c_str());
+    break;
+  }
+  std::printf("tuned in %.1f s (graph builds included)\n", s);
   return 0;
 }
 
@@ -806,6 +880,7 @@ int main(int argc, char** argv) {
       }
     const Flags f = parse(args);
     if (f.cmd == "devices") return cmd_devices();
+    if (f.cmd == "tune") return cmd_tune(f);
     if (f.cmd == "info") return cmd_info(f);
     if (f.cmd == "convert") return cmd_convert(f);
     if (f.cmd == "video") return cmd_video(f);

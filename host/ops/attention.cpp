@@ -1,14 +1,102 @@
 #include "host/ops/attention.hpp"
 
+#include <chrono>
+#include <iostream>
+
 namespace waft::ops {
 
 namespace {
-// Queries per work-item of attention_cpu (QB). 4 keeps the live accumulators within AVX2's 16
-// vector registers; 8 spilled there (0.75x).
-constexpr int kQueriesPerItem = 4;
-constexpr int kKeyPad = 16;      // kt and vp rows are padded to a multiple (one float16)
 constexpr size_t kCpuGroup = 8;  // query blocks per work-group (fixed local size)
+
+// The tuner measures one self-attention of ViT-S size (6 heads of 64, 2040 tokens: the 34 x 60
+// token grid of a 544 x 960 input); the choice is kept per device.
+constexpr int kTuneTokens = 2040, kTuneDim = 384;
+const char* const kTuneKey = "cpu d=64";
+
+double time_attention(const std::shared_ptr<Device>& dev, int qb, int kv, double give_up_ms) {
+  Graph g(dev);
+  Tuning tu = g.tuning();
+  tu.attention = KernelStyle::CPU;
+  tu.attn_cpu_queries = qb;
+  tu.attn_cpu_key_vectors = kv;
+  g.set_tuning(tu);
+  const TensorId qkv = g.input("qkv", Shape{1, 1, kTuneTokens, 3 * kTuneDim});
+  const TensorId y = attention(g, "tune", qkv);
+  g.mark_output(y);
+  g.compile();
+  std::vector<float> x(size_t(kTuneTokens) * 3 * kTuneDim);
+  for (size_t i = 0; i < x.size(); ++i) x[i] = float(int(i * 7 % 19) - 9) * 0.05f;
+  g.write(qkv, x);
+  g.run();  // first launch: PoCL compiles the work-group function
+  double best = 1e30;
+  for (int r = 0; r < 3; ++r) {
+    g.run();
+    double ms = 0;
+    for (const auto& n : g.node_timings()) ms += n.ms;
+    best = std::min(best, ms);
+    if (r >= 1 && best > give_up_ms) break;  // clearly slower than the best so far, twice
+  }
+  return best;
+}
+
+std::pair<int, int> tune_attention_cpu(Graph& g) {
+  TuningDb& db = g.device().tuning_db();
+  std::lock_guard<std::recursive_mutex> lock(db.measuring());
+  if (auto v = db.find("attention", kTuneKey))
+    return {v->value("queries", 0), v->value("key_vectors", 0)};
+  const auto start = std::chrono::steady_clock::now();
+  const std::pair<int, int> heuristic = g.tuning().attn_cpu_heuristic();
+  std::cerr << "waft: tuning attention (" << kTuneTokens << " tokens, 6 heads) on "
+            << g.device().info().name << " (once per device; WAFT_TUNE=off skips) ..."
+            << std::flush;
+  const double heuristic_ms =
+      time_attention(g.device_ptr(), heuristic.first, heuristic.second, 1e30);
+  std::pair<int, int> best = heuristic;
+  double best_ms = heuristic_ms;
+  for (const auto& c : g.tuning().attn_cpu_candidates()) {
+    if (c == heuristic) continue;
+    const double ms = time_attention(g.device_ptr(), c.first, c.second, 1.5 * best_ms);
+    // 10 %, not kTuneMargin: 4x32 measured 3-5 % faster alone and ran 28 % slower in the
+    // network (DAv2S-4, 544x960, 2026-12-15), where keys and values come cold from memory.
+    if (ms < best_ms && ms < 0.9 * heuristic_ms) {
+      best_ms = ms;
+      best = c;
+    }
+  }
+  const double secs =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::cerr << " " << best.first << "x" << 16 * best.second << " (" << best_ms << " ms; heuristic "
+            << heuristic_ms << " ms; " << secs << " s)\n";
+  db.store(
+      "attention", kTuneKey,
+      {{"queries", best.first},
+       {"key_vectors", best.second},
+       {"tokens", kTuneTokens},
+       {"ms", best_ms},
+       {"heuristic", std::to_string(heuristic.first) + "x" + std::to_string(16 * heuristic.second)},
+       {"heuristic_ms", heuristic_ms}});
+  return best;
+}
+
+bool valid_attn(const std::pair<int, int>& c) {
+  return (c.first == 4 || c.first == 8) && (c.second == 1 || c.second == 2);
+}
+
 }  // namespace
+
+std::pair<int, int> attention_cpu_blocking(Graph& g) {
+  const Tuning& tu = g.tuning();
+  if (tu.attn_cpu_queries > 0 && tu.attn_cpu_key_vectors > 0)
+    return {tu.attn_cpu_queries, tu.attn_cpu_key_vectors};
+  if (tune_mode() != TuneMode::Off) {
+    if (auto v = g.device().tuning_db().find("attention", kTuneKey)) {
+      const std::pair<int, int> c{v->value("queries", 0), v->value("key_vectors", 0)};
+      if (valid_attn(c)) return c;
+    }
+    return tune_attention_cpu(g);
+  }
+  return tu.attn_cpu_heuristic();
+}
 
 TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
   const Shape s = g.shape(qkv);
@@ -24,15 +112,8 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
 
   if (t.attention == KernelStyle::Tiled) {
     const int bq = t.attn_block_q, bk = t.attn_block_k;
-    require(bq >= 1 && bk >= 1, "attention", name, "attn_block_q/attn_block_k must be positive");
-    const DeviceInfo& info = g.device().info();
-    const size_t local_bytes = 2 * size_t(bk) * kAttentionHeadDim * sizeof(float);
-    require(size_t(bq) <= info.max_work_group_size, "attention", name,
-            "attn_block_q=" + std::to_string(bq) + " exceeds the device's work-group limit " +
-                std::to_string(info.max_work_group_size));
-    require(local_bytes <= info.local_mem_bytes, "attention", name,
-            "attn_block_k=" + std::to_string(bk) + " needs " + std::to_string(local_bytes) +
-                " bytes of local memory, the device has " + std::to_string(info.local_mem_bytes));
+    const std::string misfit = tiled_attention_misfit(t, g.device().info());
+    require(misfit.empty(), "attention", name, misfit);
     NodeDesc node;
     node.name = name;
     node.family = "attention";
@@ -47,8 +128,13 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
   }
 
   // CPU style: each head's keys (transposed in blocks of 16) and values copied first (one pass
-  // over k and v, 2*T*D values), so that the attention proper streams them sequentially.
-  const int Tp = static_cast<int>(round_up(T, kKeyPad));
+  // over k and v, 2*T*D values), so that the attention proper streams them sequentially. Keys
+  // are padded with zeros to a multiple of the kernel's key step.
+  const auto [queries, key_vectors] = attention_cpu_blocking(g);
+  require(valid_attn({queries, key_vectors}), "attention", name,
+          "CPU blocking " + std::to_string(queries) + "x" + std::to_string(key_vectors) +
+              ": queries must be 4 or 8, key vectors 1 or 2");
+  const int Tp = static_cast<int>(round_up(T, 16 * key_vectors));
   const Shape packed{B, heads, Tp, kAttentionHeadDim};
   const TensorId kt = g.tensor(name + ".kt", packed);
   const TensorId vp = g.tensor(name + ".vp", packed);
@@ -59,18 +145,18 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
   pack.args = {Arg::integer(T), Arg::integer(Tp), Arg::integer(D), Arg::integer(heads),
                Arg::in(qkv),    Arg::out(kt),     Arg::out(vp)};
   pack.local = {1, 16, 1};
-  pack.global = {size_t(Tp / kKeyPad), size_t(kAttentionHeadDim), size_t(B) * heads};
+  pack.global = {size_t(Tp / 16), size_t(kAttentionHeadDim), size_t(B) * heads};
   g.add_node(std::move(pack));
 
   NodeDesc node;
   node.name = name;
   node.family = "attention";
   node.kernel = "attention_cpu";
-  node.options = "-DQB=" + std::to_string(kQueriesPerItem);
+  node.options = "-DQB=" + std::to_string(queries) + " -DKV=" + std::to_string(key_vectors);
   node.args = {Arg::integer(T), Arg::integer(Tp), Arg::integer(D), Arg::integer(heads),
                Arg::in(qkv),    Arg::in(kt),      Arg::in(vp),     Arg::out(out)};
   node.local = {kCpuGroup, 1, 1};
-  node.global = {round_up(ceil_div(T, kQueriesPerItem), kCpuGroup), size_t(heads), size_t(B)};
+  node.global = {round_up(ceil_div(T, queries), kCpuGroup), size_t(heads), size_t(B)};
   node.flops = flops;
   g.add_node(std::move(node));
   return out;

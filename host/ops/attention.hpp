@@ -14,4 +14,9 @@ constexpr int kAttentionHeadDim = 64;
 // Returns a new tensor [b, h, w, D] with head h at channels h*64..h*64+63.
 TensorId attention(Graph& g, const std::string& name, TensorId qkv);
 
+// (queries per work-item, key vectors per step) of the CPU variant on this graph's device: the
+// tuning's forced pair, else the device's stored choice, else (WAFT_TUNE not off) measured now
+// among Tuning::attn_cpu_candidates() and stored, else the heuristic.
+std::pair<int, int> attention_cpu_blocking(Graph& g);
+
 }  // namespace waft::ops

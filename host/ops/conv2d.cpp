@@ -1,8 +1,91 @@
 #include "host/ops/conv2d.hpp"
 
 #include <algorithm>
+#include <chrono>
+#include <iostream>
+
+#include "host/ops/winograd.hpp"
 
 namespace waft::ops {
+
+namespace {
+
+// The Winograd tuner measures the network's most frequent 3x3 convolution: 48 -> 48 channels
+// over a half-resolution map (136 x 240 at a 272 x 480 input), with bias, per transform size.
+constexpr int kTuneH = 136, kTuneW = 240, kTuneC = 48;
+const char* const kWinogradKey = "3x3 s1 c=48";
+
+double time_conv3x3(const std::shared_ptr<Device>& dev, int m, double give_up_ms) {
+  Graph g(dev);
+  Tuning tu = g.tuning();
+  tu.conv_winograd = m;
+  g.set_tuning(tu);
+  std::vector<float> w(size_t(kTuneC) * kTuneC * 9), b(kTuneC), x(size_t(kTuneH) * kTuneW * kTuneC);
+  for (size_t i = 0; i < w.size(); ++i) w[i] = float(int(i * 7 % 13) - 6) * 0.01f;
+  for (size_t i = 0; i < x.size(); ++i) x[i] = float(int(i * 5 % 11) - 5) * 0.1f;
+  for (int i = 0; i < kTuneC; ++i) b[i] = 0.01f * i;
+  const TensorId xi = g.input("x", Shape{1, kTuneH, kTuneW, kTuneC});
+  const Conv2dWeights cw = upload_conv2d(g, "tune", w, b, kTuneC, kTuneC, 3);
+  g.mark_output(conv2d(g, "tune", xi, cw, 1, 1));
+  g.compile();
+  g.write(xi, x);
+  g.run();  // first launch: PoCL compiles the work-group functions
+  double best = 1e30;
+  for (int r = 0; r < 5; ++r) {
+    g.run();
+    double ms = 0;
+    for (const auto& n : g.node_timings()) ms += n.ms;
+    best = std::min(best, ms);
+    if (r >= 1 && best > give_up_ms) break;  // clearly slower than the best so far, twice
+  }
+  return best;
+}
+
+int tune_winograd(Graph& g) {
+  TuningDb& db = g.device().tuning_db();
+  std::lock_guard<std::recursive_mutex> lock(db.measuring());
+  if (auto v = db.find("winograd", kWinogradKey)) return v->value("m", 0);
+  const auto start = std::chrono::steady_clock::now();
+  std::cerr << "waft: tuning 3x3 convolutions (direct or Winograd) on " << g.device().info().name
+            << " (once per device; WAFT_TUNE=off skips) ..." << std::flush;
+  const double direct_ms = time_conv3x3(g.device_ptr(), 0, 1e30);
+  int best = 0;
+  double best_ms = direct_ms;
+  for (int m : {4, 2}) {
+    if (!winograd_supported(g, kTuneC, m)) continue;
+    const double ms = time_conv3x3(g.device_ptr(), m, 1.5 * best_ms);
+    if (ms < best_ms && ms < kTuneMargin * direct_ms) {
+      best_ms = ms;
+      best = m;
+    }
+  }
+  const double secs =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const std::string choice =
+      best ? "F(" + std::to_string(best) + "x" + std::to_string(best) + ",3x3)" : "direct";
+  std::cerr << " " << choice << " (" << best_ms << " ms; direct " << direct_ms << " ms; " << secs
+            << " s)\n";
+  db.store("winograd", kWinogradKey,
+           {{"m", best},
+            {"choice", choice},
+            {"ms", best_ms},
+            {"heuristic", "direct"},
+            {"heuristic_ms", direct_ms}});
+  return best;
+}
+
+}  // namespace
+
+int conv3x3_winograd_choice(Graph& g) {
+  const Tuning& tu = g.tuning();
+  if (tu.conv_winograd >= 0) return tu.conv_winograd;  // forced (tests, WAFT_WINOGRAD)
+  if (tu.conv != KernelStyle::CPU || tune_mode() == TuneMode::Off) return 0;
+  if (auto v = g.device().tuning_db().find("winograd", kWinogradKey)) {
+    const int m = v->value("m", 0);
+    if (m == 0 || m == 2 || m == 4) return m;
+  }
+  return tune_winograd(g);
+}
 
 int conv_cpu_pixels(int vectors) {
   return vectors == 1 ? 8 : 4;
@@ -56,7 +139,8 @@ std::vector<float> pack_conv2d_channel_vector(const std::vector<float>& v, int c
 }
 
 Conv2dWeights upload_conv2d(Graph& g, const std::string& name, const std::vector<float>& w,
-                            const std::vector<float>& bias, int cout, int cin, int k) {
+                            const std::vector<float>& bias, int cout, int cin, int k, int stride,
+                            int pad) {
   if (cout < 1 || cin < 1 || k < 1)
     throw Error("upload_conv2d '" + name + "': bad sizes cout=" + std::to_string(cout) +
                 " cin=" + std::to_string(cin) + " k=" + std::to_string(k));
@@ -64,8 +148,14 @@ Conv2dWeights upload_conv2d(Graph& g, const std::string& name, const std::vector
   cw.cout = cout;
   cw.cin = cin;
   cw.k = k;
-  cw.w = g.constant(name + ".weight", Shape{1, 1, k * k * cin, conv2d_ldw(cout)},
-                    pack_conv2d_weight(w, cout, cin, k));
+  const int wm = k == 3 ? conv3x3_winograd_choice(g) : 0;
+  const bool winograd = wm != 0 && winograd_supported(g, cin, wm);
+  if (winograd) cw.winograd = upload_winograd_weight(g, name, w, cout, cin, wm);
+  // A convolution known to be stride 1, pad 1 needs only the transformed weights (4x the direct
+  // ones at m = 4: keeping both would cost a third more device memory for DAv2S-4).
+  if (!(winograd && stride == 1 && pad == 1))
+    cw.w = g.constant(name + ".weight", Shape{1, 1, k * k * cin, conv2d_ldw(cout)},
+                      pack_conv2d_weight(w, cout, cin, k));
   if (!bias.empty())
     cw.bias = g.constant(name + ".bias", Shape{1, 1, 1, conv2d_ldw(cout)},
                          pack_conv2d_channel_vector(bias, cout));
@@ -93,9 +183,10 @@ void conv2d_into(Graph& g, const std::string& name, TensorId x, int x_offset,
           "output channels [" + std::to_string(out_offset) + ", " +
               std::to_string(out_offset + Cout) + ") exceed " + os.str());
   const int ldw = conv2d_ldw(Cout);
-  require(g.shape(w.w).w == K * K * Cin && g.shape(w.w).c == ldw, "conv2d", name,
-          "weight tensor " + g.shape(w.w).str() + " is not packed for cout=" +
-              std::to_string(Cout) + ", cin=" + std::to_string(Cin) + ", k=" + std::to_string(K));
+  if (w.w != kNoTensor)  // absent when only the Winograd weights were uploaded (checked below)
+    require(g.shape(w.w).w == K * K * Cin && g.shape(w.w).c == ldw, "conv2d", name,
+            "weight tensor " + g.shape(w.w).str() + " is not packed for cout=" +
+                std::to_string(Cout) + ", cin=" + std::to_string(Cin) + ", k=" + std::to_string(K));
   require(w.zeros != kNoTensor && g.shape(w.zeros).numel() >= static_cast<size_t>(Cin), "conv2d",
           name, "weights lack their zero row (use upload_conv2d)");
   int ldr = 0;
@@ -110,6 +201,11 @@ void conv2d_into(Graph& g, const std::string& name, TensorId x, int x_offset,
     ldr = rs.c;
   }
   const Tuning& t = g.tuning();
+  if (w.winograd != kNoTensor && K == 3 && stride == 1 && pad == 1 && t.conv == KernelStyle::CPU)
+    return winograd_conv3x3_into(g, name, x, x_offset, w, out, out_offset, e);
+  require(w.w != kNoTensor, "conv2d", name,
+          "the weights were uploaded for a stride-1 pad-1 Winograd convolution only (stride " +
+              std::to_string(stride) + ", pad " + std::to_string(pad) + " asked)");
   const bool tiled = t.conv == KernelStyle::Tiled;
   const int nv = conv2d_vectors(Cout), px = g.tuning().conv_cpu_pixels[nv - 1];
   NodeDesc node;
@@ -146,6 +242,8 @@ void conv2d_into(Graph& g, const std::string& name, TensorId x, int x_offset,
                Arg::integer(os.c)};
   const size_t M = static_cast<size_t>(xs.n) * Ho * Wo;
   if (tiled) {
+    const std::string misfit = tiled_gemm_misfit(t, g.device().info());
+    require(misfit.empty(), "conv2d", name, misfit);
     const int threads = (t.gemm_tn / t.gemm_wn) * (t.gemm_tm / t.gemm_wm);
     require(threads % t.gemm_tk == 0 && t.gemm_tm % (threads / t.gemm_tk) == 0, "conv2d", name,
             "tile TM=" + std::to_string(t.gemm_tm) + " TK=" + std::to_string(t.gemm_tk) +

@@ -26,6 +26,10 @@ int conv_cpu_pixels(int vectors);
 constexpr size_t kConvCpuGroup = 8;
 // Columns of the packed weight: cout rounded up to the CPU kernel's channel block.
 int conv2d_ldw(int cout);
+// Stride-1 3x3 convolutions direct (0) or through Winograd F(m x m, 3x3) (m = 2, 4) on this
+// graph's device: Tuning::conv_winograd when set (>= 0: tests, WAFT_WINOGRAD), else the device's
+// stored choice, else (WAFT_TUNE not off, CPU-style kernels) measured now and stored, else 0.
+int conv3x3_winograd_choice(Graph& g);
 // Output size of one spatial dimension; throws when the kernel does not fit.
 int conv2d_out_size(int in, int k, int stride, int pad);
 
@@ -40,13 +44,18 @@ struct Conv2dWeights {
   TensorId w = kNoTensor;      // [1, 1, k*k*cin, conv2d_ldw(cout)] as panels (see above)
   TensorId bias = kNoTensor;   // [1, 1, 1, conv2d_ldw(cout)] or none
   TensorId zeros = kNoTensor;  // [1, 1, 1, cin] zeros, read by taps outside the image
+  // 3x3 only, when Tuning::conv_winograd asks: U = G w G^T for kernels/winograd.cl (host/ops/
+  // winograd.hpp); conv2d_into then takes stride-1 pad-1 convolutions through it.
+  TensorId winograd = kNoTensor;
   int cout = 0, cin = 0, k = 1;
 };
 
 // Packs and uploads (as graph constants) a PyTorch-layout weight [cout, cin, k, k] and optional
-// bias (empty: none).
+// bias (empty: none). stride and pad, when the caller knows them (0 / -1: unknown), let a 3x3
+// convolution taken through Winograd skip the direct kernel's copy of the weights.
 Conv2dWeights upload_conv2d(Graph& g, const std::string& name, const std::vector<float>& w,
-                            const std::vector<float>& bias, int cout, int cin, int k);
+                            const std::vector<float>& bias, int cout, int cin, int k,
+                            int stride = 0, int pad = -1);
 
 struct ConvEpilogue {
   Act act = Act::None;            // after the bias, before the residual

@@ -83,6 +83,8 @@ void conv_transpose_into(Graph& g, const std::string& name, TensorId x, int x_of
       Arg::in(w.w),      Arg::integer(ldt),        Arg::in(w.bias != kNoTensor ? w.bias : w.w),
       Arg::out(out),     Arg::integer(out_offset), Arg::integer(os.c)};
   if (t.conv == KernelStyle::Tiled) {
+    const std::string misfit = tiled_gemm_misfit(t, g.device().info());
+    require(misfit.empty(), "conv_transpose", name, misfit);
     node.kernel = "conv_transpose_tiled";
     node.options += " -DTM=" + std::to_string(t.gemm_tm) + " -DTN=" + std::to_string(t.gemm_tn) +
                     " -DTK=" + std::to_string(t.gemm_tk) + " -DWM=" + std::to_string(t.gemm_wm) +

@@ -17,8 +17,9 @@ TensorId unary(Graph& g, const std::string& name, TensorId x, Act act, float sca
   node.args = {Arg::in(x),       Arg::out(y),
                Arg::integer(n),  Arg::integer(static_cast<int>(act)),
                Arg::real(scale), Arg::real(shift)};
-  node.global = {round_up(n, kGroup)};
-  node.local = {kGroup};
+  const size_t group = group_1d(g, kGroup);
+  node.global = {round_up(n, group)};
+  node.local = {group};
   node.flops = 2.0 * n;
   g.add_node(std::move(node));
   return y;
@@ -34,8 +35,9 @@ TensorId add(Graph& g, const std::string& name, TensorId a, TensorId b) {
   node.family = "eltwise";
   node.kernel = "add";
   node.args = {Arg::in(a), Arg::in(b), Arg::out(y), Arg::integer(n)};
-  node.global = {round_up(n, kGroup)};
-  node.local = {kGroup};
+  const size_t group = group_1d(g, kGroup);
+  node.global = {round_up(n, group)};
+  node.local = {group};
   node.flops = n;
   g.add_node(std::move(node));
   return y;

@@ -1,8 +1,114 @@
 #include "host/ops/gemm.hpp"
 
 #include <algorithm>
+#include <chrono>
+#include <iostream>
+
+#include "host/tensor.hpp"
 
 namespace waft::ops {
+
+namespace {
+
+// Shapes below this many multiply-adds per output row (n * k) keep the heuristic: they cost
+// little in the network, and the tests' many small shapes stay deterministic.
+constexpr long kTuneMinColumnsTimesDepth = 4096;
+
+std::string gemm_key(int n, int k) {
+  return "n=" + std::to_string(n) + " k=" + std::to_string(k);
+}
+
+// Rows the tuner measures with: pixel-sized GEMMs (small n * k, one row per pixel of a
+// half-resolution map) and token-sized ones (a ViT's 34 x 60 tokens at 544 x 960, a multiple of
+// the micro-tiles' rows).
+int tune_rows(int n, int k) {
+  return long(n) * k <= 16384 ? 32768 : 2040;
+}
+
+// Device time of one GEMM with bias and this tile, the fastest of a few runs (the minimum is
+// the least disturbed by other load).
+double time_gemm_tile(const std::shared_ptr<Device>& dev, int m, int n, int k, const GemmTile& t,
+                      double give_up_ms) {
+  Graph g(dev);
+  Tuning tu = g.tuning();
+  tu.gemm_cpu_rows = t.rows;
+  tu.gemm_cpu_col_vectors = t.col_vectors;
+  g.set_tuning(tu);
+  std::vector<float> w(size_t(n) * k), b(n), x(size_t(m) * k);
+  for (size_t i = 0; i < w.size(); ++i) w[i] = float(int(i * 7 % 13) - 6) * 0.01f;
+  for (size_t i = 0; i < x.size(); ++i) x[i] = float(int(i * 5 % 11) - 5) * 0.1f;
+  for (int i = 0; i < n; ++i) b[i] = 0.01f * i;
+  const TensorId xi = g.input("x", Shape{1, 1, m, k});
+  const LinearWeights lw = upload_linear(g, "tune", w, b, n, k);
+  const TensorId y = linear(g, "tune", xi, lw);
+  g.mark_output(y);
+  g.compile();
+  g.write(xi, x);
+  g.run();  // first launch: PoCL compiles the work-group function
+  // At least 3 runs and 30 ms of them (small shapes are noisy), at most 20.
+  double best = 1e30, total = 0;
+  for (int r = 0; r < 20 && (r < 3 || total < 30); ++r) {
+    g.run();
+    const double ms = g.node_timings().at(0).ms;
+    best = std::min(best, ms);
+    total += ms;
+    if (r >= 1 && best > give_up_ms) break;  // clearly slower than the best so far, twice
+  }
+  return best;
+}
+
+GemmTile tune_gemm_cpu(Graph& g, int n, int k) {
+  TuningDb& db = g.device().tuning_db();
+  std::lock_guard<std::recursive_mutex> lock(db.measuring());
+  const std::string key = gemm_key(n, k);
+  if (auto v = db.find("gemm", key))  // measured by another thread meanwhile
+    return {v->value("rows", 0), v->value("col_vectors", 0)};
+  const Tuning& tu = g.tuning();
+  const int m = tune_rows(n, k);
+  const auto start = std::chrono::steady_clock::now();
+  const GemmTile heuristic = tu.gemm_cpu_heuristic(n);
+  std::cerr << "waft: tuning gemm " << m << "x" << n << "x" << k << " on " << g.device().info().name
+            << " (once per device; WAFT_TUNE=off skips) ..." << std::flush;
+  GemmTile best = heuristic;
+  const double heuristic_ms = time_gemm_tile(g.device_ptr(), m, n, k, heuristic, 1e30);
+  double best_ms = heuristic_ms;
+  for (const GemmTile& c : tu.gemm_cpu_candidates()) {
+    if (c == heuristic) continue;
+    const double ms = time_gemm_tile(g.device_ptr(), m, n, k, c, 1.5 * best_ms);
+    if (ms < best_ms && ms < kTuneMargin * heuristic_ms) {
+      best_ms = ms;
+      best = c;
+    }
+  }
+  const double secs =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::cerr << " " << best.str() << " (" << best_ms << " ms; heuristic " << heuristic.str() << " "
+            << heuristic_ms << " ms; " << secs << " s)\n";
+  db.store("gemm", key,
+           {{"rows", best.rows},
+            {"col_vectors", best.col_vectors},
+            {"m", m},
+            {"ms", best_ms},
+            {"heuristic", heuristic.str()},
+            {"heuristic_ms", heuristic_ms}});
+  return best;
+}
+
+}  // namespace
+
+GemmTile gemm_cpu_tile(Graph& g, int n, int k) {
+  const Tuning& tu = g.tuning();
+  if (tu.gemm_cpu_forced().valid()) return tu.gemm_cpu_forced();
+  const TuneMode mode = tune_mode();
+  if (mode != TuneMode::Off) {
+    if (auto v = g.device().tuning_db().find("gemm", gemm_key(n, k))) {
+      const GemmTile t{v->value("rows", 0), v->value("col_vectors", 0)};
+      if (t.valid()) return t;
+    }
+    if (long(n) * k >= kTuneMinColumnsTimesDepth) return tune_gemm_cpu(g, n, k);
+  }
+  return tu.gemm_cpu_heuristic(n);
+}
 
 std::vector<float> pack_linear_weight(const std::vector<float>& w_out_in, int out, int in) {
   if (w_out_in.size() != static_cast<size_t>(out) * in)
@@ -44,7 +150,8 @@ LinearWeights upload_linear(Graph& g, const std::string& name, const std::vector
   lw.in = in;
   lw.out = out;
   if (g.tuning().gemm == KernelStyle::CPU) {
-    lw.panel = 16 * g.tuning().gemm_cpu_col_vectors;
+    lw.tile = gemm_cpu_tile(g, out, in);
+    lw.panel = 16 * lw.tile.col_vectors;
     lw.w = g.constant(name + ".weight", Shape{1, ceil_div(out, lw.panel), in, lw.panel},
                       pack_linear_panels(w_out_in, out, in, lw.panel));
   } else {
@@ -71,9 +178,8 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
           "output channels exceed " + os.str());
   const Shape ws = g.shape(w.w);
   const bool tiled_variant = g.tuning().gemm == KernelStyle::Tiled;
-  const int cpu_panel = 16 * g.tuning().gemm_cpu_col_vectors;
   if (w.panel) {
-    require(!tiled_variant && w.panel == cpu_panel, "gemm", name,
+    require(!tiled_variant && w.tile.valid() && w.panel == 16 * w.tile.col_vectors, "gemm", name,
             "weights packed in panels of " + std::to_string(w.panel) +
                 " columns for another kernel variant (upload them with this graph's tuning)");
     require(ws.h == ceil_div(N, w.panel) && ws.w == K && ws.c == w.panel, "gemm", name,
@@ -121,6 +227,8 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
                Arg::integer(out_offset),
                Arg::integer(os.c)};
   if (tiled) {
+    const std::string misfit = tiled_gemm_misfit(t, g.device().info());
+    require(misfit.empty(), "gemm", name, misfit);
     node.kernel = "gemm_tiled";
     node.options += " -DTM=" + std::to_string(t.gemm_tm) + " -DTN=" + std::to_string(t.gemm_tn) +
                     " -DTK=" + std::to_string(t.gemm_tk) + " -DWM=" + std::to_string(t.gemm_wm) +
@@ -130,9 +238,8 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
                    size_t(ceil_div(M, t.gemm_tm)) * node.local[1]};
   } else {
     node.kernel = "gemm_cpu";
-    const int rm = t.gemm_cpu_rows, cn = 16 * t.gemm_cpu_col_vectors;
-    node.options +=
-        " -DRM=" + std::to_string(rm) + " -DCB=" + std::to_string(t.gemm_cpu_col_vectors);
+    const int rm = w.tile.rows, cn = 16 * w.tile.col_vectors;
+    node.options += " -DRM=" + std::to_string(rm) + " -DCB=" + std::to_string(w.tile.col_vectors);
     // Fixed local sizes (PoCL compiles one work-group function per local size); about 16
     // work-items per group, wide along columns when there are enough.
     const size_t cols = size_t(ceil_div(N, cn)), rows = size_t(ceil_div(M, rm));

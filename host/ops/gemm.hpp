@@ -32,7 +32,14 @@ struct LinearWeights {
   TensorId bias = kNoTensor;  // [1, 1, 1, gemm_ldb(out)] or none
   int in = 0, out = 0;
   int panel = 0;  // 0: row-major (the tiled kernel's layout), else the CPU kernel's panel width
+  GemmTile tile;  // the CPU micro-tile the panels were packed for (panel = 16 * col_vectors)
 };
+
+// The CPU micro-tile for a GEMM with n output columns and k inputs on this graph's device: the
+// tuning's forced tile, else the device's stored choice, else (WAFT_TUNE not off, and the shape
+// large enough to matter) measured now among Tuning::gemm_cpu_candidates() and stored, else
+// the heuristic.
+GemmTile gemm_cpu_tile(Graph& g, int n, int k);
 
 // Packs (in the layout of the graph's GEMM variant) and uploads as graph constants a
 // PyTorch-layout weight and optional bias.

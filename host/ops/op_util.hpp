@@ -17,6 +17,15 @@ inline int ceil_div(int a, int b) {
   return (a + b - 1) / b;
 }
 
+// `preferred` work-items a group, halved until the device's limits take it: for the 1-D kernels
+// whose results do not depend on the group size.
+inline size_t group_1d(Graph& g, size_t preferred) {
+  const DeviceInfo& info = g.device().info();
+  size_t n = preferred;
+  while (n > 1 && (n > info.max_work_group_size || n > info.max_work_item_sizes[0])) n /= 2;
+  return n;
+}
+
 // Throws waft::Error("<op> '<name>': <what>") when cond is false.
 inline void require(bool cond, const std::string& op, const std::string& name,
                     const std::string& what) {

@@ -68,8 +68,9 @@ void zero(Graph& g, const std::string& name, TensorId x) {
   n.family = "tiling";
   n.kernel = "zero";
   n.args = {Arg::out(x), Arg::integer(count)};
-  n.global = {round_up(count, 256)};
-  n.local = {256};
+  const size_t group = group_1d(g, 256);
+  n.global = {round_up(count, group)};
+  n.local = {group};
   g.add_node(std::move(n));
 }
 

@@ -42,6 +42,10 @@ struct DeviceDescription {
   size_t max_work_group_size = 0;
   bool fp16 = false, subgroups = false;
   std::string kernel_styles;  // the kernel variants the engine picks for it
+  // Kernel choices measured on this device and stored (WAFT_TUNE, `waft-stereo tune`), one line
+  // each, e.g. "gemm n=1152 k=384: 6x64 (7.2 ms; heuristic 8x32 7.7 ms)"; and their file.
+  std::vector<std::string> tuned;
+  std::string tuning_file;
 };
 
 // Every OpenCL device of every platform; empty when no ICD is installed.
@@ -61,6 +65,9 @@ struct ModelOptions {
 class WAFT_API Model {
  public:
   static Model load(const std::string& path, const ModelOptions& options = {});
+  // An official architecture ("dav2s-4", "dav2b-4", "dav2l-5") with seeded random weights: for
+  // benchmarks and tuning without a download (the disparity means nothing).
+  static Model official_architecture(const std::string& name, unsigned seed = 1);
 
   std::string name() const;  // "DAv2S-4" when the shapes match an official model, else ""
   int iterations() const;

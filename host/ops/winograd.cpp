@@ -1,0 +1,195 @@
+#include "host/ops/winograd.hpp"
+
+#include <algorithm>
+
+namespace waft::ops {
+
+namespace {
+
+// Scratch (V and M of one run of tiles) a work-item may use, at most the device's local memory
+// (PoCL: 512 KiB). Each run reads all of U, so fewer tiles a run cost U traffic where U is
+// large: 384 -> 384 channels at 34x60 ran 17.1 ms with 8 tiles a run (497 KiB) against 19.8 ms
+// with 4 (a 256 KiB budget); 48 channels need 110 KiB.
+constexpr size_t kScratchBudget = 512 * 1024;
+
+int c16(int cin) {
+  return static_cast<int>(round_up(cin, 16));
+}
+
+// The CPU micro-kernel's shape: tiles (GEMM rows) per run and float16 vectors of output channels,
+// as gemm_cpu's: AVX-512 (32 registers) 8 rows x up to 3 vectors (24 accumulators + 3 weight
+// vectors + 1 broadcast); AVX2 (16 registers, a float16 is two) 6 rows x 1 vector.
+int winograd_vectors(const Tuning& t, int cout) {
+  return t.native_float_width >= 16 ? conv2d_vectors(cout) : 1;
+}
+int winograd_max_rows(const Tuning& t) {
+  return t.native_float_width >= 16 ? 8 : 6;
+}
+
+size_t scratch_bytes(int alpha2, int cin, int rows, int cn) {
+  return sizeof(float) * alpha2 * rows * (size_t(c16(cin)) + cn);
+}
+
+size_t scratch_budget(Graph& g) {
+  const uint64_t local = g.device().info().local_mem_bytes;
+  return local ? std::min<size_t>(kScratchBudget, local) : kScratchBudget;
+}
+
+// G of F(m x m, 3x3) (alpha x 3), as in Lavin & Gray.
+std::vector<double> winograd_g(int m) {
+  if (m == 2) return {1, 0, 0, 0.5, 0.5, 0.5, 0.5, -0.5, 0.5, 0, 0, 1};
+  // clang-format off
+  return {1.0 / 4,  0,         0,
+          -1.0 / 6, -1.0 / 6,  -1.0 / 6,
+          -1.0 / 6, 1.0 / 6,   -1.0 / 6,
+          1.0 / 24, 1.0 / 12,  1.0 / 6,
+          1.0 / 24, -1.0 / 12, 1.0 / 6,
+          0,        0,         1};
+  // clang-format on
+}
+
+}  // namespace
+
+int winograd_alpha2(int m) {
+  if (m != 2 && m != 4)
+    throw Error("winograd: F(m x m, 3x3) needs m = 2 or 4, got " + std::to_string(m));
+  return (m + 2) * (m + 2);
+}
+
+bool winograd_supported(Graph& g, int cin, int m) {
+  const Tuning& t = g.tuning();
+  if (t.conv != KernelStyle::CPU || (m != 2 && m != 4) || cin < 1) return false;
+  return scratch_bytes(winograd_alpha2(m), cin, 1, 16 * 3) <= scratch_budget(g);
+}
+
+std::vector<float> winograd_transform_weight(const std::vector<float>& w, int cout, int cin, int m,
+                                             int nv) {
+  const int a2 = winograd_alpha2(m), alpha = m + 2;
+  if (w.size() != size_t(cout) * cin * 9 || nv < 1 || nv > 3)
+    throw Error("winograd_transform_weight: " + std::to_string(w.size()) + " values for [" +
+                std::to_string(cout) + ", " + std::to_string(cin) + ", 3, 3]");
+  const std::vector<double> G = winograd_g(m);
+  const size_t cn = 16 * nv, k16 = c16(cin), blocks = ceil_div(cout, int(cn));
+  std::vector<float> u(blocks * a2 * k16 * cn, 0.f);
+  for (int o = 0; o < cout; ++o)
+    for (int ci = 0; ci < cin; ++ci) {
+      const float* g = &w[(size_t(o) * cin + ci) * 9];
+      // t = G g (alpha x 3), then U = t G^T (alpha x alpha), in double.
+      double t[6][3];
+      for (int i = 0; i < alpha; ++i)
+        for (int kx = 0; kx < 3; ++kx) {
+          double s = 0;
+          for (int ky = 0; ky < 3; ++ky) s += G[i * 3 + ky] * g[ky * 3 + kx];
+          t[i][kx] = s;
+        }
+      for (int i = 0; i < alpha; ++i)
+        for (int j = 0; j < alpha; ++j) {
+          double s = 0;
+          for (int kx = 0; kx < 3; ++kx) s += t[i][kx] * G[j * 3 + kx];
+          const size_t xi = size_t(i) * alpha + j;
+          u[((o / cn * a2 + xi) * k16 + ci) * cn + o % cn] = static_cast<float>(s);
+        }
+    }
+  return u;
+}
+
+TensorId upload_winograd_weight(Graph& g, const std::string& name, const std::vector<float>& w,
+                                int cout, int cin, int m) {
+  const int nv = winograd_vectors(g.tuning(), cout), cn = 16 * nv;
+  return g.constant(name + ".winograd" + std::to_string(m),
+                    Shape{ceil_div(cout, cn), winograd_alpha2(m), c16(cin), cn},
+                    winograd_transform_weight(w, cout, cin, m, nv));
+}
+
+void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_offset,
+                           const Conv2dWeights& w, TensorId out, int out_offset,
+                           const ConvEpilogue& e) {
+  const Shape xs = g.shape(x), os = g.shape(out);
+  const int Cin = w.cin, Cout = w.cout;
+  require(w.k == 3 && w.winograd != kNoTensor, "winograd", name,
+          "needs 3x3 weights uploaded with their Winograd transform");
+  require(x != out, "winograd", name, "input and output are the same tensor");
+  require(x_offset >= 0 && x_offset + Cin <= xs.c, "winograd", name,
+          "input channels [" + std::to_string(x_offset) + ", " + std::to_string(x_offset + Cin) +
+              ") exceed " + xs.str());
+  require(os.n == xs.n && os.h == xs.h && os.w == xs.w, "winograd", name,
+          "output " + os.str() + " should have the input's size " + xs.str());
+  require(out_offset >= 0 && out_offset + Cout <= os.c, "winograd", name,
+          "output channels [" + std::to_string(out_offset) + ", " +
+              std::to_string(out_offset + Cout) + ") exceed " + os.str());
+  const Shape us = g.shape(w.winograd);
+  const int a2 = us.h, cn = us.c, nv = cn / 16;
+  const int m = a2 == 36 ? 4 : a2 == 16 ? 2 : 0;
+  require(m != 0 && cn % 16 == 0 && nv >= 1 && nv <= 3 && us.w == c16(Cin) &&
+              us.n == ceil_div(Cout, cn),
+          "winograd", name,
+          "transformed weight " + us.str() + " is not packed for cin=" + std::to_string(Cin) +
+              ", cout=" + std::to_string(Cout));
+  int ldr = 0;
+  if (e.residual != kNoTensor) {
+    const Shape rs = g.shape(e.residual);
+    require(rs.n == os.n && rs.h == os.h && rs.w == os.w && e.residual_offset >= 0 &&
+                e.residual_offset + Cout <= rs.c,
+            "winograd", name,
+            "residual " + rs.str() + " (offset " + std::to_string(e.residual_offset) +
+                ") does not match the output " + os.str());
+    require(e.residual != x, "winograd", name, "the residual may not be the input");
+    ldr = rs.c;
+  }
+  const size_t budget = scratch_budget(g);
+  int rm = winograd_max_rows(g.tuning());
+  while (rm > 1 && scratch_bytes(a2, Cin, rm, cn) > budget) --rm;
+  require(scratch_bytes(a2, Cin, rm, cn) <= budget, "winograd", name,
+          std::to_string(Cin) + " input channels need more scratch than the local memory has");
+
+  const int tiles_x = ceil_div(xs.w, m), tiles_y = ceil_div(xs.h, m);
+  const int runs = ceil_div(tiles_x, rm);
+  // Work-groups of one work-item (their scratch is private and stays cached), each taking
+  // several runs of a tile row so that PoCL's per-group cost is spread: about 128 work-items
+  // in all, the runs of a row split evenly between its work-items.
+  const int total_runs = runs * tiles_y * xs.n;
+  const int per_item = std::clamp(total_runs / 128, 1, runs);
+  const int items_x = ceil_div(runs, per_item);
+  const int bpw = ceil_div(runs, items_x);
+
+  NodeDesc node;
+  node.name = name;
+  node.family = "winograd";
+  node.kernel = "winograd_cpu";
+  node.options = "-DHAS_BIAS=" + std::to_string(w.bias != kNoTensor) +
+                 " -DHAS_RES=" + std::to_string(e.residual != kNoTensor) +
+                 " -DACT=" + std::to_string(static_cast<int>(e.act)) +
+                 " -DNV=" + std::to_string(nv) + " -DRM=" + std::to_string(rm) +
+                 " -DWM=" + std::to_string(m);
+  const TensorId dummy = w.winograd;  // a valid buffer for operands the variant never reads
+  const bool in_place = e.residual == out;
+  node.args = {Arg::integer(xs.n),
+               Arg::integer(xs.h),
+               Arg::integer(xs.w),
+               Arg::integer(Cin),
+               Arg::integer(Cout),
+               Arg::integer(tiles_x),
+               Arg::integer(bpw),
+               Arg::in(x),
+               Arg::integer(x_offset),
+               Arg::integer(xs.c),
+               Arg::in(w.winograd),
+               Arg::in(w.bias != kNoTensor ? w.bias : dummy),
+               Arg::in(e.residual != kNoTensor ? e.residual : dummy),
+               Arg::integer(e.residual_offset),
+               Arg::integer(ldr),
+               in_place ? Arg::inout(out) : Arg::out(out),
+               Arg::integer(out_offset),
+               Arg::integer(os.c),
+               Arg::local(scratch_bytes(a2, Cin, rm, cn))};
+  node.local = {1, 1, 1};
+  node.global = {size_t(items_x), size_t(tiles_y), size_t(xs.n)};
+  // Counted as the direct convolution's arithmetic, so that GFLOP/s compare with conv2d's.
+  const size_t M = xs.pixels();
+  node.flops = 2.0 * M * Cout * Cin * 9;
+  node.fused_ops = (w.bias != kNoTensor) + (e.act != Act::None) + (e.residual != kNoTensor);
+  node.fused_bytes = node.fused_ops * 2.0 * M * Cout * sizeof(float);
+  g.add_node(std::move(node));
+}
+
+}  // namespace waft::ops

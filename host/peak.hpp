@@ -1,0 +1,49 @@
+// The device's ceilings for the roofline: FP32 FMA throughput and copy bandwidth, measured with
+// the kernels of kernels/peak.cl (OpenCL events), and cached per device next to the program
+// binaries so that waft-bench pays for the measurement once per device, not once per run.
+#pragma once
+
+#include <cstddef>
+#include <string>
+
+namespace waft {
+
+class Device;
+struct DeviceInfo;
+
+struct PeakFigures {
+  double gflops = 0;         // FP32 FMA throughput, best of the runs (2 flops per FMA lane)
+  double gflops_median = 0;  // the median of the same runs
+  double gbps = 0;           // copy bandwidth, bytes read + bytes written, best of the runs
+  double gbps_median = 0;
+  size_t copy_bytes = 0;     // size of each of the two copy buffers
+  int runs = 0;              // timed runs of each kernel
+  bool from_cache = false;   // read from the cache file rather than measured in this process
+  std::string cache_file;    // where the figures are stored ("" when the cache is off)
+  std::string measured_utc;  // when they were measured, "YYYY-MM-DD HH:MM UTC"
+};
+
+struct PeakOptions {
+  int repeat = 5;              // timed runs of each kernel after one untimed
+  double fma_target_ms = 150;  // the FMA kernel's iteration count is scaled to run this long
+  size_t copy_bytes = 0;       // 0: max(256 MiB, 4x the device's global memory cache), capped
+};
+
+// How kernels/peak.cl is built for this device: PEAK_T = float16 on CPUs (PEAK_LANES 16 floats
+// per work-item), float on GPUs. Exposed for the kernel test.
+std::string peak_build_options(const DeviceInfo& device);
+int peak_lanes(const DeviceInfo& device);
+
+// Measures both figures now (a few seconds; the first call on a device also builds peak.cl).
+PeakFigures measure_peak(Device& device, const PeakOptions& options = {});
+
+// The cached figures of this device (keyed by platform, device, driver, compute units and the
+// source of kernels/peak.cl), measured and stored on a miss or when `remeasure` is set. With the
+// cache off (WAFT_CACHE_DIR=off) it measures every time.
+PeakFigures device_peak(Device& device, bool remeasure = false, const PeakOptions& options = {});
+
+// Stores figures measured elsewhere (waft-bench-ops peak keeps the best of several rounds) as
+// this device's; returns them with cache_file set ("" when the cache is off or not writable).
+PeakFigures store_peak(Device& device, PeakFigures figures);
+
+}  // namespace waft

@@ -1,0 +1,156 @@
+#include "host/tuning_db.hpp"
+
+#include <unistd.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <set>
+
+#include "host/atomic_file.hpp"
+#include "host/device.hpp"
+#include "host/kernel_source.hpp"
+#include "host/program_cache.hpp"
+#include "host/tuning.hpp"
+
+namespace waft {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string slug(const std::string& s) {
+  std::string out;
+  for (char c : s) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9');
+    if (ok)
+      out += c;
+    else if (!out.empty() && out.back() != '-')
+      out += '-';
+    if (out.size() >= 40) break;
+  }
+  while (!out.empty() && out.back() == '-') out.pop_back();
+  return out.empty() ? "device" : out;
+}
+
+}  // namespace
+
+std::string kernel_source_hash(const std::string& family) {
+  static std::mutex m;
+  static std::map<std::string, std::string> memo;
+  std::lock_guard<std::mutex> lock(m);
+  auto it = memo.find(family);
+  if (it == memo.end()) it = memo.emplace(family, hex(fnv1a(kernel_source(family)))).first;
+  return it->second;
+}
+
+std::string describe_choice(const nlohmann::json& v) {
+  std::string what;
+  if (v.contains("choice"))
+    what = v.at("choice").get<std::string>();
+  else if (v.contains("rows"))
+    what = GemmTile{v.value("rows", 0), v.value("col_vectors", 0)}.str();
+  else if (v.contains("queries"))
+    what = std::to_string(v.value("queries", 0)) + "x" +
+           std::to_string(16 * v.value("key_vectors", 0));
+  else
+    what = v.dump();
+  char buf[160];
+  if (v.contains("ms") && v.contains("heuristic_ms"))
+    std::snprintf(buf, sizeof buf, " (%.3g ms; heuristic %s %.3g ms)", v.value("ms", 0.0),
+                  v.value("heuristic", std::string("?")).c_str(), v.value("heuristic_ms", 0.0));
+  else
+    buf[0] = 0;
+  return what + buf;
+}
+
+TuningDb::TuningDb(const DeviceInfo& info, std::string cache_dir)
+    : device_key_(info.name + " | " + info.platform_name + " | " + info.driver_version) {
+  if (!cache_dir.empty())
+    path_ = cache_dir + "/tuning/" + slug(info.name) + "-" + hex(fnv1a(device_key_)) + ".json";
+  // WAFT_TUNE=force: measure everything again (what is measured replaces the stored choices):
+  // find() then answers only what this process measured.
+  force_ = tune_mode() == TuneMode::Force;
+  // Embedded tables for this device (all of them are read: they are small).
+  for (const auto& t : embedded_tuning_tables()) {
+    try {
+      const nlohmann::json j = nlohmann::json::parse(t.json);
+      if (j.value("device", std::string()) != device_key_) continue;
+      for (const auto& [k, v] : j.at("entries").items()) embedded_[k] = v.at("value");
+    } catch (const std::exception& e) {
+      std::cerr << "waft: ignoring embedded tuning table " << t.name << ": " << e.what() << "\n";
+    }
+  }
+  entries_ = load_file();
+}
+
+nlohmann::json TuningDb::load_file() const {
+  if (path_.empty()) return nlohmann::json::object();
+  std::ifstream f(path_);
+  if (!f) return nlohmann::json::object();
+  try {
+    const nlohmann::json j = nlohmann::json::parse(f);
+    if (j.value("device", std::string()) != device_key_) return nlohmann::json::object();
+    return j.at("entries");
+  } catch (const std::exception& e) {
+    std::cerr << "waft: ignoring unreadable tuning cache " << path_ << " (" << e.what()
+              << "); it will be measured again\n";
+    return nlohmann::json::object();
+  }
+}
+
+std::optional<nlohmann::json> TuningDb::find(const std::string& family, const std::string& key) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const std::string k = family + " " + key;
+  if (force_ && !measured_here_.count(k)) return std::nullopt;
+  if (auto it = entries_.find(k); it != entries_.end()) {
+    const nlohmann::json& e = *it;
+    if (e.is_object() && e.value("source", std::string()) == kernel_source_hash(family) &&
+        e.contains("value"))
+      return e.at("value");
+  }
+  if (auto it = embedded_.find(k); it != embedded_.end()) return *it;
+  return std::nullopt;
+}
+
+void TuningDb::store(const std::string& family, const std::string& key,
+                     const nlohmann::json& value) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  const std::string k = family + " " + key;
+  nlohmann::json merged = load_file();
+  for (const auto& [kk, v] : entries_.items())
+    if (!merged.contains(kk)) merged[kk] = v;
+  merged[k] = {{"source", kernel_source_hash(family)}, {"value", value}};
+  measured_here_.insert(k);
+  entries_ = merged;
+  if (path_.empty()) return;
+  try {
+    fs::create_directories(fs::path(path_).parent_path());
+    const nlohmann::json doc = {{"device", device_key_}, {"entries", entries_}};
+    // pid in the temporary's name: processes sharing the cache never write the same file.
+    write_atomically(path_, "." + std::to_string(::getpid()), [&](const std::string& tmp) {
+      std::ofstream o(tmp);
+      o << doc.dump(1) << "\n";
+      if (!o) throw Error(tmp + ": cannot write");
+    });
+  } catch (const std::exception& e) {
+    std::cerr << "waft: cannot save the tuning cache " << path_ << " (" << e.what()
+              << "); choices are kept for this process only\n";
+  }
+}
+
+nlohmann::json TuningDb::entries() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  nlohmann::json out = embedded_;
+  for (const auto& [k, e] : entries_.items()) {
+    const std::string family = k.substr(0, k.find(' '));
+    if (e.is_object() && e.value("source", std::string()) == kernel_source_hash(family) &&
+        e.contains("value"))
+      out[k] = e.at("value");
+  }
+  return out;
+}
+
+}  // namespace waft

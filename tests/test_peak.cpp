@@ -1,0 +1,123 @@
+// kernels/peak.cl against plain loops, Graph::node_bytes against the tensor sizes, the peak
+// cache (host/peak.cpp) and the sweep's line fit (bench/plot.cpp). No speed is asserted.
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include "bench/plot.hpp"
+#include "host/peak.hpp"
+#include "tests/harness.hpp"
+
+using namespace waft;
+namespace fs = std::filesystem;
+
+TEST_CASE("peak: the FMA chains and the copy compute what they claim") {
+  auto dev = test::device();
+  const int lanes = peak_lanes(dev->info());
+  const int items = 3, iters = 1000;
+  const float a = 0.999f, b = 1e-3f;
+  Graph g(dev);
+  const TensorId fma_out = g.tensor("fma_out", Shape{1, 1, items, lanes});
+  const TensorId src = g.input("src", Shape{1, 1, 4, 16 * 64});
+  const TensorId dst = g.tensor("dst", Shape{1, 1, 4, 16 * 64});
+  NodeDesc fma;
+  fma.name = "fma";
+  fma.family = "peak";
+  fma.kernel = "peak_fma";
+  fma.options = peak_build_options(dev->info());
+  fma.args = {Arg::integer(iters), Arg::real(a), Arg::real(b), Arg::out(fma_out)};
+  fma.global = {size_t(items)};
+  fma.local = {1};
+  g.add_node(fma);
+  NodeDesc copy = fma;
+  copy.name = "copy";
+  copy.kernel = "peak_copy";
+  copy.args = {Arg::in(src), Arg::out(dst)};
+  copy.global = {4 * 64};
+  copy.local = {64};
+  g.add_node(copy);
+  g.mark_output(fma_out);
+  g.mark_output(dst);
+  const auto sv = test::random_vector(4 * 16 * 64, 3);
+  test::run_graph(g, {{src, sv}});
+
+  // Each lane: 16 chains x_c <- fma(x_c, a, b) from x_c = s + 0.01 (c + 1), s = item * 1e-6,
+  // summed pairwise as the kernel does. std::fma rounds once, as OpenCL's fma must.
+  std::vector<float> want(size_t(items) * lanes);
+  for (int w = 0; w < items; ++w) {
+    const float s = float(w) * 1e-6f;
+    float x[16];
+    for (int c = 0; c < 16; ++c) x[c] = s + 0.01f * float(c + 1);
+    for (int i = 0; i < iters; ++i)
+      for (float& v : x) v = std::fma(v, a, b);
+    float q[8];
+    for (int c = 0; c < 8; ++c) q[c] = x[2 * c] + x[2 * c + 1];
+    const float t = ((q[0] + q[1]) + (q[2] + q[3])) + ((q[4] + q[5]) + (q[6] + q[7]));
+    for (int l = 0; l < lanes; ++l) want[size_t(w) * lanes + l] = t;
+  }
+  // The decimal constants (0.01f * (c + 1) here, literals there) may round differently by an ulp.
+  test::check_close(g.read(fma_out), want, 0, 1e-5, "peak_fma");
+  test::check_close(g.read(dst), sv, 0, 0, "peak_copy");
+
+  // node_bytes: the FMA node writes items x lanes floats; the copy reads and writes 16 KiB.
+  CHECK(g.node_bytes(0) == doctest::Approx(4.0 * items * lanes));
+  CHECK(g.node_bytes(1) == doctest::Approx(2.0 * 4 * 16 * 64 * 4));
+}
+
+TEST_CASE("peak: figures are cached per device and measured again on request") {
+  const fs::path dir = fs::temp_directory_path() / ("waft-peak-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  const char* old = std::getenv("WAFT_CACHE_DIR");
+  const std::string keep = old ? old : "";
+  ::setenv("WAFT_CACHE_DIR", dir.string().c_str(), 1);
+  // A device of its own, so that its program cache (and the peak file) lives in `dir`.
+  Device dev(test::device()->info());
+  if (old)
+    ::setenv("WAFT_CACHE_DIR", keep.c_str(), 1);
+  else
+    ::unsetenv("WAFT_CACHE_DIR");
+  PeakOptions small;
+  small.repeat = 2;
+  small.fma_target_ms = 5;
+  small.copy_bytes = 8 << 20;
+  const PeakFigures first = device_peak(dev, false, small);
+  CHECK_FALSE(first.from_cache);
+  CHECK(std::isfinite(first.gflops));
+  CHECK(first.gflops > 0);
+  CHECK(first.gbps > 0);
+  CHECK(first.gflops >= first.gflops_median);
+  CHECK(first.copy_bytes == size_t(8) << 20);
+  REQUIRE(fs::exists(first.cache_file));
+  CHECK(fs::path(first.cache_file).parent_path() == dir);
+  const PeakFigures again = device_peak(dev, false, small);
+  CHECK(again.from_cache);
+  CHECK(again.gflops == first.gflops);
+  CHECK(again.gbps == first.gbps);
+  const PeakFigures fresh = device_peak(dev, true, small);
+  CHECK_FALSE(fresh.from_cache);
+  // A damaged file is measured again, not trusted.
+  { std::ofstream(first.cache_file) << "{ not json"; }
+  CHECK_FALSE(device_peak(dev, false, small).from_cache);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("plot: the sweep's least-squares line") {
+  // 20 + 5 T exactly: the fit recovers it with no deviation.
+  std::vector<SweepPoint> pts;
+  for (int t : {1, 2, 4, 8}) pts.push_back({t, 20.0 + 5 * t, 0, 0});
+  LineFit f = fit_line(pts);
+  CHECK(f.intercept == doctest::Approx(20));
+  CHECK(f.slope == doctest::Approx(5));
+  CHECK(f.max_rel_dev == doctest::Approx(0).epsilon(1e-12));
+  // (1, 2), (2, 6), (3, 7): slope 5/2 and intercept 0 by hand; the worst point is (1, 2),
+  // 0.5 from the line, a quarter of its value.
+  f = fit_line({{1, 2, 0, 0}, {2, 6, 0, 0}, {3, 7, 0, 0}});
+  CHECK(f.slope == doctest::Approx(2.5));
+  CHECK(f.intercept == doctest::Approx(0).epsilon(1e-12));
+  CHECK(f.max_rel_dev == doctest::Approx(0.25));
+  CHECK(plot_can_write("x.PNG"));
+  CHECK_FALSE(plot_can_write("x.jpg"));
+}

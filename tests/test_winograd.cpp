@@ -1,0 +1,200 @@
+// kernels/winograd.cl (F(2x2,3x3) and F(4x4,3x3), through conv2d_into's dispatch) against a
+// plain direct convolution over PyTorch's weight layout in double, with every epilogue, odd
+// sizes, channel slices of input, output and residual, batch 2, and both micro-kernel shapes
+// (AVX-512: 8 tiles x up to 48 channels; AVX2: 6 x 16).
+//
+// Error (inputs and weights uniform in [-1, 1), measured on PoCL 3.1, AVX-512, 2026-12-15),
+// as a fraction of the direct test's tolerance 8e-6 * sqrt(9 cin) (tests/test_conv2d.cpp):
+//  - F(2,3) at most 0.13 (384 channels; 0.05 at 48), below the direct kernel's own error: on
+//    34x60, 48 -> 48 it was 8.1e-6 against the direct kernel's 3.0e-5 (0.27x). Its transforms
+//    have coefficients 0, +-1, +-1/2 only, and each product sums 48 terms instead of 432.
+//  - F(4,3) at most 1.68 (448 channels; 1.55 at 384, 1.0 to 1.2 at 48 to 192): 2.0e-4 on 34x60,
+//    48 -> 48, 6.8x the direct kernel's error (the 1/6, 1/24 of G and the 4, 5, 8 of B and A).
+// Tolerances: the direct one for F(2,3), 5 times it for F(4,3) (margins of 8 and 3).
+// End to end (WAFT_WINOGRAD=4, tests/test_model.cpp) the official fixtures' errors grew by up to
+// 2.6x and stayed within 53 % of their unchanged tolerances.
+#include <cmath>
+
+#include "host/ops/conv2d.hpp"
+#include "host/ops/winograd.hpp"
+#include "tests/harness.hpp"
+
+using namespace waft;
+
+namespace {
+
+enum class Res { None, Separate, InPlace };
+
+struct Case {
+  int n, h, w, cin, cout;
+  bool bias = true;
+  Res res = Res::None;
+  ops::Act act = ops::Act::None;
+  int x_extra = 0, x_off = 0;      // input tensor has cin + x_extra channels, read at x_off
+  int out_extra = 0, out_off = 0;  // output tensor has cout + out_extra, written at out_off
+};
+
+double act_ref(double v, ops::Act a) {
+  if (a == ops::Act::Gelu) return 0.5 * v * (1 + std::erf(v / std::sqrt(2.0)));
+  if (a == ops::Act::Silu) return v / (1 + std::exp(-v));
+  return v;
+}
+
+// Direct 3x3, stride 1, pad 1 convolution in double: x NHWC [n, h, w, ldx] read at channels
+// [x_off, x_off + cin), w [cout, cin, 3, 3]; returns [n, h, w, cout] before the epilogue.
+std::vector<double> conv3x3_ref(const std::vector<float>& x, int n, int h, int w, int ldx,
+                                int x_off, const std::vector<float>& wt, int cin, int cout) {
+  std::vector<double> y(size_t(n) * h * w * cout, 0.0);
+  for (int b = 0; b < n; ++b)
+    for (int oy = 0; oy < h; ++oy)
+      for (int ox = 0; ox < w; ++ox)
+        for (int o = 0; o < cout; ++o) {
+          double acc = 0;
+          for (int ky = 0; ky < 3; ++ky) {
+            const int iy = oy - 1 + ky;
+            if (iy < 0 || iy >= h) continue;
+            for (int kx = 0; kx < 3; ++kx) {
+              const int ix = ox - 1 + kx;
+              if (ix < 0 || ix >= w) continue;
+              const float* px = &x[((size_t(b) * h + iy) * w + ix) * ldx + x_off];
+              for (int i = 0; i < cin; ++i)
+                acc += double(px[i]) * wt[((size_t(o) * cin + i) * 3 + ky) * 3 + kx];
+            }
+          }
+          y[((size_t(b) * h + oy) * w + ox) * cout + o] = acc;
+        }
+  return y;
+}
+
+// The direct test's bound times the transform's error growth (measured above).
+constexpr double kTolFactor2 = 1, kTolFactor4 = 5;
+double tolerance(int cin, int m) {
+  return (m == 4 ? kTolFactor4 : kTolFactor2) * 8e-6 * std::sqrt(9.0 * cin);
+}
+
+// m: 0 = the direct conv2d_cpu (for the error ratio in the messages), else F(m x m, 3x3).
+// narrow: the AVX2 micro-kernel (6 tiles x 16 channels).
+test::Diff run_case(const Case& c, int m, bool narrow) {
+  Graph g(test::device());
+  Tuning t = g.tuning();
+  t.conv = KernelStyle::CPU;
+  t.conv_winograd = m;
+  if (narrow) t.native_float_width = 8;
+  g.set_tuning(t);
+  const int cx = c.cin + c.x_extra, co = c.cout + c.out_extra;
+  const auto xv = test::random_vector(size_t(c.n) * c.h * c.w * cx, 51);
+  const auto wv = test::random_vector(size_t(c.cout) * c.cin * 9, 52);
+  const auto bv = test::random_vector(c.cout, 53);
+  const auto ov = test::random_vector(size_t(c.n) * c.h * c.w * co, 54);
+  const int rc = c.cout + 3, r_off = 2;  // a separate residual is a slice of a wider tensor
+  const auto rv = test::random_vector(size_t(c.n) * c.h * c.w * rc, 55);
+  const TensorId x = g.input("x", Shape{c.n, c.h, c.w, cx});
+  const TensorId out = g.input("out", Shape{c.n, c.h, c.w, co});
+  g.mark_output(out);
+  const auto w =
+      ops::upload_conv2d(g, "conv", wv, c.bias ? bv : std::vector<float>{}, c.cout, c.cin, 3);
+  REQUIRE((w.winograd != kNoTensor) == (m != 0));
+  ops::ConvEpilogue e;
+  e.act = c.act;
+  std::vector<std::pair<TensorId, std::vector<float>>> in{{x, xv}, {out, ov}};
+  if (c.res == Res::Separate) {
+    e.residual = g.input("r", Shape{c.n, c.h, c.w, rc});
+    e.residual_offset = r_off;
+    in.push_back({e.residual, rv});
+  } else if (c.res == Res::InPlace) {
+    e.residual = out;
+    e.residual_offset = c.out_off;
+  }
+  ops::conv2d_into(g, "conv", x, c.x_off, w, 1, 1, out, c.out_off, e);
+  // The dispatch must have taken the path under test.
+  REQUIRE(g.nodes().back().kernel == (m ? "winograd_cpu" : "conv2d_cpu"));
+  test::run_graph(g, in);
+
+  const auto acc = conv3x3_ref(xv, c.n, c.h, c.w, cx, c.x_off, wv, c.cin, c.cout);
+  std::vector<float> ref = ov;  // channels outside the slice stay as they were
+  for (size_t p = 0; p < size_t(c.n) * c.h * c.w; ++p)
+    for (int o = 0; o < c.cout; ++o) {
+      double v = act_ref(acc[p * c.cout + o] + (c.bias ? bv[o] : 0.0), c.act);
+      if (c.res == Res::Separate) v += rv[p * rc + r_off + o];
+      if (c.res == Res::InPlace) v += ov[p * co + c.out_off + o];
+      ref[p * co + c.out_off + o] = float(v);
+    }
+  const std::string label = std::string(m ? "winograd F(" + std::to_string(m) + ",3)" : "direct") +
+                            (narrow ? " narrow" : "") + " n" + std::to_string(c.n) + " " +
+                            std::to_string(c.h) + "x" + std::to_string(c.w) + " " +
+                            std::to_string(c.cin) + "->" + std::to_string(c.cout) +
+                            (c.bias ? " bias" : "") +
+                            (c.res == Res::Separate  ? " res"
+                             : c.res == Res::InPlace ? " res-in-place"
+                                                     : "") +
+                            (c.act != ops::Act::None ? " act" + std::to_string(int(c.act)) : "") +
+                            (c.x_extra || c.out_extra ? " slices" : "");
+  return test::check_close(g.read(out), ref, tolerance(c.cin, m ? m : 2), 1e-5, label);
+}
+
+const Case kCases[] = {
+    // Sizes that are and are not multiples of 2 and 4, down to one pixel.
+    {1, 13, 17, 48, 48},
+    {1, 16, 24, 48, 48, false},
+    {1, 1, 1, 4, 1},
+    {1, 2, 3, 5, 7},
+    {2, 9, 11, 48, 41, true, Res::Separate},
+    {2, 5, 7, 20, 33, true, Res::None, ops::Act::Gelu},
+    {1, 6, 20, 36, 100, true, Res::None, ops::Act::Silu},
+    {1, 10, 9, 96, 96, true, Res::Separate, ops::Act::Silu},
+    {1, 7, 12, 192, 48, false},
+    // Channel slices: read x[..., 3:3+cin], write out[..., 7:7+cout], residual in place.
+    {2, 9, 13, 20, 19, true, Res::InPlace, ops::Act::None, 20, 3, 11, 7},
+    {1, 11, 6, 48, 48, true, Res::InPlace, ops::Act::Silu, 5, 5, 48, 48},
+};
+
+}  // namespace
+
+TEST_CASE("winograd: F(2,3) and F(4,3) against the direct convolution, every epilogue") {
+  for (int m : {2, 4})
+    for (bool narrow : {false, true})
+      for (const Case& c : kCases) run_case(c, m, narrow);
+}
+
+TEST_CASE("winograd: wide inputs (448 channels: 7 tiles a run to fit the scratch at m = 4)") {
+  for (int m : {2, 4}) {
+    run_case({1, 9, 15, 384, 64, true, Res::Separate}, m, false);
+    run_case({1, 5, 31, 448, 48, false, Res::None, ops::Act::Silu}, m, false);
+  }
+}
+
+TEST_CASE("winograd: error against the direct kernel on a ResNet-block shape") {
+  // Reported beside each other (the MESSAGE lines) for the comment at the top.
+  const Case c{1, 34, 60, 48, 48, true, Res::Separate};
+  const double direct = run_case(c, 0, false).max_abs;
+  for (int m : {2, 4}) {
+    const double wino = run_case(c, m, false).max_abs;
+    MESSAGE("F(" << m << ",3) max abs err " << wino << " = " << wino / direct << " x direct");
+  }
+}
+
+TEST_CASE("winograd: other strides and kernels keep the direct kernel") {
+  Graph g(test::device());
+  Tuning t = g.tuning();
+  t.conv = KernelStyle::CPU;
+  t.conv_winograd = 4;
+  g.set_tuning(t);
+  const TensorId x = g.input("x", Shape{1, 8, 8, 16});
+  const auto w3 = ops::upload_conv2d(g, "w3", test::random_vector(16 * 16 * 9, 1), {}, 16, 16, 3);
+  const auto w1 = ops::upload_conv2d(g, "w1", test::random_vector(16 * 16, 2), {}, 16, 16, 1);
+  CHECK(w3.winograd != kNoTensor);
+  CHECK(w1.winograd == kNoTensor);
+  ops::conv2d(g, "s2", x, w3, 2, 1);
+  CHECK(g.nodes().back().kernel == "conv2d_cpu");
+  ops::conv2d(g, "p0", x, w3, 1, 0);
+  CHECK(g.nodes().back().kernel == "conv2d_cpu");
+  ops::conv2d(g, "k1", x, w1, 1, 0);
+  CHECK(g.nodes().back().kernel == "conv2d_cpu");
+  ops::conv2d(g, "wino", x, w3, 1, 1);
+  CHECK(g.nodes().back().kernel == "winograd_cpu");
+}
+
+TEST_CASE("winograd: weight transform errors are reported") {
+  CHECK_THROWS_AS(ops::winograd_alpha2(3), Error);
+  CHECK_THROWS_AS(ops::winograd_transform_weight(std::vector<float>(10), 2, 2, 4, 1), Error);
+}

@@ -16,9 +16,9 @@
 # WAFT_TEST_SMALL=1 makes the tests keep their small cases (tests/harness.hpp): the simulator runs
 # a work-item about four orders of magnitude slower than PoCL. Any Oclgrind report (each run
 # writes its messages to a --log file, which must stay empty) or failed assertion fails the stage.
-# Measured 2026-12-15 on the 2-core machine while other builds and tests ran (load average about
-# 10): 481 s, 401 s and 1613 s wall, 977 s of CPU time in all (not yet timed on an idle machine),
-# no Oclgrind report; tiny-s 32x48 disparity within 4.3e-5 px of the official float64.
+# Measured 2026-12-15 on the 2-core machine: idle, in .ci/run on a fresh clone, 103 s, 77 s and
+# 401 s (581 s in all); while other builds ran (load average about 10) 481 s, 401 s and 1613 s.
+# No Oclgrind report; tiny-s 32x48 disparity within 4.3e-5 px of the official float64.
 #
 # Oclgrind 21.10 bug, worked around in tests/test_main.cpp: an OpenCL call made after exit() has
 # begun (from a static destructor or an atexit handler) writes into freed memory. Its runtime

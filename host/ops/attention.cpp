@@ -27,16 +27,7 @@ double time_attention(const std::shared_ptr<Device>& dev, int qb, int kv, double
   std::vector<float> x(size_t(kTuneTokens) * 3 * kTuneDim);
   for (size_t i = 0; i < x.size(); ++i) x[i] = float(int(i * 7 % 19) - 9) * 0.05f;
   g.write(qkv, x);
-  g.run();  // first launch: PoCL compiles the work-group function
-  double best = 1e30;
-  for (int r = 0; r < 3; ++r) {
-    g.run();
-    double ms = 0;
-    for (const auto& n : g.node_timings()) ms += n.ms;
-    best = std::min(best, ms);
-    if (r >= 1 && best > give_up_ms) break;  // clearly slower than the best so far, twice
-  }
-  return best;
+  return tuner_best_ms(g, 3, 3, 0, give_up_ms);
 }
 
 std::pair<int, int> tune_attention_cpu(Graph& g) {

@@ -29,16 +29,7 @@ double time_conv3x3(const std::shared_ptr<Device>& dev, int m, double give_up_ms
   g.mark_output(conv2d(g, "tune", xi, cw, 1, 1));
   g.compile();
   g.write(xi, x);
-  g.run();  // first launch: PoCL compiles the work-group functions
-  double best = 1e30;
-  for (int r = 0; r < 5; ++r) {
-    g.run();
-    double ms = 0;
-    for (const auto& n : g.node_timings()) ms += n.ms;
-    best = std::min(best, ms);
-    if (r >= 1 && best > give_up_ms) break;  // clearly slower than the best so far, twice
-  }
-  return best;
+  return tuner_best_ms(g, 5, 5, 0, give_up_ms);
 }
 
 int tune_winograd(Graph& g) {

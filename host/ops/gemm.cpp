@@ -44,17 +44,8 @@ double time_gemm_tile(const std::shared_ptr<Device>& dev, int m, int n, int k, c
   g.mark_output(y);
   g.compile();
   g.write(xi, x);
-  g.run();  // first launch: PoCL compiles the work-group function
   // At least 3 runs and 30 ms of them (small shapes are noisy), at most 20.
-  double best = 1e30, total = 0;
-  for (int r = 0; r < 20 && (r < 3 || total < 30); ++r) {
-    g.run();
-    const double ms = g.node_timings().at(0).ms;
-    best = std::min(best, ms);
-    total += ms;
-    if (r >= 1 && best > give_up_ms) break;  // clearly slower than the best so far, twice
-  }
-  return best;
+  return tuner_best_ms(g, 3, 20, 30, give_up_ms);
 }
 
 GemmTile tune_gemm_cpu(Graph& g, int n, int k) {

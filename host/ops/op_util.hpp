@@ -1,6 +1,7 @@
 // Small helpers shared by the op launchers.
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
 #include <string>
 
@@ -30,6 +31,26 @@ inline size_t group_1d(Graph& g, size_t preferred) {
 inline void require(bool cond, const std::string& op, const std::string& name,
                     const std::string& what) {
   if (!cond) throw Error(op + " '" + name + "': " + what);
+}
+
+// The tuners' timer: device time of one run of a compiled graph (all its nodes), the fastest of
+// min_runs..max_runs runs (the minimum is the least disturbed by other load), running on until
+// their sum reaches min_total_ms; it stops after 2 runs when even the fastest is above
+// give_up_ms (a candidate clearly slower than the best so far). One untimed run first: PoCL
+// compiles the work-group functions at the first launch.
+inline double tuner_best_ms(Graph& g, int min_runs, int max_runs, double min_total_ms,
+                            double give_up_ms) {
+  g.run();
+  double best = 1e30, total = 0;
+  for (int r = 0; r < max_runs && (r < min_runs || total < min_total_ms); ++r) {
+    g.run();
+    double ms = 0;
+    for (const auto& n : g.node_timings()) ms += n.ms;
+    best = std::min(best, ms);
+    total += ms;
+    if (r >= 1 && best > give_up_ms) break;
+  }
+  return best;
 }
 
 }  // namespace waft::ops

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The GPU check, prepared for the day a GPU machine is lent (about 15 minutes of GPU time in all,
-# so this runs end to end in under 10: the steps' time limits add up to 9). The GPU machine
+# so this runs end to end in under 10: the steps' time limits add up to 9.5). The GPU machine
 # reaches no package registry: this runs from a tree built elsewhere and carried with it (the
 # build folder needs waft-stereo, libwaftstereo.so*, waft-tests and waft-bench), and installs
 # nothing.
@@ -8,12 +8,13 @@
 #   1. an NVIDIA OpenCL ICD must be registered (/etc/OpenCL/vendors/*nvidia*, or clinfo naming
 #      NVIDIA); without one it says so and stops (exit 3), unless --any-device or --oclgrind;
 #   2. waft-stereo devices;
-#   3. the kernel tests (every kernel family, the tiled variants on a GPU) on the device;
+#   3. the kernel tests (every kernel family, the tiled variants on a GPU) on the device, in
+#      float and in half storage (WAFT_TEST_STORAGE=f16);
 #   4. tiny-s parity on the device: the official-format fixture end to end against the official
-#      float64 outputs (test_model), each compared tensor's largest error recorded;
-#   5. waft-bench --arch dav2s-4 --size 544x960 in f32, and in f16 once waft-bench advertises
-#      --precision in its --help (half-precision storage, issue 12 point 4: until it lands the
-#      f16 run is skipped and the JSON says so).
+#      float64 outputs (test_model, float and half storage), each compared tensor's largest error
+#      recorded;
+#   5. waft-bench --arch dav2s-4 --size 544x960 in f32 and in f16 (--precision; skipped, and said
+#      so in the JSON, with a waft-bench from before it had the option).
 # Everything lands in $OUT (default: a new temporary folder): summary.json (device, each step's
 # status, seconds and log file, the parity errors, the bench figures), devices.txt, the logs,
 # bench_f32.json (and bench_f16.json).
@@ -86,7 +87,7 @@ else
   REPEAT=(--warmup 1 --repeat 3)
 fi
 SIZE="${SIZE:-544x960}"
-# The limits below add up to 9 minutes on a GPU. Elsewhere they are stretched: x5 on a CPU
+# The limits below add up to 9.5 minutes on a GPU. Elsewhere they are stretched: x5 on a CPU
 # device (PoCL compiles each kernel variant in about a second, the bench runs at CPU speed),
 # x30 under Oclgrind.
 SLOW=1
@@ -118,7 +119,9 @@ step() {  # step NAME LIMIT_S LOG COMMAND...: runs COMMAND with a time limit, re
 
 KERNEL_TESTS="gemm*,conv2d*,conv_transpose*,attention*,layernorm*,instancenorm*,resize*,warp*,softmax*,convex_upsample*,channels*,image*,layout*,tiling*,eltwise*,device limits*"
 step devices 30 devices.txt "${WRAP[@]}" "$BUILD/waft-stereo" devices
-step kernel_tests 240 kernel_tests.txt "${WRAP[@]}" "$BUILD/waft-tests" --test-case="$KERNEL_TESTS"
+step kernel_tests 200 kernel_tests.txt "${WRAP[@]}" "$BUILD/waft-tests" --test-case="$KERNEL_TESTS"
+step kernel_tests_f16 70 kernel_tests_f16.txt env WAFT_TEST_STORAGE=f16 "${WRAP[@]}" \
+  "$BUILD/waft-tests" --test-case="$KERNEL_TESTS"
 # Each compared tensor's largest error against the official float64 reference (tests/harness.cpp).
 : > "$OUT/parity_errors.tsv"
 export WAFT_ERROR_REPORT="$OUT/parity_errors.tsv"

@@ -34,7 +34,8 @@ const char* kUsage = R"(waft-bench: WAFT-Stereo latency on an OpenCL device
 
 Usage:
   waft-bench (--arch dav2s-4|dav2b-4|dav2l-5 | --weights MODEL [--config CFG]) --size HxW
-             [--iters T] [--warmup N] [--repeat N] [--device SPEC] [--json FILE]
+             [--iters T] [--warmup N] [--repeat N] [--device SPEC] [--precision f32|f16]
+             [--json FILE]
              [--plot FILE.png] [--iters-sweep 1,2,4,8] [--remeasure-peak]
 
   --arch NAME     an official architecture with seeded random weights (no download)
@@ -44,7 +45,9 @@ Usage:
   --warmup N      untimed runs first (default 1)
   --repeat N      timed runs; medians are reported (default 3)
   --device SPEC   device index or name substring (default: WAFT_DEVICE, first GPU, first CPU)
-  --json FILE     also write the results as JSON (keys: device, size, iters, total_ms
+  --precision P   storage of weights and activations: f32 (default) or f16 (half storage,
+                  float arithmetic)
+  --json FILE     also write the results as JSON (keys: device, size, iters, precision, total_ms
                   {median,min,max}, stages [{name,ms}], iterations [{index,ms}], kernels
                   [{family,ms,gflops,gbps,bound,pct_peak}], peak_gflops, peak_gbps,
                   gflops, pct_peak, tuning, iters_sweep [{iters,median_ms}],
@@ -109,6 +112,7 @@ int main(int argc, char** argv) {
     int H = 0, W = 0, warmup = 1, repeat = 3, iters = -1;
     std::vector<int> sweep;
     bool remeasure_peak = false;
+    DType storage = DType::F32;
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
       auto value = [&]() -> std::string {
@@ -126,7 +130,15 @@ int main(int argc, char** argv) {
         config = value();
       else if (a == "--device")
         device = value();
-      else if (a == "--json")
+      else if (a == "--precision") {
+        const std::string v = value();
+        if (v == "f32")
+          storage = DType::F32;
+        else if (v == "f16")
+          storage = DType::F16;
+        else
+          throw Error("--precision " + v + ": expected f32 or f16");
+      } else if (a == "--json")
         json_path = value();
       else if (a == "--plot")
         plot_path = value();
@@ -182,6 +194,7 @@ int main(int argc, char** argv) {
       lo.overrides = ov;
       model = WaftModel::load(dev, weights, lo);
     }
+    model->set_storage(storage);
     const ModelConfig& c = model->config();
     const double load_ms = ms_since(t);
     std::printf("model: %s (%zu parameters, T = %d), weights ready in %.0f ms\n",
@@ -201,7 +214,8 @@ int main(int argc, char** argv) {
     const double cached_build_ms = ms_since(t);
     const MemoryPlan& plan = graph->graph().memory_plan();
     const size_t launches = graph->graph().nodes().size();
-    std::printf("size: %dx%d (H x W); %zu kernel launches per inference\n", H, W, launches);
+    std::printf("size: %dx%d (H x W); %zu kernel launches per inference; %s storage\n", H, W,
+                launches, dtype_name(storage));
     const std::string tuning = graph->graph().tuning().describe();
     std::printf("kernel choices in force: %s\n", tuning.c_str());
     // The measured choices the graph's launchers found (or tuned while it was built).
@@ -256,6 +270,7 @@ int main(int argc, char** argv) {
     j["model"] = c.name.empty() ? "custom" : c.name;
     j["size"] = {H, W};
     j["iters"] = c.iters;
+    j["precision"] = dtype_name(storage);
     j["total_ms"] = {{"median", tmed},
                      {"min", *std::min_element(totals.begin(), totals.end())},
                      {"max", *std::max_element(totals.begin(), totals.end())},

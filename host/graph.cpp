@@ -4,6 +4,8 @@
 #include <chrono>
 #include <numeric>
 
+#include "host/half.hpp"
+
 namespace waft {
 
 namespace {
@@ -46,8 +48,9 @@ cl::Buffer ConstantPool::add(const std::string& name, const Shape& shape, cl::Bu
   std::lock_guard<std::mutex> lock(mutex_);
   auto it = buffers_.find(name);
   if (it != buffers_.end() && it->second.first == shape) return it->second.second;
-  if (it != buffers_.end()) bytes_ -= it->second.first.numel() * sizeof(float);
-  bytes_ += shape.numel() * sizeof(float);
+  const auto size = [](const cl::Buffer& b) { return b() ? b.getInfo<CL_MEM_SIZE>() : 0; };
+  if (it != buffers_.end()) bytes_ -= size(it->second.second);
+  bytes_ += size(buffer);
   buffers_[name] = {shape, buffer};
   return buffer;
 }
@@ -83,45 +86,77 @@ TensorId Graph::add_tensor(TensorDesc d) {
 }
 
 TensorId Graph::input(const std::string& name, Shape shape) {
+  return input(name, shape, options_.storage);
+}
+
+TensorId Graph::input(const std::string& name, Shape shape, DType dtype) {
   TensorDesc d;
   d.name = name;
   d.shape = shape;
+  d.dtype = dtype;
   d.is_input = true;
   return add_tensor(std::move(d));
 }
 
 TensorId Graph::tensor(const std::string& name, Shape shape) {
+  return tensor(name, shape, options_.storage);
+}
+
+TensorId Graph::tensor(const std::string& name, Shape shape, DType dtype) {
   TensorDesc d;
   d.name = name;
   d.shape = shape;
+  d.dtype = dtype;
   return add_tensor(std::move(d));
 }
 
 TensorId Graph::external(const std::string& name, Shape shape, cl::Buffer buffer) {
+  return external(name, shape, std::move(buffer), options_.storage);
+}
+
+TensorId Graph::external(const std::string& name, Shape shape, cl::Buffer buffer, DType dtype) {
   if (!buffer())
     throw Error("graph: external tensor '" + name +
                 "' has no buffer (compile the graph that owns it first)");
   TensorDesc d;
   d.name = name;
   d.shape = shape;
+  d.dtype = dtype;
   d.is_external = true;
+  // A buffer made for another storage type or shape would be read past its end.
+  const size_t have = cl_try("querying the buffer of external tensor '" + name + "'",
+                             [&] { return buffer.getInfo<CL_MEM_SIZE>(); });
+  if (have < d.bytes())
+    throw Error("graph: external tensor '" + name + "' " + shape.str() + " " + dtype_name(dtype) +
+                " needs " + std::to_string(d.bytes()) + " bytes, its buffer has " +
+                std::to_string(have));
   d.buffer = std::move(buffer);
   return add_tensor(std::move(d));
 }
 
 TensorId Graph::constant(const std::string& name, Shape shape, const std::vector<float>& data) {
+  return constant(name, shape, data, options_.storage);
+}
+
+TensorId Graph::constant(const std::string& name, Shape shape, const std::vector<float>& data,
+                         DType dtype) {
   if (data.size() != shape.numel())
     throw Error("graph: constant '" + name + "' has " + std::to_string(data.size()) +
                 " values for shape " + shape.str());
   if (options_.constants) {
-    if (cl::Buffer b = options_.constants->find(name, shape); b()) return external(name, shape, b);
+    if (cl::Buffer b = options_.constants->find(name, shape); b())
+      return external(name, shape, b, dtype);
   }
+  std::vector<uint16_t> half;
+  if (dtype == DType::F16) half = float_to_half(data);
+  void* host = dtype == DType::F16 ? static_cast<void*>(half.data())
+                                   : static_cast<void*>(const_cast<float*>(data.data()));
   cl::Buffer buf = cl_try("allocating constant '" + name + "'", [&] {
     return cl::Buffer(device_->context(), CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR,
-                      data.size() * sizeof(float), const_cast<float*>(data.data()));
+                      data.size() * dtype_bytes(dtype), host);
   });
   if (options_.constants) buf = options_.constants->add(name, shape, buf);
-  return external(name, shape, std::move(buf));
+  return external(name, shape, std::move(buf), dtype);
 }
 
 TensorId Graph::view(const std::string& name, TensorId base, Shape shape, size_t byte_offset) {
@@ -133,6 +168,7 @@ TensorId Graph::view(const std::string& name, TensorId base, Shape shape, size_t
   TensorDesc d;
   d.name = name;
   d.shape = shape;
+  d.dtype = tensors_[root].dtype;
   d.view_of = root;
   d.view_offset = byte_offset;
   if (byte_offset + d.bytes() > tensors_[root].bytes())
@@ -309,8 +345,20 @@ void Graph::compile() {
   }
   kernels_.clear();
   kernels_.reserve(nodes_.size());
+  const std::string storage_option = options_.storage == DType::F16 ? " -DWAFT_HALF" : "";
   for (const NodeDesc& n : nodes_) {
-    const cl::Program& program = device_->programs().get(n.family, n.options);
+    // A tensor of the other element type would be read as garbage, not fail: refuse it here.
+    for (size_t i = 0; i < n.args.size(); ++i) {
+      const Arg& a = n.args[i];
+      if (!a.is_tensor()) continue;
+      const DType want = a.f32 ? DType::F32 : options_.storage;
+      const TensorDesc& t = tensors_[a.tensor];
+      if (t.dtype != want)
+        throw Error("graph: node '" + n.name + "' (" + n.family + "/" + n.kernel + ") argument " +
+                    std::to_string(i) + " is a " + dtype_name(want) + " tensor, '" + t.name +
+                    "' is " + dtype_name(t.dtype));
+    }
+    const cl::Program& program = device_->programs().get(n.family, n.options + storage_option);
     cl::Kernel k = cl_try("creating kernel " + n.kernel + " of kernels/" + n.family + ".cl",
                           [&] { return cl::Kernel(program, n.kernel.c_str()); });
     check_kernel_limits(n, k, device_->info());
@@ -351,6 +399,13 @@ void Graph::write(TensorId t, const std::vector<float>& data) {
   if (data.size() != d.shape.numel())
     throw Error("graph: writing " + std::to_string(data.size()) + " values into tensor '" + d.name +
                 "' of shape " + d.shape.str());
+  if (d.dtype == DType::F16) {
+    const std::vector<uint16_t> half = float_to_half(data);
+    cl_try("writing tensor '" + d.name + "'", [&] {
+      device_->queue().enqueueWriteBuffer(d.buffer, CL_TRUE, 0, d.bytes(), half.data());
+    });
+    return;
+  }
   cl_try("writing tensor '" + d.name + "'", [&] {
     device_->queue().enqueueWriteBuffer(d.buffer, CL_TRUE, 0, d.bytes(), data.data());
   });
@@ -359,14 +414,31 @@ void Graph::write(TensorId t, const std::vector<float>& data) {
 void Graph::write_async(TensorId t, const float* data) {
   if (!compiled_) compile();
   TensorDesc& d = tensors_.at(check(t));
+  const void* src = data;
+  if (d.dtype == DType::F16) {
+    // The queue may still be reading the previous staging copy of t: wait before replacing it.
+    std::vector<uint16_t>& half = staging_[t];
+    if (!half.empty()) finish();
+    half.resize(d.shape.numel());
+    float_to_half(data, half.size(), half.data());
+    src = half.data();
+  }
   cl_try("writing tensor '" + d.name + "'",
-         [&] { device_->queue().enqueueWriteBuffer(d.buffer, CL_FALSE, 0, d.bytes(), data); });
+         [&] { device_->queue().enqueueWriteBuffer(d.buffer, CL_FALSE, 0, d.bytes(), src); });
 }
 
 std::vector<float> Graph::read(TensorId t) {
   if (!compiled_) throw Error("graph: read() before compile()");
   TensorDesc& d = tensors_.at(check(t));
   std::vector<float> out(d.shape.numel());
+  if (d.dtype == DType::F16) {
+    std::vector<uint16_t> half(out.size());
+    cl_try("reading tensor '" + d.name + "'", [&] {
+      device_->queue().enqueueReadBuffer(d.buffer, CL_TRUE, 0, d.bytes(), half.data());
+    });
+    half_to_float(half.data(), half.size(), out.data());
+    return out;
+  }
   cl_try("reading tensor '" + d.name + "'",
          [&] { device_->queue().enqueueReadBuffer(d.buffer, CL_TRUE, 0, d.bytes(), out.data()); });
   return out;

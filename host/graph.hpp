@@ -26,10 +26,17 @@ struct Arg {
   int i = 0;
   float f = 0;
   size_t local_bytes = 0;
+  // The kernel declares this tensor `__global float*` whatever the graph's storage (statistics,
+  // layer-scale factors, tile origins): compile() checks that the tensor is F32. Other tensor
+  // arguments are `store_t*` and must have the graph's storage type.
+  bool f32 = false;
 
   static Arg in(TensorId t) { return {Kind::In, t}; }
   static Arg out(TensorId t) { return {Kind::Out, t}; }
   static Arg inout(TensorId t) { return {Kind::InOut, t}; }
+  static Arg in_f32(TensorId t) { return {Kind::In, t, 0, 0, 0, true}; }
+  static Arg out_f32(TensorId t) { return {Kind::Out, t, 0, 0, 0, true}; }
+  static Arg inout_f32(TensorId t) { return {Kind::InOut, t, 0, 0, 0, true}; }
   static Arg integer(int v) { return {Kind::Int, kNoTensor, v}; }
   static Arg real(float v) { return {Kind::Float, kNoTensor, 0, v}; }
   static Arg local(size_t bytes) { return {Kind::Local, kNoTensor, 0, 0, bytes}; }
@@ -87,6 +94,11 @@ struct GraphOptions {
   bool reuse_memory = true;  // false: every tensor gets its own bytes (for checking the planner)
   bool profile = true;       // keep one event per node for timing
   std::shared_ptr<ConstantPool> constants;  // optional: share constant buffers across graphs
+  // Element type of the graph's tensors (activations, constants, scratch). F16 builds every
+  // program with -DWAFT_HALF (kernels/common.cl); write() and read() convert from and to float.
+  // Tensors made with an explicit DType::F32 stay float: they are the ones kernels declare as
+  // `__global float*` whatever the storage (e.g. tile origins, integers above 2048).
+  DType storage = DType::F32;
 };
 
 struct MemoryPlan {
@@ -116,17 +128,26 @@ class Graph {
   Device& device() { return *device_; }
   const std::shared_ptr<Device>& device_ptr() const { return device_; }
   const Tuning& tuning() const { return tuning_; }
+  DType storage() const { return options_.storage; }
+  size_t storage_bytes() const { return dtype_bytes(options_.storage); }  // bytes per element
   void set_tuning(const Tuning& t) { tuning_ = t; }
 
   // --- building -----------------------------------------------------------------------------
-  TensorId input(const std::string& name, Shape shape);   // written by the host before run()
+  // Written by the host before run(); dtype: the graph's storage unless given.
+  TensorId input(const std::string& name, Shape shape);
+  TensorId input(const std::string& name, Shape shape, DType dtype);
   TensorId tensor(const std::string& name, Shape shape);  // an intermediate
+  TensorId tensor(const std::string& name, Shape shape, DType dtype);
   // A tensor that lives outside the arena in a buffer owned elsewhere (weights shared by the
   // graphs of several input sizes).
+  // Its dtype is the owner's: the graph's storage unless given.
   TensorId external(const std::string& name, Shape shape, cl::Buffer buffer);
+  TensorId external(const std::string& name, Shape shape, cl::Buffer buffer, DType dtype);
   // Uploads host data into its own buffer now (or reuses the pool's buffer of the same name and
-  // shape); data.size() must equal shape.numel().
+  // shape); data.size() must equal shape.numel(). Stored in the graph's storage type.
   TensorId constant(const std::string& name, Shape shape, const std::vector<float>& data);
+  TensorId constant(const std::string& name, Shape shape, const std::vector<float>& data,
+                    DType dtype);
   // A tensor of another shape over bytes [byte_offset, byte_offset + shape bytes) of `base`
   // (a reshape, or one image of a batch). Its uses keep `base` alive. byte_offset must be a
   // multiple of the device's sub-buffer alignment (checked at compile()).
@@ -188,6 +209,8 @@ class Graph {
   std::vector<cl::Kernel> kernels_;
   std::vector<cl::Event> events_;
   std::vector<char> ran_nodes_;  // nodes enqueued in the current run
+  // Half copies of what write_async() was given, kept until the next write of that tensor.
+  std::map<TensorId, std::vector<uint16_t>> staging_;
   cl::Buffer arena_;
   MemoryPlan plan_;
   bool compiled_ = false;

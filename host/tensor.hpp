@@ -12,10 +12,15 @@ namespace waft {
 using TensorId = int;
 constexpr TensorId kNoTensor = -1;
 
-enum class DType { F32, F16 };  // F16 is reserved for half storage on devices that have it
+// Element type of a tensor in device memory. F16 is half storage (--precision f16): kernels read
+// and write it with vload_half/vstore_half and compute in float, so any OpenCL 1.2 device has it.
+enum class DType { F32, F16 };
 
 inline size_t dtype_bytes(DType t) {
   return t == DType::F16 ? 2 : 4;
+}
+inline const char* dtype_name(DType t) {
+  return t == DType::F16 ? "f16" : "f32";
 }
 
 struct Shape {

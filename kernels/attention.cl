@@ -13,7 +13,7 @@
 //    into contiguous per-head arrays, so that the attention proper streams them sequentially
 //    (reading them in place, 64 d-rows or 4.6 KB-strided rows at once, defeated the hardware
 //    prefetchers: 1.7x slower). attention_cpu is described above it. No local memory, no
-//    No local memory, no barriers, a few named vector accumulators.
+//    barriers, a few named vector accumulators.
 //  - attention_tiled: for GPUs. A work-group of BQ work-items (one query each) per (query
 //    block, head, sample); blocks of BK keys and values are staged in local memory and read by
 //    every work-item at the same address (broadcast).
@@ -26,24 +26,24 @@
 //   kt[bh][j / 16][d][j % 16] = k[b, j, h*64 + d]   (16 keys' d-th components contiguous)
 //   vp[bh][j][d]              = v[b, j, h*64 + d]
 // with bh = b * heads + h. One work-item per (16 keys, d, bh).
-__kernel void attention_pack(int T, int Tp, int D, int heads, __global const float* qkv,
-                             __global float* kt, __global float* vp) {
+__kernel void attention_pack(int T, int Tp, int D, int heads, __global const store_t* qkv,
+                             __global store_t* kt, __global store_t* vp) {
   const int j0 = get_global_id(0) * 16;
   const int d = get_global_id(1);
   const int bh = get_global_id(2);
   if (j0 >= Tp) return;
   const int b = bh / heads, h = bh % heads;
   const size_t ld = 3 * (size_t)D;
-  __global const float* ksrc = qkv + (size_t)b * T * ld + D + h * HEAD_DIM + d;
-  __global const float* vsrc = ksrc + D;
-  __global float* vdst = vp + ((size_t)bh * Tp + j0) * HEAD_DIM + d;
+  __global const store_t* ksrc = qkv + (size_t)b * T * ld + D + h * HEAD_DIM + d;
+  __global const store_t* vsrc = ksrc + D;
+  __global store_t* vdst = vp + ((size_t)bh * Tp + j0) * HEAD_DIM + d;
   float t[16];
   for (int jj = 0; jj < 16; ++jj) {
     const int j = j0 + jj;
-    t[jj] = j < T ? ksrc[j * ld] : 0.0f;
-    vdst[jj * HEAD_DIM] = j < T ? vsrc[j * ld] : 0.0f;
+    t[jj] = j < T ? load1(ksrc, j * ld) : 0.0f;
+    store1(vdst, jj * HEAD_DIM, j < T ? load1(vsrc, j * ld) : 0.0f);
   }
-  vstore16(vload16(0, t), 0, kt + (((size_t)bh * (Tp / 16) + j0 / 16) * HEAD_DIM + d) * 16);
+  storev16(vload16(0, t), 0, kt + (((size_t)bh * (Tp / 16) + j0 / 16) * HEAD_DIM + d) * 16);
 }
 
 inline float hmax16(float16 v) {
@@ -95,25 +95,38 @@ inline float hsum16(float16 v) {
 #error "KV must be 1 or 2"
 #endif
 
-__kernel void attention_cpu(int T, int Tp, int D, int heads, __global const float* qkv,
-                            __global const float* kt, __global const float* vp,
-                            __global float* out) {
+__kernel void attention_cpu(int T, int Tp, int D, int heads, __global const store_t* qkv,
+                            __global const store_t* kt, __global const store_t* vp,
+                            __global store_t* out) {
   const int i0 = get_global_id(0) * QB;
   const int h = get_global_id(1);
   const int b = get_global_id(2);
   if (i0 >= T) return;
   const size_t ld = 3 * (size_t)D;
-  __global const float* rows = qkv + (size_t)b * T * ld;
+  __global const store_t* rows = qkv + (size_t)b * T * ld;
   // Queries past T repeat the last one; their results are not stored.
-#define QPTR(i) __global const float* q##i = rows + min(i0 + i, T - 1) * ld + h * HEAD_DIM;
+#define QPTR(i) __global const store_t* q##i = rows + min(i0 + i, T - 1) * ld + h * HEAD_DIM;
   FOR_Q(QPTR)
 #define MDECL(i) float m##i = -INFINITY, l##i = 0.0f, alpha##i = 0.0f;
   FOR_Q(MDECL)
-  __global const float* kth = kt + (size_t)(b * heads + h) * HEAD_DIM * Tp;
-  __global const float* vh = vp + (size_t)(b * heads + h) * HEAD_DIM * Tp;
+  __global const store_t* kth = kt + (size_t)(b * heads + h) * HEAD_DIM * Tp;
+  __global const store_t* vh = vp + (size_t)(b * heads + h) * HEAD_DIM * Tp;
   float p[QB * KB];        // probabilities of the current key block, [query][key]
   float o[QB * HEAD_DIM];  // output accumulators, [query][channel]
   const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+#ifdef WAFT_HALF
+  // Half queries converted once into private floats: a scalar vload_half per query element and
+  // key block (a load, a conversion and a broadcast on the FMA ports) cost 2.9x the float time.
+  float qf[QB * HEAD_DIM];
+#define QCONV(i)                            \
+  for (int d = 0; d < HEAD_DIM; d += 16)    \
+    vstore16(loadv16(0, q##i + d), 0, qf + i * HEAD_DIM + d);
+  FOR_Q(QCONV)
+#undef QCONV
+#define QELEM(i, d) qf[i * HEAD_DIM + (d)]
+#else
+#define QELEM(i, d) q##i[d]
+#endif
 
   for (int j0 = 0; j0 < T; j0 += KB) {
     const int nk = min(KB, T - j0);
@@ -124,15 +137,15 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const floa
     for (int jb = 0; jb < nk; jb += KSTEP) {
 #define SDECL(i) float16 s##i = (float16)(0.0f); KV1(float16 t##i = (float16)(0.0f);)
       FOR_Q(SDECL)
-      __global const float* kp = kth + (j0 + jb) * HEAD_DIM;
+      __global const store_t* kp = kth + (j0 + jb) * HEAD_DIM;
       for (int d = 0; d < HEAD_DIM; ++d) {
-        const float16 k = vload16(d, kp);
-        KV1(const float16 k2 = vload16(d, kp + 16 * HEAD_DIM);)
-#define SFMA(i)                        \
-  {                                    \
-    const float16 qd = (float16)q##i[d]; \
-    s##i = fma(qd, k, s##i);           \
-    KV1(t##i = fma(qd, k2, t##i);)     \
+        const float16 k = loadv16(d, kp);
+        KV1(const float16 k2 = loadv16(d, kp + 16 * HEAD_DIM);)
+#define SFMA(i)                                 \
+  {                                             \
+    const float16 qd = (float16)QELEM(i, d);    \
+    s##i = fma(qd, k, s##i);                    \
+    KV1(t##i = fma(qd, k2, t##i);)              \
   }
         FOR_Q(SFMA)
       }
@@ -171,10 +184,10 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const floa
   KV1(float16 b##i =                                                                     \
           j0 == 0 ? (float16)(0.0f) : vload16(0, o + i * HEAD_DIM + c + 16) * alpha##i;)
       FOR_Q(ALOAD)
-      __global const float* vc = vh + c;
+      __global const store_t* vc = vh + c;
       for (int jj = 0; jj < nk; ++jj) {
-        const float16 v = vload16(0, vc + (j0 + jj) * HEAD_DIM);
-        KV1(const float16 v2 = vload16(0, vc + (j0 + jj) * HEAD_DIM + 16);)
+        const float16 v = loadv16(0, vc + (j0 + jj) * HEAD_DIM);
+        KV1(const float16 v2 = loadv16(0, vc + (j0 + jj) * HEAD_DIM + 16);)
 #define AFMA(i)                                \
   {                                            \
     const float16 pj = (float16)p[i * KB + jj]; \
@@ -189,15 +202,16 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const floa
       FOR_Q(ASTORE)
     }
   }
-#define OSTORE(i)                                                             \
-  if (i0 + i < T) {                                                           \
-    __global float* orow = out + ((size_t)b * T + i0 + i) * D + h * HEAD_DIM; \
-    const float r = 1.0f / l##i;                                              \
-    for (int c = 0; c < HEAD_DIM; c += 16)                                    \
-      vstore16(vload16(0, o + i * HEAD_DIM + c) * r, 0, orow + c);            \
+#define OSTORE(i)                                                               \
+  if (i0 + i < T) {                                                             \
+    __global store_t* orow = out + ((size_t)b * T + i0 + i) * D + h * HEAD_DIM; \
+    const float r = 1.0f / l##i;                                                \
+    for (int c = 0; c < HEAD_DIM; c += 16)                                      \
+      storev16(vload16(0, o + i * HEAD_DIM + c) * r, 0, orow + c);              \
   }
   FOR_Q(OSTORE)
 #undef QPTR
+#undef QELEM
 #undef MDECL
 #undef BMDECL
 #undef SDECL
@@ -213,18 +227,18 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const floa
 #ifdef BQ
 // Local size must be (BQ, 1, 1); global (round_up(T, BQ), heads, B).
 __kernel __attribute__((reqd_work_group_size(BQ, 1, 1))) void attention_tiled(
-    int T, int D, __global const float* qkv, __global float* out) {
+    int T, int D, __global const store_t* qkv, __global store_t* out) {
   __local float Ks[BK][HEAD_DIM];
   __local float Vs[BK][HEAD_DIM];
   const int lid = get_local_id(0);
   const int qi = get_group_id(0) * BQ + lid;
   const int h = get_group_id(1), b = get_group_id(2);
   const size_t ld = 3 * (size_t)D;
-  __global const float* rows = qkv + (size_t)b * T * ld;
-  __global const float* qr = rows + min(qi, T - 1) * ld + h * HEAD_DIM;
+  __global const store_t* rows = qkv + (size_t)b * T * ld;
+  __global const store_t* qr = rows + min(qi, T - 1) * ld + h * HEAD_DIM;
   float q[HEAD_DIM], o[HEAD_DIM];
   for (int d = 0; d < HEAD_DIM; ++d) {
-    q[d] = qr[d] * SCALE;
+    q[d] = load1(qr, d) * SCALE;
     o[d] = 0.0f;
   }
   float m = -INFINITY, l = 0.0f;
@@ -235,8 +249,8 @@ __kernel __attribute__((reqd_work_group_size(BQ, 1, 1))) void attention_tiled(
       const int jj = e / HEAD_DIM, d = e % HEAD_DIM, j = j0 + jj;
       float kv = 0.0f, vv = 0.0f;
       if (j < T) {
-        kv = rows[j * ld + D + h * HEAD_DIM + d];
-        vv = rows[j * ld + 2 * D + h * HEAD_DIM + d];
+        kv = load1(rows, j * ld + D + h * HEAD_DIM + d);
+        vv = load1(rows, j * ld + 2 * D + h * HEAD_DIM + d);
       }
       Ks[jj][d] = kv;
       Vs[jj][d] = vv;
@@ -262,9 +276,9 @@ __kernel __attribute__((reqd_work_group_size(BQ, 1, 1))) void attention_tiled(
     m = mn;
   }
   if (qi < T) {
-    __global float* orow = out + ((size_t)b * T + qi) * D + h * HEAD_DIM;
+    __global store_t* orow = out + ((size_t)b * T + qi) * D + h * HEAD_DIM;
     const float r = 1.0f / l;
-    for (int d = 0; d < HEAD_DIM; ++d) orow[d] = o[d] * r;
+    for (int d = 0; d < HEAD_DIM; ++d) store1(orow, d, o[d] * r);
   }
 }
 #endif

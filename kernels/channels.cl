@@ -5,24 +5,24 @@
 //  - copy_channels_gpu: one work-item per element, channel fastest, so that neighbouring
 //    work-items touch neighbouring addresses.
 
-inline void copy_run(__global const float* s, __global float* d, int n) {
+inline void copy_run(__global const store_t* s, __global store_t* d, int n) {
   int c = 0;
-  for (; c + 16 <= n; c += 16) vstore16(vload16(0, s + c), 0, d + c);
-  for (; c + 4 <= n; c += 4) vstore4(vload4(0, s + c), 0, d + c);
-  for (; c < n; ++c) d[c] = s[c];
+  for (; c + 16 <= n; c += 16) storev16(loadv16(0, s + c), 0, d + c);
+  for (; c + 4 <= n; c += 4) storev4(loadv4(0, s + c), 0, d + c);
+  for (; c < n; ++c) store1(d, c, load1(s, c));
 }
 
-__kernel void copy_channels_cpu(__global const float* src, int s_off, int s_ld, int count,
-                                __global float* dst, int d_off, int d_ld, int pixels) {
+__kernel void copy_channels_cpu(__global const store_t* src, int s_off, int s_ld, int count,
+                                __global store_t* dst, int d_off, int d_ld, int pixels) {
   const int p = get_global_id(0);
   if (p >= pixels) return;
   copy_run(src + (size_t)p * s_ld + s_off, dst + (size_t)p * d_ld + d_off, count);
 }
 
-__kernel void copy_channels_gpu(__global const float* src, int s_off, int s_ld, int count,
-                                __global float* dst, int d_off, int d_ld, int pixels) {
+__kernel void copy_channels_gpu(__global const store_t* src, int s_off, int s_ld, int count,
+                                __global store_t* dst, int d_off, int d_ld, int pixels) {
   const int e = get_global_id(0);
   if (e >= pixels * count) return;
   const int p = e / count, c = e - p * count;
-  dst[(size_t)p * d_ld + d_off + c] = src[(size_t)p * s_ld + s_off + c];
+  store1(dst, (size_t)p * d_ld + d_off + c, load1(src, (size_t)p * s_ld + s_off + c));
 }

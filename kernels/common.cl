@@ -1,6 +1,45 @@
 // Helpers shared by every kernel family (prepended to each family's source by the host).
 // OpenCL C 1.2 only; extensions are enabled by the families that need them, behind host checks.
 
+// Storage type of every tensor in global memory (activations, weights, scratch). The host builds
+// a graph's programs with -DWAFT_HALF for half storage (--precision f16): values are read with
+// vload_half* and written with vstore_half* (core OpenCL 1.2, no cl_khr_fp16 needed: half is
+// only ever a pointer type here), and all arithmetic stays float. vstore_half rounds in the
+// default rounding mode, to nearest even (OpenCL C 1.2 has no way to change it), as the host's
+// conversions (host/half.hpp). Kernels touch global tensors only through these macros; local
+// and private arrays are always float.
+//   load1(p, i)            p[i] as float          store1(p, i, v)        p[i] = v
+//   loadv<n>(o, p)         vload<n>(o, p)         storev<n>(v, o, p)     vstore<n>(v, o, p)
+#ifdef WAFT_HALF
+#define store_t half
+#define load1(p, i) vload_half((i), (p))
+#define store1(p, i, v) vstore_half((v), (i), (p))
+// vload_half<n> / vstore_half<n> need only 2-byte alignment (OpenCL 1.2, 6.12.7); PoCL 3.1 turns
+// a vstore_half<n> of a *constant* vector into an aligned vector move, which faults at the odd
+// offsets of channel slices (tests/test_image.cpp, 41 channels): kernels store constants with
+// store1 (kernels/image.cl's zero padding).
+#define loadv2(o, p) vload_half2((o), (p))
+#define loadv4(o, p) vload_half4((o), (p))
+#define loadv8(o, p) vload_half8((o), (p))
+#define loadv16(o, p) vload_half16((o), (p))
+#define storev2(v, o, p) vstore_half2((v), (o), (p))
+#define storev4(v, o, p) vstore_half4((v), (o), (p))
+#define storev8(v, o, p) vstore_half8((v), (o), (p))
+#define storev16(v, o, p) vstore_half16((v), (o), (p))
+#else
+#define store_t float
+#define load1(p, i) ((p)[i])
+#define store1(p, i, v) ((p)[i] = (v))
+#define loadv2(o, p) vload2((o), (p))
+#define loadv4(o, p) vload4((o), (p))
+#define loadv8(o, p) vload8((o), (p))
+#define loadv16(o, p) vload16((o), (p))
+#define storev2(v, o, p) vstore2((v), (o), (p))
+#define storev4(v, o, p) vstore4((v), (o), (p))
+#define storev8(v, o, p) vstore8((v), (o), (p))
+#define storev16(v, o, p) vstore16((v), (o), (p))
+#endif
+
 #define ACT_NONE 0
 #define ACT_GELU 1
 #define ACT_SILU 2
@@ -53,43 +92,47 @@ inline float16 apply_act16(float16 x, int act) {
 // The CPU micro-kernel of the convolution families (conv2d.cl, conv_transpose.cl): per work-item
 // PX pixels x NV float16 vectors of output channels, in named accumulators a<v>_<pixel>.
 // DECL(i) declares pixel i's accumulators, LOADW loads the NV weight vectors at wp, STEP(i)
-// multiplies pixel i's input p<i>[r] into them, and STORE_ACCS(i) passes each accumulator with
-// its channel offset to the family's STORE_VEC(acc, offset).
+// multiplies pixel i's input p<i>[r] into them (STEPV(i, x): the value x, already loaded), and
+// STORE_ACCS(i) passes each accumulator with its channel offset to the family's
+// STORE_VEC(acc, offset).
 #ifdef NV
 #if NV == 1
 #define DECL(i) float16 a0_##i = (float16)(0.0f);
-#define LOADW const float16 w0 = vload16(0, wp);
-#define STEP(i)                           \
-  {                                       \
-    const float16 v = (float16)(p##i[r]); \
-    a0_##i = fma(v, w0, a0_##i);          \
+#define LOADW const float16 w0 = loadv16(0, wp);
+#define STEPV(i, x)                 \
+  {                                 \
+    const float16 v = (float16)(x); \
+    a0_##i = fma(v, w0, a0_##i);    \
   }
+#define STEP(i) STEPV(i, load1(p##i, r))
 #define STORE_ACCS(i) STORE_VEC(a0_##i, 0)
 #elif NV == 2
 #define DECL(i) float16 a0_##i = (float16)(0.0f), a1_##i = a0_##i;
 #define LOADW                        \
-  const float16 w0 = vload16(0, wp); \
-  const float16 w1 = vload16(0, wp + 16);
-#define STEP(i)                           \
-  {                                       \
-    const float16 v = (float16)(p##i[r]); \
-    a0_##i = fma(v, w0, a0_##i);          \
-    a1_##i = fma(v, w1, a1_##i);          \
+  const float16 w0 = loadv16(0, wp); \
+  const float16 w1 = loadv16(0, wp + 16);
+#define STEPV(i, x)                 \
+  {                                 \
+    const float16 v = (float16)(x); \
+    a0_##i = fma(v, w0, a0_##i);    \
+    a1_##i = fma(v, w1, a1_##i);    \
   }
+#define STEP(i) STEPV(i, load1(p##i, r))
 #define STORE_ACCS(i) STORE_VEC(a0_##i, 0) STORE_VEC(a1_##i, 16)
 #elif NV == 3
 #define DECL(i) float16 a0_##i = (float16)(0.0f), a1_##i = a0_##i, a2_##i = a0_##i;
 #define LOADW                             \
-  const float16 w0 = vload16(0, wp);      \
-  const float16 w1 = vload16(0, wp + 16); \
-  const float16 w2 = vload16(0, wp + 32);
-#define STEP(i)                           \
-  {                                       \
-    const float16 v = (float16)(p##i[r]); \
-    a0_##i = fma(v, w0, a0_##i);          \
-    a1_##i = fma(v, w1, a1_##i);          \
-    a2_##i = fma(v, w2, a2_##i);          \
+  const float16 w0 = loadv16(0, wp);      \
+  const float16 w1 = loadv16(0, wp + 16); \
+  const float16 w2 = loadv16(0, wp + 32);
+#define STEPV(i, x)                 \
+  {                                 \
+    const float16 v = (float16)(x); \
+    a0_##i = fma(v, w0, a0_##i);    \
+    a1_##i = fma(v, w1, a1_##i);    \
+    a2_##i = fma(v, w2, a2_##i);    \
   }
+#define STEP(i) STEPV(i, load1(p##i, r))
 #define STORE_ACCS(i) STORE_VEC(a0_##i, 0) STORE_VEC(a1_##i, 16) STORE_VEC(a2_##i, 32)
 #else
 #error "NV must be 1, 2 or 3"

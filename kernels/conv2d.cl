@@ -42,44 +42,44 @@
 
 #define BW (16 * NV)
 
-#define CONV_ARGS                                                                                  \
-  int N, int H, int W, int Cin, int Ho, int Wo, int Cout, int K, int S, int P,                     \
-      __global const float *X, int x_off, int ldx, __global const float *Wt, int ldw,              \
-      __global const float *bias, __global const float *zeros, __global const float *R, int r_off, \
-      int ldr, __global float *Y, int y_off, int ldy
+#define CONV_ARGS                                                                             \
+  int N, int H, int W, int Cin, int Ho, int Wo, int Cout, int K, int S, int P,                \
+      __global const store_t *X, int x_off, int ldx, __global const store_t *Wt, int ldw,     \
+      __global const store_t *bias, __global const store_t *zeros, __global const store_t *R, \
+      int r_off, int ldr, __global store_t *Y, int y_off, int ldy
 
 // Finishes 16 channels [c, c+16) of output pixel `pix` (flat n*Ho*Wo index). Vector path when
 // all 16 are inside Cout, scalar tail otherwise.
-inline void store16(float16 v, int c, size_t pix, int Cout, __global const float* bias,
-                    __global const float* R, int r_off, int ldr, __global float* Y, int y_off,
+inline void store16(float16 v, int c, size_t pix, int Cout, __global const store_t* bias,
+                    __global const store_t* R, int r_off, int ldr, __global store_t* Y, int y_off,
                     int ldy) {
   if (c >= Cout) return;
-  __global float* y = Y + y_off + pix * ldy + c;
+  __global store_t* y = Y + y_off + pix * ldy + c;
 #if HAS_RES
-  __global const float* rr = R + r_off + pix * ldr + c;
+  __global const store_t* rr = R + r_off + pix * ldr + c;
 #endif
   if (c + 16 <= Cout) {
 #if HAS_BIAS
-    v += vload16(0, bias + c);
+    v += loadv16(0, bias + c);
 #endif
     v = apply_act16(v, ACT);
 #if HAS_RES
-    v += vload16(0, rr);
+    v += loadv16(0, rr);
 #endif
-    vstore16(v, 0, y);
+    storev16(v, 0, y);
   } else {
     float t[16];
     vstore16(v, 0, t);
     for (int j = 0; j < Cout - c; ++j) {
       float s = t[j];
 #if HAS_BIAS
-      s += bias[c + j];
+      s += load1(bias, c + j);
 #endif
       s = apply_act(s, ACT);
 #if HAS_RES
-      s += rr[j];
+      s += load1(rr, j);
 #endif
-      y[j] = s;
+      store1(y, j, s);
     }
   }
 }
@@ -132,18 +132,56 @@ __kernel void conv2d_cpu(CONV_ARGS) {
   const int merged = ldx == Cin && ix0 >= 0 && IX_LAST + K <= W;
   const int chunks = merged ? 1 : K;
   const int run = merged ? K * Cin : Cin;
-  __global const float* wpanel = Wt + (size_t)(c0 / BW) * K * K * Cin * BW;
+  __global const store_t* wpanel = Wt + (size_t)(c0 / BW) * K * K * Cin * BW;
   for (int ky = 0; ky < K; ++ky) {
     const int iy = oy * S - P + ky;
     if (iy < 0 || iy >= H) continue;  // a padding row: contributes nothing
-    __global const float* xrow = X + x_off + (size_t)(n * H + iy) * W * ldx;
+    __global const store_t* xrow = X + x_off + (size_t)(n * H + iy) * W * ldx;
     for (int kx = 0; kx < chunks; ++kx) {
-#define PTR(i)                 \
-  __global const float* p##i = \
+#define PTR(i)                   \
+  __global const store_t* p##i = \
       (ix##i + kx >= 0 && ix##i + kx < W) ? xrow + (size_t)(ix##i + kx) * ldx : zeros;
       FOR_PX(PTR)
-      __global const float* wp = wpanel + (size_t)((ky * K + kx) * Cin) * BW;
-      for (int r = 0; r < run; ++r) {
+      __global const store_t* wp = wpanel + (size_t)((ky * K + kx) * Cin) * BW;
+      int r = 0;
+#ifdef WAFT_HALF
+      // Half input: four channels of each pixel converted by one vload_half4, where a scalar
+      // vload_half per channel and pixel (load, conversion, broadcast on the FMA ports) cost 4x
+      // the float kernel's time.
+#define LOADX4(i) const float4 h##i = loadv4(0, p##i + r);
+#define STEP_S0(i) STEPV(i, h##i.s0)
+#define STEP_S1(i) STEPV(i, h##i.s1)
+#define STEP_S2(i) STEPV(i, h##i.s2)
+#define STEP_S3(i) STEPV(i, h##i.s3)
+      for (; r + 4 <= run; r += 4) {
+        FOR_PX(LOADX4) {
+          LOADW
+          wp += BW;
+          FOR_PX(STEP_S0)
+        }
+        {
+          LOADW
+          wp += BW;
+          FOR_PX(STEP_S1)
+        }
+        {
+          LOADW
+          wp += BW;
+          FOR_PX(STEP_S2)
+        }
+        {
+          LOADW
+          wp += BW;
+          FOR_PX(STEP_S3)
+        }
+      }
+#undef LOADX4
+#undef STEP_S0
+#undef STEP_S1
+#undef STEP_S2
+#undef STEP_S3
+#endif
+      for (; r < run; ++r) {
         LOADW
         wp += BW;
         FOR_PX(STEP)
@@ -199,14 +237,15 @@ __kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void conv2d_
       const int iy = piy[i] + ky, ix = pix[i] + kx;
       float v = 0.0f;
       if (rvalid && iy >= 0 && iy < H && ix >= 0 && ix < W)
-        v = X[x_off + ((size_t)(pbase[i] + iy) * W + ix) * ldx + ci];
+        v = load1(X, x_off + ((size_t)(pbase[i] + iy) * W + ix) * ldx + ci);
       As[kk][tid / TK + i * (THREADS / TK)] = v;
     }
     for (int l = tid; l < TK * TN; l += THREADS) {
       const int kb = l / TN, nb = l % TN;
       const int gk = k0 + kb, gc = col0 + nb;
-      Bs[kb][nb] =
-          (gk < Kred && gc < ldw) ? Wt[((size_t)(gc / BW) * Kred + gk) * BW + gc % BW] : 0.0f;
+      Bs[kb][nb] = (gk < Kred && gc < ldw)
+                       ? load1(Wt, ((size_t)(gc / BW) * Kred + gk) * BW + gc % BW)
+                       : 0.0f;
     }
     barrier(CLK_LOCAL_MEM_FENCE);
     for (int q = 0; q < TK; ++q) {
@@ -234,13 +273,13 @@ __kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void conv2d_
       if (o >= Cout) continue;
       float v = acc[i][j];
 #if HAS_BIAS
-      v += bias[o];
+      v += load1(bias, o);
 #endif
       v = apply_act(v, ACT);
 #if HAS_RES
-      v += R[r_off + (size_t)m * ldr + o];
+      v += load1(R, r_off + (size_t)m * ldr + o);
 #endif
-      Y[y_off + (size_t)m * ldy + o] = v;
+      store1(Y, y_off + (size_t)m * ldy + o, v);
     }
   }
 }

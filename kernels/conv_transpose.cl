@@ -5,8 +5,8 @@
 // columns zero-padded to ldt, a multiple of BW = 16*NV, so a block never straddles two
 // sub-pixels). Wt stores the [Cin, K*K*ldt] matrix in column panels of BW: element (i, j) at
 // ((j / BW)*Cin + i)*BW + j % BW, so one work-item's weights are one contiguous stream (rows of
-// K*K*ldt floats, 12 KiB at K = 8, cost a TLB miss per row). Repacked on the host from PyTorch's
-// [Cin, Cout, K, K]. bias is padded to ldt.
+// K*K*ldt values, 12 KiB at K = 8 in float storage, cost a TLB miss per row). Repacked on the
+// host from PyTorch's [Cin, Cout, K, K]. bias is padded to ldt.
 // Build options: HAS_BIAS (0/1), ACT (ACT_*). Absent operands are any valid buffer, never read.
 //
 // Two variants of the same contract:
@@ -31,10 +31,10 @@
 
 #define BW (16 * NV)
 
-#define CONVT_ARGS                                                                                 \
-  int M, int H, int W, int Cin, int Cout, int K, __global const float *X, int x_off, int ldx,      \
-      __global const float *Wt, int ldt, __global const float *bias, __global float *Y, int y_off, \
-      int ldy
+#define CONVT_ARGS                                                                              \
+  int M, int H, int W, int Cin, int Cout, int K, __global const store_t *X, int x_off, int ldx, \
+      __global const store_t *Wt, int ldt, __global const store_t *bias, __global store_t *Y,   \
+      int y_off, int ldy
 
 // Output pixel (flat over [N, H*K, W*K]) of input pixel p (flat over [N, H, W]), sub-pixel a, b.
 inline size_t out_pixel(int p, int a, int b, int H, int W, int K) {
@@ -44,24 +44,24 @@ inline size_t out_pixel(int p, int a, int b, int H, int W, int K) {
 }
 
 // Finishes 16 channels [c, c+16) of one output pixel: vector path when all are inside Cout.
-inline void store16(float16 v, int c, size_t opix, int Cout, __global const float* bias,
-                    __global float* Y, int y_off, int ldy) {
+inline void store16(float16 v, int c, size_t opix, int Cout, __global const store_t* bias,
+                    __global store_t* Y, int y_off, int ldy) {
   if (c >= Cout) return;
-  __global float* y = Y + y_off + opix * ldy + c;
+  __global store_t* y = Y + y_off + opix * ldy + c;
   if (c + 16 <= Cout) {
 #if HAS_BIAS
-    v += vload16(0, bias + c);
+    v += loadv16(0, bias + c);
 #endif
-    vstore16(apply_act16(v, ACT), 0, y);
+    storev16(apply_act16(v, ACT), 0, y);
   } else {
     float t[16];
     vstore16(v, 0, t);
     for (int j = 0; j < Cout - c; ++j) {
       float s = t[j];
 #if HAS_BIAS
-      s += bias[c + j];
+      s += load1(bias, c + j);
 #endif
-      y[j] = apply_act(s, ACT);
+      store1(y, j, apply_act(s, ACT));
     }
   }
 }
@@ -92,10 +92,10 @@ __kernel void conv_transpose_cpu(CONVT_ARGS) {
   if (q0 >= M || sub >= K * K) return;
   const int sa = sub / K, sb = sub - sa * K;
   // Pixels past M repeat the last one: computed, never stored (no branches in the loop).
-#define PTR(i) __global const float* p##i = X + x_off + (size_t)min(q0 + i, M - 1) * ldx;
+#define PTR(i) __global const store_t* p##i = X + x_off + (size_t)min(q0 + i, M - 1) * ldx;
   FOR_PX(PTR)
   FOR_PX(DECL)
-  __global const float* wp = Wt + (size_t)((sub * ldt + c0) / BW) * Cin * BW;
+  __global const store_t* wp = Wt + (size_t)((sub * ldt + c0) / BW) * Cin * BW;
   for (int r = 0; r < Cin; ++r) {
     LOADW
     wp += BW;
@@ -116,7 +116,7 @@ __kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void conv_tr
   const int threads = (TN / WN) * (TM / WM);
   const int ldb = K * K * ldt;
   const int row0 = get_group_id(1) * TM, col0 = get_group_id(0) * TN;
-  __global const float* a = X + x_off;
+  __global const store_t* a = X + x_off;
   float acc[WM][WN];
   for (int i = 0; i < WM; ++i)
     for (int j = 0; j < WN; ++j) acc[i][j] = 0.0f;
@@ -124,12 +124,13 @@ __kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void conv_tr
     for (int l = tid; l < TM * TK; l += threads) {
       const int m = l / TK, kk = l % TK;
       const int gr = row0 + m, gk = k0 + kk;
-      As[kk][m] = (gr < M && gk < Cin) ? a[(size_t)gr * ldx + gk] : 0.0f;
+      As[kk][m] = (gr < M && gk < Cin) ? load1(a, (size_t)gr * ldx + gk) : 0.0f;
     }
     for (int l = tid; l < TK * TN; l += threads) {
       const int kk = l / TN, n = l % TN;
       const int gk = k0 + kk, gc = col0 + n;
-      Bs[kk][n] = (gk < Cin && gc < ldb) ? Wt[((size_t)(gc / BW) * Cin + gk) * BW + gc % BW] : 0.0f;
+      Bs[kk][n] =
+          (gk < Cin && gc < ldb) ? load1(Wt, ((size_t)(gc / BW) * Cin + gk) * BW + gc % BW) : 0.0f;
     }
     barrier(CLK_LOCAL_MEM_FENCE);
     for (int q = 0; q < TK; ++q) {
@@ -151,9 +152,9 @@ __kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void conv_tr
       if (p >= M) continue;
       float v = acc[i][j];
 #if HAS_BIAS
-      v += bias[o];
+      v += load1(bias, o);
 #endif
-      Y[y_off + out_pixel(p, sa, sb, H, W, K) * ldy + o] = apply_act(v, ACT);
+      store1(Y, y_off + out_pixel(p, sa, sb, H, W, K) * ldy + o, apply_act(v, ACT));
     }
   }
 }

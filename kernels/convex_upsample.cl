@@ -14,21 +14,21 @@
 //    sub-pixel's nine-way softmax (the mask values are shared by neighbouring work-items and hit
 //    the cache).
 
-#define CONVEX_ARGS                                                                           \
-  __global const float *x, int x_off, int x_ld, int C, __global const float *mask, int m_off, \
-      int m_ld, int N, int H, int W, float scale, float mult, __global float *y, int y_off,   \
+#define CONVEX_ARGS                                                                               \
+  __global const store_t *x, int x_off, int x_ld, int C, __global const store_t *mask, int m_off, \
+      int m_ld, int N, int H, int W, float scale, float mult, __global store_t *y, int y_off,     \
       int y_ld
 
 __kernel void convex_upsample_cpu(CONVEX_ARGS) {
   const int p = get_global_id(0);
   if (p >= N * H * W) return;
   const int xx = p % W, t = p / W, yy = t % H, n = t / H;
-  __global const float* mp = mask + (size_t)p * m_ld + m_off;
+  __global const store_t* mp = mask + (size_t)p * m_ld + m_off;
 
   // Mask channel 4k + s holds neighbour k, sub-pixel s = 2a + b, so one float4 per neighbour
   // carries the four sub-pixels and the nine-way softmaxes run as float4 operations (named
   // variables, no arrays of vectors).
-#define LOGIT(k) const float4 l##k = scale * vload4(k, mp);
+#define LOGIT(k) const float4 l##k = scale * loadv4(k, mp);
   LOGIT(0)
   LOGIT(1)
   LOGIT(2) LOGIT(3) LOGIT(4) LOGIT(5) LOGIT(6) LOGIT(7) LOGIT(8) const float4 mx =
@@ -54,17 +54,17 @@ __kernel void convex_upsample_cpu(CONVEX_ARGS) {
   w8 *= norm * (rv2 * cv2);
   const int ya = max(yy - 1, 0), yb = min(yy + 1, H - 1);
   const int xa = max(xx - 1, 0), xb = min(xx + 1, W - 1);
-  __global const float* img = x + (size_t)n * H * W * x_ld + x_off;
-#define NB(k, r, q) __global const float* nb##k = img + ((size_t)(r)*W + (q)) * x_ld;
+  __global const store_t* img = x + (size_t)n * H * W * x_ld + x_off;
+#define NB(k, r, q) __global const store_t* nb##k = img + ((size_t)(r)*W + (q)) * x_ld;
   NB(0, ya, xa)
   NB(1, ya, xx)
   NB(2, ya, xb) NB(3, yy, xa) NB(4, yy, xx) NB(5, yy, xb) NB(6, yb, xa) NB(7, yb, xx) NB(8, yb, xb)
 
       const size_t row = (size_t)2 * W * y_ld;  // one output row
-  __global float* d0 = y + (((size_t)n * 2 * H + 2 * yy) * 2 * W + 2 * xx) * y_ld + y_off;
-  __global float* d1 = d0 + y_ld;
-  __global float* d2 = d0 + row;
-  __global float* d3 = d2 + y_ld;
+  __global store_t* d0 = y + (((size_t)n * 2 * H + 2 * yy) * 2 * W + 2 * xx) * y_ld + y_off;
+  __global store_t* d1 = d0 + y_ld;
+  __global store_t* d2 = d0 + row;
+  __global store_t* d3 = d2 + y_ld;
 
 #define TAP(k, VT, LOAD)             \
   {                                  \
@@ -85,11 +85,11 @@ __kernel void convex_upsample_cpu(CONVEX_ARGS) {
     STORE(o2, 0, d2 + c);                                                                \
     STORE(o3, 0, d3 + c);                                                                \
   }
-#define LOAD1(z, ptr) (*(ptr))
-#define STORE1(v, z, ptr) (*(ptr) = (v))
+#define LOAD1(z, ptr) load1(ptr, 0)
+#define STORE1(v, z, ptr) store1(ptr, 0, v)
   int c = 0;
-  for (; c + 16 <= C; c += 16) CONVEX_BLEND(float16, vload16, vstore16)
-  for (; c + 4 <= C; c += 4) CONVEX_BLEND(float4, vload4, vstore4)
+  for (; c + 16 <= C; c += 16) CONVEX_BLEND(float16, loadv16, storev16)
+  for (; c + 4 <= C; c += 4) CONVEX_BLEND(float4, loadv4, storev4)
   for (; c < C; ++c) CONVEX_BLEND(float, LOAD1, STORE1)
 }
 
@@ -100,16 +100,16 @@ __kernel void convex_upsample_gpu(CONVEX_ARGS) {
   const int c = e % C, q = e / C;
   const int ox = q % Wo, t = q / Wo, oy = t % (2 * H), n = t / (2 * H);
   const int yy = oy >> 1, xx = ox >> 1, s = ((oy & 1) << 1) | (ox & 1);
-  __global const float* mp = mask + (((size_t)n * H + yy) * W + xx) * m_ld + m_off + s;
-  float m = scale * mp[0];
-  for (int k = 1; k < 9; ++k) m = fmax(m, scale * mp[4 * k]);
+  __global const store_t* mp = mask + (((size_t)n * H + yy) * W + xx) * m_ld + m_off + s;
+  float m = scale * load1(mp, 0);
+  for (int k = 1; k < 9; ++k) m = fmax(m, scale * load1(mp, 4 * k));
   float sum = 0.f, acc = 0.f;
   for (int k = 0; k < 9; ++k) {
-    const float w = exp(scale * mp[4 * k] - m);
+    const float w = exp(scale * load1(mp, 4 * k) - m);
     sum += w;
     const int sy = yy + k / 3 - 1, sx = xx + k % 3 - 1;
     if (sy >= 0 && sy < H && sx >= 0 && sx < W)
-      acc += w * x[(((size_t)n * H + sy) * W + sx) * x_ld + x_off + c];
+      acc += w * load1(x, (((size_t)n * H + sy) * W + sx) * x_ld + x_off + c);
   }
-  y[(size_t)q * y_ld + y_off + c] = mult * acc / sum;
+  store1(y, (size_t)q * y_ld + y_off + c, mult * acc / sum);
 }

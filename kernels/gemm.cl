@@ -5,7 +5,9 @@
 // columns; for gemm_cpu in column panels [ceil(N/CN)][K][CN] (ldb = CN). Bias and scale are
 // zero-padded to a multiple of 32.
 // The epilogue is chosen at build time: HAS_BIAS, HAS_SCALE, HAS_RES (0/1) and ACT (ACT_*).
-// Absent operands are passed as any valid buffer and never read.
+// Absent operands are passed as any valid buffer and never read. scale (layer-scale factors,
+// down to 1e-5 and below, which half would keep with a few bits or flush) is float whatever the
+// storage.
 //
 // Two variants of the same contract:
 //  - gemm_cpu: for CPU drivers (PoCL). One work-item computes RM rows x 16*CB columns in
@@ -29,14 +31,14 @@
 #define ACT ACT_NONE
 #endif
 
-#define GEMM_ARGS                                                                             \
-  int M, int N, int K, __global const float *A, int a_off, int lda, __global const float *B,  \
-      int ldb, __global const float *bias, __global const float *scale, __global const float *R, \
-      int r_off, int ldr, __global float *C, int c_off, int ldc
+#define GEMM_ARGS                                                                                \
+  int M, int N, int K, __global const store_t *A, int a_off, int lda, __global const store_t *B, \
+      int ldb, __global const store_t *bias, __global const float *scale,                        \
+      __global const store_t *R, int r_off, int ldr, __global store_t *C, int c_off, int ldc
 
-inline float epilogue1(float v, int j, __global const float* bias, __global const float* scale) {
+inline float epilogue1(float v, int j, __global const store_t* bias, __global const float* scale) {
 #if HAS_BIAS
-  v += bias[j];
+  v += load1(bias, j);
 #endif
   v = apply_act(v, ACT);
 #if HAS_SCALE
@@ -47,32 +49,32 @@ inline float epilogue1(float v, int j, __global const float* bias, __global cons
 
 // Finishes 16 columns [c0, c0+16) of one row: the vector path when all 16 are inside N, a
 // scalar tail otherwise (only the last block of a row whose N is not a multiple of 16).
-inline void store_vec16(float16 x, int row, int c0, int N, __global const float* bias,
-                        __global const float* scale, __global const float* R, int r_off, int ldr,
-                        __global float* C, int c_off, int ldc) {
+inline void store_vec16(float16 x, int row, int c0, int N, __global const store_t* bias,
+                        __global const float* scale, __global const store_t* R, int r_off, int ldr,
+                        __global store_t* C, int c_off, int ldc) {
   if (c0 >= N) return;
-  __global float* crow = C + c_off + (size_t)row * ldc + c0;
+  __global store_t* crow = C + c_off + (size_t)row * ldc + c0;
   if (c0 + 16 <= N) {
 #if HAS_BIAS
-    x += vload16(0, bias + c0);
+    x += loadv16(0, bias + c0);
 #endif
     x = apply_act16(x, ACT);
 #if HAS_SCALE
     x *= vload16(0, scale + c0);
 #endif
 #if HAS_RES
-    x += vload16(0, R + r_off + (size_t)row * ldr + c0);
+    x += loadv16(0, R + r_off + (size_t)row * ldr + c0);
 #endif
-    vstore16(x, 0, crow);
+    storev16(x, 0, crow);
   } else {
     float t[16];
     vstore16(x, 0, t);
     for (int j = 0; j < N - c0; ++j) {
       float v = epilogue1(t[j], c0 + j, bias, scale);
 #if HAS_RES
-      v += R[r_off + (size_t)row * ldr + c0 + j];
+      v += load1(R, r_off + (size_t)row * ldr + c0 + j);
 #endif
-      crow[j] = v;
+      store1(crow, j, v);
     }
   }
 }
@@ -152,9 +154,10 @@ inline void store_vec16(float16 x, int row, int c0, int N, __global const float*
 #if RM > 12
 #error "RM must be at most 12"
 #endif
-#define FOR_ROWS(M_)                                                                            \
-  R0(M_(0)) R1(M_(1)) R2(M_(2)) R3(M_(3)) R4(M_(4)) R5(M_(5)) R6(M_(6)) R7(M_(7)) R8(M_(8)) \
-      R9(M_(9)) R10(M_(10)) R11(M_(11))
+#define FOR_ROWS(M_)                                                                        \
+  R0(M_(0))                                                                                 \
+  R1(M_(1)) R2(M_(2)) R3(M_(3)) R4(M_(4)) R5(M_(5)) R6(M_(6)) R7(M_(7)) R8(M_(8)) R9(M_(9)) \
+      R10(M_(10)) R11(M_(11))
 
 // Per-vector pieces of the CB column vectors: V0..V3 expand for the vectors that exist.
 #define V0(x) x
@@ -183,35 +186,72 @@ __kernel void gemm_cpu(GEMM_ARGS) {
   if (c0 >= N || r0 >= M) return;
   // Rows past M are clamped to the last row: they compute values that are never stored, which
   // keeps the inner loop free of branches.
-  __global const float* a = A + a_off;
-#define ROWPTR(i) __global const float* a##i = a + (size_t)min(r0 + i, M - 1) * lda;
+  __global const store_t* a = A + a_off;
+#define ROWPTR(i) __global const store_t* a##i = a + (size_t)min(r0 + i, M - 1) * lda;
   FOR_ROWS(ROWPTR)
-#define DECL(i)                                                               \
-  V0(float16 x##i = (float16)(0.0f);) V1(float16 y##i = (float16)(0.0f);) \
-      V2(float16 z##i = (float16)(0.0f);) V3(float16 w##i = (float16)(0.0f);)
+#define DECL(i)                                                           \
+  V0(float16 x##i = (float16)(0.0f);)                                     \
+  V1(float16 y##i = (float16)(0.0f);) V2(float16 z##i = (float16)(0.0f);) \
+      V3(float16 w##i = (float16)(0.0f);)
   FOR_ROWS(DECL)
   // B in column panels [N/CN][K][CN] (ldb = CN): this work-item's panel is contiguous.
-  __global const float* bp = B + (size_t)(c0 / CN) * K * CN;
-  for (int k = 0; k < K; ++k) {
-    V0(const float16 b0 = vload16(0, bp);)
-    V1(const float16 b1 = vload16(0, bp + 16);)
-    V2(const float16 b2 = vload16(0, bp + 32);)
-    V3(const float16 b3 = vload16(0, bp + 48);)
-    bp += ldb;
-#define STEP(i)                                                                      \
-  {                                                                                  \
-    const float16 av = (float16)a##i[k];                                             \
-    V0(x##i = fma(av, b0, x##i);) V1(y##i = fma(av, b1, y##i);) V2(z##i = fma(av, b2, z##i);) \
-        V3(w##i = fma(av, b3, w##i);)                                                \
+  __global const store_t* bp = B + (size_t)(c0 / CN) * K * CN;
+#define LOADB                                   \
+  V0(const float16 b0 = loadv16(0, bp);)        \
+  V1(const float16 b1 = loadv16(0, bp + 16);)   \
+  V2(const float16 b2 = loadv16(0, bp + 32);)   \
+  V3(const float16 b3 = loadv16(0, bp + 48);)   \
+  bp += ldb;
+#define FMAS(i, a_value)                                                                      \
+  {                                                                                           \
+    const float16 av = (float16)(a_value);                                                    \
+    V0(x##i = fma(av, b0, x##i);)                                                             \
+    V1(y##i = fma(av, b1, y##i);) V2(z##i = fma(av, b2, z##i);) V3(w##i = fma(av, b3, w##i);) \
   }
+  int k = 0;
+#ifdef WAFT_HALF
+  // Half A: four k of each row converted by one vload_half4, where one scalar vload_half per
+  // element (a load, a conversion and a broadcast, on the ports the FMAs use) cost 2.7x the
+  // float kernel's time.
+#define LOADA4(i) const float4 h##i = loadv4(0, a##i + k);
+#define STEP_S0(i) FMAS(i, h##i.s0)
+#define STEP_S1(i) FMAS(i, h##i.s1)
+#define STEP_S2(i) FMAS(i, h##i.s2)
+#define STEP_S3(i) FMAS(i, h##i.s3)
+  for (; k + 4 <= K; k += 4) {
+    FOR_ROWS(LOADA4)
+    {
+      LOADB FOR_ROWS(STEP_S0)
+    }
+    {
+      LOADB FOR_ROWS(STEP_S1)
+    }
+    {
+      LOADB FOR_ROWS(STEP_S2)
+    }
+    {
+      LOADB FOR_ROWS(STEP_S3)
+    }
+  }
+#undef LOADA4
+#undef STEP_S0
+#undef STEP_S1
+#undef STEP_S2
+#undef STEP_S3
+#endif
+#define STEP(i) FMAS(i, load1(a##i, k))
+  for (; k < K; ++k) {
+    LOADB
     FOR_ROWS(STEP)
   }
-#define STORE(i)                                                                           \
-  if (r0 + i < M) {                                                                        \
-    V0(store_vec16(x##i, r0 + i, c0, N, bias, scale, R, r_off, ldr, C, c_off, ldc);)       \
-    V1(store_vec16(y##i, r0 + i, c0 + 16, N, bias, scale, R, r_off, ldr, C, c_off, ldc);)  \
-    V2(store_vec16(z##i, r0 + i, c0 + 32, N, bias, scale, R, r_off, ldr, C, c_off, ldc);)  \
-    V3(store_vec16(w##i, r0 + i, c0 + 48, N, bias, scale, R, r_off, ldr, C, c_off, ldc);)  \
+#undef LOADB
+#undef FMAS
+#define STORE(i)                                                                          \
+  if (r0 + i < M) {                                                                       \
+    V0(store_vec16(x##i, r0 + i, c0, N, bias, scale, R, r_off, ldr, C, c_off, ldc);)      \
+    V1(store_vec16(y##i, r0 + i, c0 + 16, N, bias, scale, R, r_off, ldr, C, c_off, ldc);) \
+    V2(store_vec16(z##i, r0 + i, c0 + 32, N, bias, scale, R, r_off, ldr, C, c_off, ldc);) \
+    V3(store_vec16(w##i, r0 + i, c0 + 48, N, bias, scale, R, r_off, ldr, C, c_off, ldc);) \
   }
   FOR_ROWS(STORE)
 #undef ROWPTR
@@ -229,7 +269,7 @@ __kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void gemm_ti
   const int tid = ty * (TN / WN) + tx;
   const int threads = (TN / WN) * (TM / WM);
   const int row0 = get_group_id(1) * TM, col0 = get_group_id(0) * TN;
-  __global const float* a = A + a_off;
+  __global const store_t* a = A + a_off;
   float acc[WM][WN];
   for (int i = 0; i < WM; ++i)
     for (int j = 0; j < WN; ++j) acc[i][j] = 0.0f;
@@ -237,12 +277,12 @@ __kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void gemm_ti
     for (int l = tid; l < TM * TK; l += threads) {
       const int m = l / TK, kk = l % TK;
       const int gr = row0 + m, gk = k0 + kk;
-      As[kk][m] = (gr < M && gk < K) ? a[(size_t)gr * lda + gk] : 0.0f;
+      As[kk][m] = (gr < M && gk < K) ? load1(a, (size_t)gr * lda + gk) : 0.0f;
     }
     for (int l = tid; l < TK * TN; l += threads) {
       const int kk = l / TN, n = l % TN;
       const int gk = k0 + kk, gc = col0 + n;
-      Bs[kk][n] = (gk < K && gc < ldb) ? B[(size_t)gk * ldb + gc] : 0.0f;
+      Bs[kk][n] = (gk < K && gc < ldb) ? load1(B, (size_t)gk * ldb + gc) : 0.0f;
     }
     barrier(CLK_LOCAL_MEM_FENCE);
     for (int kk = 0; kk < TK; ++kk) {
@@ -262,9 +302,9 @@ __kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void gemm_ti
       if (col >= N) continue;
       float v = epilogue1(acc[i][j], col, bias, scale);
 #if HAS_RES
-      v += R[r_off + (size_t)row * ldr + col];
+      v += load1(R, r_off + (size_t)row * ldr + col);
 #endif
-      C[c_off + (size_t)row * ldc + col] = v;
+      store1(C, c_off + (size_t)row * ldc + col, v);
     }
   }
 }

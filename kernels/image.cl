@@ -10,44 +10,48 @@
 //    window_cpu: a work-item per output pixel, vectorised over channels; window_gpu: a
 //    work-item per element, channel fastest.
 
-__kernel void normalize_pad(__global const float* rgb, int N, int H, int W, __global float* y,
+__kernel void normalize_pad(__global const store_t* rgb, int N, int H, int W, __global store_t* y,
                             int Hp, int Wp, int top, int left, int b_off, int b_stride) {
   const int p = get_global_id(0);
   if (p >= N * Hp * Wp) return;
   const int ox = p % Wp, t = p / Wp, oy = t % Hp, n = t / Hp;
   const int iy = oy - top, ix = ox - left;
-  __global float* d = y + (((size_t)(n * b_stride + b_off) * Hp + oy) * Wp + ox) * 3;
+  __global store_t* d = y + (((size_t)(n * b_stride + b_off) * Hp + oy) * Wp + ox) * 3;
   if (iy < 0 || iy >= H || ix < 0 || ix >= W) {
-    d[0] = d[1] = d[2] = 0.f;
+    store1(d, 0, 0.f);
+    store1(d, 1, 0.f);
+    store1(d, 2, 0.f);
     return;
   }
-  __global const float* s = rgb + (((size_t)n * H + iy) * W + ix) * 3;
-  d[0] = (s[0] / 255.f - 0.485f) / 0.229f;
-  d[1] = (s[1] / 255.f - 0.456f) / 0.224f;
-  d[2] = (s[2] / 255.f - 0.406f) / 0.225f;
+  __global const store_t* s = rgb + (((size_t)n * H + iy) * W + ix) * 3;
+  store1(d, 0, (load1(s, 0) / 255.f - 0.485f) / 0.229f);
+  store1(d, 1, (load1(s, 1) / 255.f - 0.456f) / 0.224f);
+  store1(d, 2, (load1(s, 2) / 255.f - 0.406f) / 0.225f);
 }
 
-#define WINDOW_ARGS                                                                               \
-  __global const float *x, int H, int W, int C, __global float *y, int N, int Ho, int Wo, int dy, \
-      int dx
+#define WINDOW_ARGS                                                                           \
+  __global const store_t *x, int H, int W, int C, __global store_t *y, int N, int Ho, int Wo, \
+      int dy, int dx
 
 __kernel void window_cpu(WINDOW_ARGS) {
   const int p = get_global_id(0);
   if (p >= N * Ho * Wo) return;
   const int ox = p % Wo, t = p / Wo, oy = t % Ho, n = t / Ho;
   const int iy = oy + dy, ix = ox + dx;
-  __global float* d = y + (size_t)p * C;
+  __global store_t* d = y + (size_t)p * C;
   int c = 0;
   if (iy < 0 || iy >= H || ix < 0 || ix >= W) {
+#ifndef WAFT_HALF  // half: constants are stored with store1 (kernels/common.cl says why)
     for (; c + 16 <= C; c += 16) vstore16((float16)0.f, 0, d + c);
     for (; c + 4 <= C; c += 4) vstore4((float4)0.f, 0, d + c);
-    for (; c < C; ++c) d[c] = 0.f;
+#endif
+    for (; c < C; ++c) store1(d, c, 0.f);
     return;
   }
-  __global const float* s = x + (((size_t)n * H + iy) * W + ix) * C;
-  for (; c + 16 <= C; c += 16) vstore16(vload16(0, s + c), 0, d + c);
-  for (; c + 4 <= C; c += 4) vstore4(vload4(0, s + c), 0, d + c);
-  for (; c < C; ++c) d[c] = s[c];
+  __global const store_t* s = x + (((size_t)n * H + iy) * W + ix) * C;
+  for (; c + 16 <= C; c += 16) storev16(loadv16(0, s + c), 0, d + c);
+  for (; c + 4 <= C; c += 4) storev4(loadv4(0, s + c), 0, d + c);
+  for (; c < C; ++c) store1(d, c, load1(s, c));
 }
 
 __kernel void window_gpu(WINDOW_ARGS) {
@@ -57,5 +61,5 @@ __kernel void window_gpu(WINDOW_ARGS) {
   const int ox = p % Wo, t = p / Wo, oy = t % Ho, n = t / Ho;
   const int iy = oy + dy, ix = ox + dx;
   const bool inside = iy >= 0 && iy < H && ix >= 0 && ix < W;
-  y[e] = inside ? x[(((size_t)n * H + iy) * W + ix) * C + c] : 0.f;
+  store1(y, e, inside ? load1(x, (((size_t)n * H + iy) * W + ix) * C + c) : 0.f);
 }

@@ -18,6 +18,8 @@
 //
 // Statistics tensor [N, 1, 1, 2C]: mean[0..C) then rstd[0..C) per sample.
 // Partial tensor [N, 1, nblocks, 2C]: block mean[0..C) then block M2[0..C).
+// Both are float whatever the storage: half would round a mean to 11 bits (a channel around 3.0
+// with a spread of 0.0045 would lose a fifth of it) and a block's M2 overflows half above 65504.
 
 #ifndef ACT
 #define ACT ACT_NONE
@@ -26,7 +28,7 @@
 // Pixels per work-item of the apply kernel (a launcher constant too).
 #define APPLY_PIXELS 16
 
-__kernel void instnorm_partial(__global const float* x, __global float* out, int HW, int C,
+__kernel void instnorm_partial(__global const store_t* x, __global float* out, int HW, int C,
                                int block, int final_stats, float eps) {
   const int c0 = get_global_id(0) * 16;
   const int b = get_global_id(1);
@@ -35,15 +37,15 @@ __kernel void instnorm_partial(__global const float* x, __global float* out, int
   if (p0 >= HW) return;
   const int cnt = min(block, HW - p0);
   const int nblocks = (HW + block - 1) / block;
-  __global const float* xb = x + ((size_t)n * HW + p0) * C;
+  __global const store_t* xb = x + ((size_t)n * HW + p0) * C;
   __global float* o = out + ((size_t)n * nblocks + b) * 2 * C;
   if (c0 + 16 <= C) {
     float16 s = (float16)(0.0f);
-    for (int p = 0; p < cnt; ++p) s += vload16(0, xb + (size_t)p * C + c0);
+    for (int p = 0; p < cnt; ++p) s += loadv16(0, xb + (size_t)p * C + c0);
     const float16 m = s / (float)cnt;
     float16 s1 = (float16)(0.0f), s2 = (float16)(0.0f);
     for (int p = 0; p < cnt; ++p) {
-      const float16 d = vload16(0, xb + (size_t)p * C + c0) - m;
+      const float16 d = loadv16(0, xb + (size_t)p * C + c0) - m;
       s1 += d;
       s2 = fma(d, d, s2);
     }
@@ -55,11 +57,11 @@ __kernel void instnorm_partial(__global const float* x, __global float* out, int
   } else {
     for (int c = c0; c < C; ++c) {
       float s = 0.0f;
-      for (int p = 0; p < cnt; ++p) s += xb[(size_t)p * C + c];
+      for (int p = 0; p < cnt; ++p) s += load1(xb, (size_t)p * C + c);
       const float m = s / cnt;
       float s1 = 0.0f, s2 = 0.0f;
       for (int p = 0; p < cnt; ++p) {
-        const float d = xb[(size_t)p * C + c] - m;
+        const float d = load1(xb, (size_t)p * C + c) - m;
         s1 += d;
         s2 = fma(d, d, s2);
       }
@@ -94,8 +96,8 @@ __kernel void instnorm_combine(__global const float* partial, __global float* st
   stats[(size_t)n * 2 * C + C + c] = 1.0f / sqrt(m2 / HW + eps);
 }
 
-__kernel void instnorm_apply(__global const float* x, __global const float* stats,
-                             __global float* y, int HW, int C) {
+__kernel void instnorm_apply(__global const store_t* x, __global const float* stats,
+                             __global store_t* y, int HW, int C) {
   const int c0 = get_global_id(0) * 16;
   const int p0 = get_global_id(1) * APPLY_PIXELS;
   const int n = get_global_id(2);
@@ -103,19 +105,19 @@ __kernel void instnorm_apply(__global const float* x, __global const float* stat
   const int cnt = min(APPLY_PIXELS, HW - p0);
   __global const float* st = stats + (size_t)n * 2 * C;
   const size_t base = ((size_t)n * HW + p0) * C;
-  __global const float* xb = x + base;
-  __global float* yb = y + base;
+  __global const store_t* xb = x + base;
+  __global store_t* yb = y + base;
   if (c0 + 16 <= C) {
     const float16 mean = vload16(0, st + c0), rstd = vload16(0, st + C + c0);
     for (int p = 0; p < cnt; ++p) {
-      const float16 v = (vload16(0, xb + (size_t)p * C + c0) - mean) * rstd;
-      vstore16(apply_act16(v, ACT), 0, yb + (size_t)p * C + c0);
+      const float16 v = (loadv16(0, xb + (size_t)p * C + c0) - mean) * rstd;
+      storev16(apply_act16(v, ACT), 0, yb + (size_t)p * C + c0);
     }
   } else {
     for (int p = 0; p < cnt; ++p)
       for (int c = c0; c < C; ++c) {
-        const float v = (xb[(size_t)p * C + c] - st[c]) * st[C + c];
-        yb[(size_t)p * C + c] = apply_act(v, ACT);
+        const float v = (load1(xb, (size_t)p * C + c) - st[c]) * st[C + c];
+        store1(yb, (size_t)p * C + c, apply_act(v, ACT));
       }
   }
 }

@@ -16,30 +16,30 @@ inline float hsum16(float16 v) {
   return c.x + c.y;
 }
 
-__kernel void layernorm_rows(__global const float* x, __global const float* weight,
-                             __global const float* bias, __global float* y, int rows, int C,
+__kernel void layernorm_rows(__global const store_t* x, __global const store_t* weight,
+                             __global const store_t* bias, __global store_t* y, int rows, int C,
                              float eps) {
   const int row = get_global_id(0);
   if (row >= rows) return;
-  __global const float* xr = x + (size_t)row * C;
-  __global float* yr = y + (size_t)row * C;
+  __global const store_t* xr = x + (size_t)row * C;
+  __global store_t* yr = y + (size_t)row * C;
   const int cv = C & ~15;  // channels covered by whole float16 vectors
 
   float16 acc = (float16)(0.0f);
-  for (int c = 0; c < cv; c += 16) acc += vload16(0, xr + c);
+  for (int c = 0; c < cv; c += 16) acc += loadv16(0, xr + c);
   float sum = hsum16(acc);
-  for (int c = cv; c < C; ++c) sum += xr[c];
+  for (int c = cv; c < C; ++c) sum += load1(xr, c);
   const float m = sum / C;
 
   float16 acc1 = (float16)(0.0f), acc2 = (float16)(0.0f);
   for (int c = 0; c < cv; c += 16) {
-    const float16 d = vload16(0, xr + c) - m;
+    const float16 d = loadv16(0, xr + c) - m;
     acc1 += d;
     acc2 = fma(d, d, acc2);
   }
   float s1 = hsum16(acc1), s2 = hsum16(acc2);
   for (int c = cv; c < C; ++c) {
-    const float d = xr[c] - m;
+    const float d = load1(xr, c) - m;
     s1 += d;
     s2 = fma(d, d, s2);
   }
@@ -49,8 +49,9 @@ __kernel void layernorm_rows(__global const float* x, __global const float* weig
   const float rstd = 1.0f / sqrt(var + eps);
 
   for (int c = 0; c < cv; c += 16) {
-    const float16 d = (vload16(0, xr + c) - m) - corr;
-    vstore16(fma(d * rstd, vload16(0, weight + c), vload16(0, bias + c)), 0, yr + c);
+    const float16 d = (loadv16(0, xr + c) - m) - corr;
+    storev16(fma(d * rstd, loadv16(0, weight + c), loadv16(0, bias + c)), 0, yr + c);
   }
-  for (int c = cv; c < C; ++c) yr[c] = fma(((xr[c] - m) - corr) * rstd, weight[c], bias[c]);
+  for (int c = cv; c < C; ++c)
+    store1(yr, c, fma(((load1(xr, c) - m) - corr) * rstd, load1(weight, c), load1(bias, c)));
 }

@@ -31,8 +31,8 @@ inline void src_align_corners(int d, int in, int out, int* i0, float* l) {
   *l = (float)(num - q * (out - 1)) / (float)(out - 1);
 }
 
-__kernel void bilinear_cpu(__global const float* x, int N, int Hi, int Wi, int C, __global float* y,
-                           int Ho, int Wo, int y_off, int y_ld) {
+__kernel void bilinear_cpu(__global const store_t* x, int N, int Hi, int Wi, int C,
+                           __global store_t* y, int Ho, int Wo, int y_off, int y_ld) {
   const int p = get_global_id(0);
   if (p >= N * Ho * Wo) return;
   const int ox = p % Wo, t = p / Wo, oy = t % Ho, n = t / Ho;
@@ -41,28 +41,30 @@ __kernel void bilinear_cpu(__global const float* x, int N, int Hi, int Wi, int C
   src_align_corners(oy, Hi, Ho, &y0, &ly);
   src_align_corners(ox, Wi, Wo, &x0, &lx);
   const int y1 = min(y0 + 1, Hi - 1), x1 = min(x0 + 1, Wi - 1);
-  __global const float* base = x + (size_t)n * Hi * Wi * C;
-  __global const float* p00 = base + ((size_t)y0 * Wi + x0) * C;
-  __global const float* p01 = base + ((size_t)y0 * Wi + x1) * C;
-  __global const float* p10 = base + ((size_t)y1 * Wi + x0) * C;
-  __global const float* p11 = base + ((size_t)y1 * Wi + x1) * C;
+  __global const store_t* base = x + (size_t)n * Hi * Wi * C;
+  __global const store_t* p00 = base + ((size_t)y0 * Wi + x0) * C;
+  __global const store_t* p01 = base + ((size_t)y0 * Wi + x1) * C;
+  __global const store_t* p10 = base + ((size_t)y1 * Wi + x0) * C;
+  __global const store_t* p11 = base + ((size_t)y1 * Wi + x1) * C;
   const float w00 = (1.f - ly) * (1.f - lx), w01 = (1.f - ly) * lx;
   const float w10 = ly * (1.f - lx), w11 = ly * lx;
-  __global float* d = y + (size_t)p * y_ld + y_off;
+  __global store_t* d = y + (size_t)p * y_ld + y_off;
   int c = 0;
   for (; c + 16 <= C; c += 16)
-    vstore16(w00 * vload16(0, p00 + c) + w01 * vload16(0, p01 + c) + w10 * vload16(0, p10 + c) +
-                 w11 * vload16(0, p11 + c),
+    storev16(w00 * loadv16(0, p00 + c) + w01 * loadv16(0, p01 + c) + w10 * loadv16(0, p10 + c) +
+                 w11 * loadv16(0, p11 + c),
              0, d + c);
   for (; c + 4 <= C; c += 4)
-    vstore4(w00 * vload4(0, p00 + c) + w01 * vload4(0, p01 + c) + w10 * vload4(0, p10 + c) +
-                w11 * vload4(0, p11 + c),
+    storev4(w00 * loadv4(0, p00 + c) + w01 * loadv4(0, p01 + c) + w10 * loadv4(0, p10 + c) +
+                w11 * loadv4(0, p11 + c),
             0, d + c);
-  for (; c < C; ++c) d[c] = w00 * p00[c] + w01 * p01[c] + w10 * p10[c] + w11 * p11[c];
+  for (; c < C; ++c)
+    store1(d, c,
+           w00 * load1(p00, c) + w01 * load1(p01, c) + w10 * load1(p10, c) + w11 * load1(p11, c));
 }
 
-__kernel void bilinear_gpu(__global const float* x, int N, int Hi, int Wi, int C, __global float* y,
-                           int Ho, int Wo, int y_off, int y_ld) {
+__kernel void bilinear_gpu(__global const store_t* x, int N, int Hi, int Wi, int C,
+                           __global store_t* y, int Ho, int Wo, int y_off, int y_ld) {
   const int e = get_global_id(0);
   if (e >= N * Ho * Wo * C) return;
   const int c = e % C, p = e / C;
@@ -72,11 +74,13 @@ __kernel void bilinear_gpu(__global const float* x, int N, int Hi, int Wi, int C
   src_align_corners(oy, Hi, Ho, &y0, &ly);
   src_align_corners(ox, Wi, Wo, &x0, &lx);
   const int y1 = min(y0 + 1, Hi - 1), x1 = min(x0 + 1, Wi - 1);
-  __global const float* base = x + (size_t)n * Hi * Wi * C + c;
-  const float v00 = base[((size_t)y0 * Wi + x0) * C], v01 = base[((size_t)y0 * Wi + x1) * C];
-  const float v10 = base[((size_t)y1 * Wi + x0) * C], v11 = base[((size_t)y1 * Wi + x1) * C];
-  y[(size_t)p * y_ld + y_off + c] =
-      (1.f - ly) * ((1.f - lx) * v00 + lx * v01) + ly * ((1.f - lx) * v10 + lx * v11);
+  __global const store_t* base = x + (size_t)n * Hi * Wi * C + c;
+  const float v00 = load1(base, ((size_t)y0 * Wi + x0) * C);
+  const float v01 = load1(base, ((size_t)y0 * Wi + x1) * C);
+  const float v10 = load1(base, ((size_t)y1 * Wi + x0) * C);
+  const float v11 = load1(base, ((size_t)y1 * Wi + x1) * C);
+  store1(y, (size_t)p * y_ld + y_off + c,
+         (1.f - ly) * ((1.f - lx) * v00 + lx * v01) + ly * ((1.f - lx) * v10 + lx * v11));
 }
 
 // --- bicubic ---------------------------------------------------------------------------------
@@ -113,9 +117,9 @@ inline int4 cubic_taps(int first, int in) {
   return clamp((int4)(first, first + 1, first + 2, first + 3), (int4)0, (int4)(in - 1));
 }
 
-#define BICUBIC_ARGS                                                                           \
-  __global const float *x, int N, int Hi, int Wi, int C, int x_pix_off, int x_pix_stride,      \
-      int x_ld, __global float *y, int Ho, int Wo, int y_pix_off, int y_pix_stride, int y_off, \
+#define BICUBIC_ARGS                                                                             \
+  __global const store_t *x, int N, int Hi, int Wi, int C, int x_pix_off, int x_pix_stride,      \
+      int x_ld, __global store_t *y, int Ho, int Wo, int y_pix_off, int y_pix_stride, int y_off, \
       int y_ld, float ratio_h, float ratio_w
 
 __kernel void bicubic_cpu(BICUBIC_ARGS) {
@@ -125,13 +129,13 @@ __kernel void bicubic_cpu(BICUBIC_ARGS) {
   int fy, fx;
   const float4 wy = cubic_src(oy, ratio_h, Hi, &fy), wx = cubic_src(ox, ratio_w, Wi, &fx);
   const int4 ry = cubic_taps(fy, Hi), cx = cubic_taps(fx, Wi);
-  __global const float* base = x + ((size_t)n * x_pix_stride + x_pix_off) * x_ld;
-  __global float* d =
+  __global const store_t* base = x + ((size_t)n * x_pix_stride + x_pix_off) * x_ld;
+  __global store_t* d =
       y + ((size_t)n * y_pix_stride + y_pix_off + (size_t)oy * Wo + ox) * y_ld + y_off;
-  __global const float* r0 = base + (size_t)ry.s0 * Wi * x_ld;
-  __global const float* r1 = base + (size_t)ry.s1 * Wi * x_ld;
-  __global const float* r2 = base + (size_t)ry.s2 * Wi * x_ld;
-  __global const float* r3 = base + (size_t)ry.s3 * Wi * x_ld;
+  __global const store_t* r0 = base + (size_t)ry.s0 * Wi * x_ld;
+  __global const store_t* r1 = base + (size_t)ry.s1 * Wi * x_ld;
+  __global const store_t* r2 = base + (size_t)ry.s2 * Wi * x_ld;
+  __global const store_t* r3 = base + (size_t)ry.s3 * Wi * x_ld;
   const size_t o0 = (size_t)cx.s0 * x_ld, o1 = (size_t)cx.s1 * x_ld, o2 = (size_t)cx.s2 * x_ld,
                o3 = (size_t)cx.s3 * x_ld;
 #define CUBIC_ROW(LOAD, r, c)                                                                \
@@ -140,11 +144,11 @@ __kernel void bicubic_cpu(BICUBIC_ARGS) {
 #define CUBIC_ALL(LOAD, c)                                           \
   (wy.s0 * CUBIC_ROW(LOAD, r0, c) + wy.s1 * CUBIC_ROW(LOAD, r1, c) + \
    wy.s2 * CUBIC_ROW(LOAD, r2, c) + wy.s3 * CUBIC_ROW(LOAD, r3, c))
-#define LOAD1(z, ptr) (*(ptr))
+#define LOAD1(z, ptr) load1(ptr, 0)
   int c = 0;
-  for (; c + 16 <= C; c += 16) vstore16(CUBIC_ALL(vload16, c), 0, d + c);
-  for (; c + 4 <= C; c += 4) vstore4(CUBIC_ALL(vload4, c), 0, d + c);
-  for (; c < C; ++c) d[c] = CUBIC_ALL(LOAD1, c);
+  for (; c + 16 <= C; c += 16) storev16(CUBIC_ALL(loadv16, c), 0, d + c);
+  for (; c + 4 <= C; c += 4) storev4(CUBIC_ALL(loadv4, c), 0, d + c);
+  for (; c < C; ++c) store1(d, c, CUBIC_ALL(LOAD1, c));
 }
 
 __kernel void bicubic_gpu(BICUBIC_ARGS) {
@@ -155,13 +159,13 @@ __kernel void bicubic_gpu(BICUBIC_ARGS) {
   int fy, fx;
   const float4 wy = cubic_src(oy, ratio_h, Hi, &fy), wx = cubic_src(ox, ratio_w, Wi, &fx);
   const int4 ry = cubic_taps(fy, Hi), cx = cubic_taps(fx, Wi);
-  __global const float* base = x + ((size_t)n * x_pix_stride + x_pix_off) * x_ld + c;
-  __global const float* r0 = base + (size_t)ry.s0 * Wi * x_ld;
-  __global const float* r1 = base + (size_t)ry.s1 * Wi * x_ld;
-  __global const float* r2 = base + (size_t)ry.s2 * Wi * x_ld;
-  __global const float* r3 = base + (size_t)ry.s3 * Wi * x_ld;
+  __global const store_t* base = x + ((size_t)n * x_pix_stride + x_pix_off) * x_ld + c;
+  __global const store_t* r0 = base + (size_t)ry.s0 * Wi * x_ld;
+  __global const store_t* r1 = base + (size_t)ry.s1 * Wi * x_ld;
+  __global const store_t* r2 = base + (size_t)ry.s2 * Wi * x_ld;
+  __global const store_t* r3 = base + (size_t)ry.s3 * Wi * x_ld;
   const size_t o0 = (size_t)cx.s0 * x_ld, o1 = (size_t)cx.s1 * x_ld, o2 = (size_t)cx.s2 * x_ld,
                o3 = (size_t)cx.s3 * x_ld;
-  y[((size_t)n * y_pix_stride + y_pix_off + (size_t)oy * Wo + ox) * y_ld + y_off + c] =
-      CUBIC_ALL(LOAD1, 0);
+  store1(y, ((size_t)n * y_pix_stride + y_pix_off + (size_t)oy * Wo + ox) * y_ld + y_off + c,
+         CUBIC_ALL(LOAD1, 0));
 }

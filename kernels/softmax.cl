@@ -26,21 +26,21 @@ inline float hsum4(float4 v) {
   return (v.x + v.y) + (v.z + v.w);
 }
 
-inline float range_max(__global const float* x, int n) {
+inline float range_max(__global const store_t* x, int n) {
   float16 m16 = (float16)(-INFINITY);
   float4 m4 = (float4)(-INFINITY);
   float m = -INFINITY;
   int j = 0;
-  for (; j + 16 <= n; j += 16) m16 = fmax(m16, vload16(0, x + j));
-  for (; j + 4 <= n; j += 4) m4 = fmax(m4, vload4(0, x + j));
-  for (; j < n; ++j) m = fmax(m, x[j]);
+  for (; j + 16 <= n; j += 16) m16 = fmax(m16, loadv16(0, x + j));
+  for (; j + 4 <= n; j += 4) m4 = fmax(m4, loadv4(0, x + j));
+  for (; j < n; ++j) m = fmax(m, load1(x, j));
   return fmax(fmax(hmax16(m16), fmax(fmax(m4.x, m4.y), fmax(m4.z, m4.w))), m);
 }
 
 // sum_j exp(x[j] - m), and *t = sum_j exp(x[j] - m) * j when WEIGHTED. Vector accumulators,
 // reduced once at the end.
 #define RANGE_SUM_EXP(NAME, WEIGHTED)                                                              \
-  inline float NAME(__global const float* x, int n, float m, float* t) {                           \
+  inline float NAME(__global const store_t* x, int n, float m, float* t) {                         \
     const float16 iota16 = (float16)(0.f, 1.f, 2.f, 3.f, 4.f, 5.f, 6.f, 7.f, 8.f, 9.f, 10.f, 11.f, \
                                      12.f, 13.f, 14.f, 15.f);                                      \
     const float4 iota4 = (float4)(0.f, 1.f, 2.f, 3.f);                                             \
@@ -49,17 +49,17 @@ inline float range_max(__global const float* x, int n) {
     float s = 0.f, tw = 0.f;                                                                       \
     int j = 0;                                                                                     \
     for (; j + 16 <= n; j += 16) {                                                                 \
-      const float16 e = exp(vload16(0, x + j) - m);                                                \
+      const float16 e = exp(loadv16(0, x + j) - m);                                                \
       s16 += e;                                                                                    \
       if (WEIGHTED) t16 += e * (iota16 + (float)j);                                                \
     }                                                                                              \
     for (; j + 4 <= n; j += 4) {                                                                   \
-      const float4 e = exp(vload4(0, x + j) - m);                                                  \
+      const float4 e = exp(loadv4(0, x + j) - m);                                                  \
       s4 += e;                                                                                     \
       if (WEIGHTED) t4 += e * (iota4 + (float)j);                                                  \
     }                                                                                              \
     for (; j < n; ++j) {                                                                           \
-      const float e = exp(x[j] - m);                                                               \
+      const float e = exp(load1(x, j) - m);                                                        \
       s += e;                                                                                      \
       if (WEIGHTED) tw += e * (float)j;                                                            \
     }                                                                                              \
@@ -69,39 +69,39 @@ inline float range_max(__global const float* x, int n) {
 RANGE_SUM_EXP(range_sum_exp, 0)
 RANGE_SUM_EXP(range_sum_exp_weighted, 1)
 
-__kernel void softmax_range(__global const float* x, int x_off, int x_ld, int n, __global float* y,
-                            int y_off, int y_ld, int pixels) {
+__kernel void softmax_range(__global const store_t* x, int x_off, int x_ld, int n,
+                            __global store_t* y, int y_off, int y_ld, int pixels) {
   const int p = get_global_id(0);
   if (p >= pixels) return;
-  __global const float* xp = x + (size_t)p * x_ld + x_off;
-  __global float* yp = y + (size_t)p * y_ld + y_off;
+  __global const store_t* xp = x + (size_t)p * x_ld + x_off;
+  __global store_t* yp = y + (size_t)p * y_ld + y_off;
   const float m = range_max(xp, n);
   float unused;
   const float inv = 1.f / range_sum_exp(xp, n, m, &unused);
   int j = 0;
-  for (; j + 16 <= n; j += 16) vstore16(exp(vload16(0, xp + j) - m) * inv, 0, yp + j);
-  for (; j + 4 <= n; j += 4) vstore4(exp(vload4(0, xp + j) - m) * inv, 0, yp + j);
-  for (; j < n; ++j) yp[j] = exp(xp[j] - m) * inv;
+  for (; j + 16 <= n; j += 16) storev16(exp(loadv16(0, xp + j) - m) * inv, 0, yp + j);
+  for (; j + 4 <= n; j += 4) storev4(exp(loadv4(0, xp + j) - m) * inv, 0, yp + j);
+  for (; j < n; ++j) store1(yp, j, exp(load1(xp, j) - m) * inv);
 }
 
-__kernel void softmax_pick(__global const float* x, int x_off, int x_ld, int n, int pick,
-                           __global float* y, int y_off, int y_ld, int pixels) {
+__kernel void softmax_pick(__global const store_t* x, int x_off, int x_ld, int n, int pick,
+                           __global store_t* y, int y_off, int y_ld, int pixels) {
   const int p = get_global_id(0);
   if (p >= pixels) return;
-  __global const float* xp = x + (size_t)p * x_ld + x_off;
+  __global const store_t* xp = x + (size_t)p * x_ld + x_off;
   const float m = range_max(xp, n);
   float unused;
   const float s = range_sum_exp(xp, n, m, &unused);
-  y[(size_t)p * y_ld + y_off] = exp(xp[pick] - m) / s;
+  store1(y, (size_t)p * y_ld + y_off, exp(load1(xp, pick) - m) / s);
 }
 
-__kernel void soft_argmax(__global const float* x, int x_off, int x_ld, int n, float step,
-                          __global float* y, int y_off, int y_ld, int pixels) {
+__kernel void soft_argmax(__global const store_t* x, int x_off, int x_ld, int n, float step,
+                          __global store_t* y, int y_off, int y_ld, int pixels) {
   const int p = get_global_id(0);
   if (p >= pixels) return;
-  __global const float* xp = x + (size_t)p * x_ld + x_off;
+  __global const store_t* xp = x + (size_t)p * x_ld + x_off;
   const float m = range_max(xp, n);
   float t;
   const float s = range_sum_exp_weighted(xp, n, m, &t);
-  y[(size_t)p * y_ld + y_off] = t / s * step;
+  store1(y, (size_t)p * y_ld + y_off, t / s * step);
 }

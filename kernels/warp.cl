@@ -13,16 +13,16 @@
 // concatenates [fmap1, warped, net, disp]); the disparity is channel d_off of a tensor with d_ld
 // channels.
 
-#define WARP_ARGS                                                                             \
-  __global const float *f, int N, int H, int W, int C, __global const float *disp, int d_off, \
-      int d_ld, float sx, float sy, __global float *y, int y_off, int y_ld
+#define WARP_ARGS                                                                                 \
+  __global const store_t *f, int N, int H, int W, int C, __global const store_t *disp, int d_off, \
+      int d_ld, float sx, float sy, __global store_t *y, int y_off, int y_ld
 
 // The four taps of pixel p: offsets (in pixels, inside image n) and weights, zero when outside.
-inline void warp_taps(int p, int H, int W, __global const float* disp, int d_off, int d_ld,
+inline void warp_taps(int p, int H, int W, __global const store_t* disp, int d_off, int d_ld,
                       float sx, float sy, int4* idx, float4* wt) {
   const int j = p % W, i = (p / W) % H;
   const float xs =
-      clamp(((float)j - disp[(size_t)p * d_ld + d_off]) * sx - 0.5f, -2.f, (float)W + 1.f);
+      clamp(((float)j - load1(disp, (size_t)p * d_ld + d_off)) * sx - 0.5f, -2.f, (float)W + 1.f);
   const float ys = (float)i * sy - 0.5f;
   const float fx = floor(xs), fy = floor(ys);
   const float lx = xs - fx, ly = ys - fy;
@@ -42,22 +42,24 @@ __kernel void warp_cpu(WARP_ARGS) {
   int4 idx;
   float4 w;
   warp_taps(p, H, W, disp, d_off, d_ld, sx, sy, &idx, &w);
-  __global const float* base = f + (size_t)(p / (H * W)) * H * W * C;
-  __global const float* p0 = base + (size_t)idx.s0 * C;
-  __global const float* p1 = base + (size_t)idx.s1 * C;
-  __global const float* p2 = base + (size_t)idx.s2 * C;
-  __global const float* p3 = base + (size_t)idx.s3 * C;
-  __global float* d = y + (size_t)p * y_ld + y_off;
+  __global const store_t* base = f + (size_t)(p / (H * W)) * H * W * C;
+  __global const store_t* p0 = base + (size_t)idx.s0 * C;
+  __global const store_t* p1 = base + (size_t)idx.s1 * C;
+  __global const store_t* p2 = base + (size_t)idx.s2 * C;
+  __global const store_t* p3 = base + (size_t)idx.s3 * C;
+  __global store_t* d = y + (size_t)p * y_ld + y_off;
   int c = 0;
   for (; c + 16 <= C; c += 16)
-    vstore16(w.s0 * vload16(0, p0 + c) + w.s1 * vload16(0, p1 + c) + w.s2 * vload16(0, p2 + c) +
-                 w.s3 * vload16(0, p3 + c),
+    storev16(w.s0 * loadv16(0, p0 + c) + w.s1 * loadv16(0, p1 + c) + w.s2 * loadv16(0, p2 + c) +
+                 w.s3 * loadv16(0, p3 + c),
              0, d + c);
   for (; c + 4 <= C; c += 4)
-    vstore4(w.s0 * vload4(0, p0 + c) + w.s1 * vload4(0, p1 + c) + w.s2 * vload4(0, p2 + c) +
-                w.s3 * vload4(0, p3 + c),
+    storev4(w.s0 * loadv4(0, p0 + c) + w.s1 * loadv4(0, p1 + c) + w.s2 * loadv4(0, p2 + c) +
+                w.s3 * loadv4(0, p3 + c),
             0, d + c);
-  for (; c < C; ++c) d[c] = w.s0 * p0[c] + w.s1 * p1[c] + w.s2 * p2[c] + w.s3 * p3[c];
+  for (; c < C; ++c)
+    store1(d, c,
+           w.s0 * load1(p0, c) + w.s1 * load1(p1, c) + w.s2 * load1(p2, c) + w.s3 * load1(p3, c));
 }
 
 __kernel void warp_gpu(WARP_ARGS) {
@@ -67,8 +69,8 @@ __kernel void warp_gpu(WARP_ARGS) {
   int4 idx;
   float4 w;
   warp_taps(p, H, W, disp, d_off, d_ld, sx, sy, &idx, &w);
-  __global const float* base = f + (size_t)(p / (H * W)) * H * W * C + c;
-  y[(size_t)p * y_ld + y_off + c] =
-      w.s0 * base[(size_t)idx.s0 * C] + w.s1 * base[(size_t)idx.s1 * C] +
-      w.s2 * base[(size_t)idx.s2 * C] + w.s3 * base[(size_t)idx.s3 * C];
+  __global const store_t* base = f + (size_t)(p / (H * W)) * H * W * C + c;
+  store1(y, (size_t)p * y_ld + y_off + c,
+         w.s0 * load1(base, (size_t)idx.s0 * C) + w.s1 * load1(base, (size_t)idx.s1 * C) +
+             w.s2 * load1(base, (size_t)idx.s2 * C) + w.s3 * load1(base, (size_t)idx.s3 * C));
 }

@@ -5,7 +5,8 @@
 //       sum_{ky, kx, ci} X[n, oy - 1 + ky, ox - 1 + kx, x_off + ci] * w[o, ci, ky, kx])
 //
 // (zero padding outside the image), computed per m x m output tile from the (m+2)^2 input
-// patch d as  A^T [ sum_ci U[., ci, o] (.) (B^T d_ci B) ] A.  U = G w G^T comes transformed from
+// patch d as  A^T [ sum_ci U[., ci, o] (.) (B^T d_ci B) ] A.  U (float whatever the storage: at
+// m = 4 its entries reach w/576, below half's normal range) = G w G^T comes transformed from
 // the host (in double, then rounded), packed in channel blocks of CN = 16*NV columns:
 // U[((cb*A2 + xi)*C16 + ci)*CN + o % CN] with xi = i*ALPHA + j the transform-domain element,
 // C16 = Cin rounded up to 16 (rows past Cin and columns past Cout are zero).
@@ -54,10 +55,10 @@
 
 // 16 channels at p, of which the first nc exist (zeros past them: padded channels must be
 // finite, as they meet the zero rows of U).
-inline float16 load_ch(__global const float* p, int nc) {
-  if (nc >= 16) return vload16(0, p);
+inline float16 load_ch(__global const store_t* p, int nc) {
+  if (nc >= 16) return loadv16(0, p);
   float t[16];
-  for (int j = 0; j < 16; ++j) t[j] = j < nc ? p[j] : 0.0f;
+  for (int j = 0; j < 16; ++j) t[j] = j < nc ? load1(p, j) : 0.0f;
   return vload16(0, t);
 }
 
@@ -177,35 +178,35 @@ inline float16 load_ch(__global const float* p, int nc) {
 
 // Finishes 16 channels [c, c+16) of output pixel `pix` (flat n*H*W index): bias, activation,
 // residual, channel offset; vector path when all 16 are inside Cout, scalar tail otherwise.
-inline void wino_store16(float16 v, int c, size_t pix, int Cout, __global const float* bias,
-                         __global const float* R, int r_off, int ldr, __global float* Y, int y_off,
-                         int ldy) {
-  __global float* y = Y + y_off + pix * ldy + c;
+inline void wino_store16(float16 v, int c, size_t pix, int Cout, __global const store_t* bias,
+                         __global const store_t* R, int r_off, int ldr, __global store_t* Y,
+                         int y_off, int ldy) {
+  __global store_t* y = Y + y_off + pix * ldy + c;
 #if HAS_RES
-  __global const float* rr = R + r_off + pix * ldr + c;
+  __global const store_t* rr = R + r_off + pix * ldr + c;
 #endif
   if (c + 16 <= Cout) {
 #if HAS_BIAS
-    v += vload16(0, bias + c);
+    v += loadv16(0, bias + c);
 #endif
     v = apply_act16(v, ACT);
 #if HAS_RES
-    v += vload16(0, rr);
+    v += loadv16(0, rr);
 #endif
-    vstore16(v, 0, y);
+    storev16(v, 0, y);
   } else {
     float t[16];
     vstore16(v, 0, t);
     for (int j = 0; j < Cout - c; ++j) {
       float s = t[j];
 #if HAS_BIAS
-      s += bias[c + j];
+      s += load1(bias, c + j);
 #endif
       s = apply_act(s, ACT);
 #if HAS_RES
-      s += rr[j];
+      s += load1(rr, j);
 #endif
-      y[j] = s;
+      store1(y, j, s);
     }
   }
 }
@@ -213,9 +214,10 @@ inline void wino_store16(float16 v, int c, size_t pix, int Cout, __global const 
 // Global size (work-items along a tile row, tile rows, N); local size (1, 1, 1). Each work-item
 // takes `bpw` consecutive runs of RM tiles. scratch: A2*C16*RM + A2*RM*CN floats.
 __kernel void winograd_cpu(int N, int H, int W, int Cin, int Cout, int tiles_x, int bpw,
-                           __global const float* X, int x_off, int ldx, __global const float* U,
-                           __global const float* bias, __global const float* R, int r_off, int ldr,
-                           __global float* Y, int y_off, int ldy, __local float* scratch) {
+                           __global const store_t* X, int x_off, int ldx, __global const float* U,
+                           __global const store_t* bias, __global const store_t* R, int r_off,
+                           int ldr, __global store_t* Y, int y_off, int ldy,
+                           __local float* scratch) {
   const int ty = get_global_id(1), n = get_global_id(2);
   const int C16 = (Cin + 15) & ~15;
   const int cblocks = (Cout + CN - 1) / CN;
@@ -238,7 +240,7 @@ __kernel void winograd_cpu(int N, int H, int W, int Cin, int Cout, int tiles_x, 
           FOR_A(DZ)
 #undef DZ
           if (iy >= 0 && iy < H) {
-            __global const float* row = X + x_off + (size_t)(n * H + iy) * W * ldx + c;
+            __global const store_t* row = X + x_off + (size_t)(n * H + iy) * W * ldx + c;
 #define DL(j) \
   if (ix0 + j >= 0 && ix0 + j < W) d##j = load_ch(row + (size_t)(ix0 + j) * ldx, nc);
             FOR_A(DL)

@@ -87,9 +87,7 @@ Inference::Inference(WaftModel& model, int H, int W, InferenceOptions o)
   const int first_kept = options_.all_iterations ? 0 : T - 1;
   if (T < 1 && (tiled || options_.factors.size() > 1 || options_.factors[0] != 1.0))
     throw Error("tiled, scaled and hierarchical inference need at least one iteration");
-  GraphOptions go;
-  go.profile = options_.profile;
-  go.constants = model_.constants();
+  const GraphOptions go = model_.graph_options(options_.profile);
   TensorId first_left = kNoTensor, first_right = kNoTensor;
   Level* prev = nullptr;
   for (double f : options_.factors) {
@@ -162,12 +160,13 @@ Inference::Inference(WaftModel& model, int H, int W, InferenceOptions o)
       }
       std::vector<TensorId> acc_disp, acc_info;
       for (int t = first_kept; t < T; ++t) {
-        acc_disp.push_back(
-            pre.tensor(lv + ".acc.disp" + std::to_string(t), Shape{1, L->Hq, L->Wq, 1}));
-        acc_info.push_back(
-            pre.tensor(lv + ".acc.info" + std::to_string(t), Shape{1, L->Hq, L->Wq, 4}));
+        acc_disp.push_back(pre.tensor(lv + ".acc.disp" + std::to_string(t),
+                                      Shape{1, L->Hq, L->Wq, 1}, DType::F32));
+        acc_info.push_back(pre.tensor(lv + ".acc.info" + std::to_string(t),
+                                      Shape{1, L->Hq, L->Wq, 4}, DType::F32));
       }
-      const TensorId wsum = pre.tensor(lv + ".acc.weights", Shape{1, L->Hq, L->Wq, 1});
+      // Float accumulators whatever the storage (host/ops/tiling.hpp).
+      const TensorId wsum = pre.tensor(lv + ".acc.weights", Shape{1, L->Hq, L->Wq, 1}, DType::F32);
       for (TensorId a : acc_disp) ops::zero(pre, pre.desc(a).name + ".zero", a), pre.mark_output(a);
       for (TensorId a : acc_info) ops::zero(pre, pre.desc(a).name + ".zero", a), pre.mark_output(a);
       ops::zero(pre, lv + ".acc.weights.zero", wsum);
@@ -178,9 +177,10 @@ Inference::Inference(WaftModel& model, int H, int W, InferenceOptions o)
       Graph& ng = L->net->graph();
       L->crop = std::make_unique<Graph>(dev, go);
       Graph& crop = *L->crop;
-      L->origin = crop.input("origin", Shape{1, 1, 1, 3});
+      // Float whatever the storage: half would round tile origins above 2048 (kernels/tiling.cl).
+      L->origin = crop.input("origin", Shape{1, 1, 1, 3}, DType::F32);
       auto from = [](Graph& g, Graph& owner, TensorId t, const std::string& n) {
-        return g.external(n, owner.shape(t), owner.desc(t).buffer);
+        return g.external(n, owner.shape(t), owner.desc(t).buffer, owner.desc(t).dtype);
       };
       ops::crop_at(crop, lv + ".crop.left", from(crop, pre, PL, "PL"), L->origin,
                    from(crop, ng, L->net->left_input(), "net.left"));
@@ -219,8 +219,7 @@ Inference::Inference(WaftModel& model, int H, int W, InferenceOptions o)
       Graph& post = *L->post;
       const TensorId w = from(post, pre, wsum, "w");
       auto finish = [&](TensorId acc, const std::string& n) {
-        const TensorId a = from(post, pre, acc, n);
-        ops::divide_by(post, lv + ".norm." + n, a, w);
+        const TensorId a = ops::divide_by(post, lv + ".norm." + n, from(post, pre, acc, n), w);
         return ops::crop(post, lv + ".unpad." + n, a, L->pad.top, L->pad.left, L->Hs, L->Ws);
       };
       for (size_t k = 0; k < acc_disp.size(); ++k) {

@@ -1,6 +1,7 @@
 // The public C++ API (include/waft/stereo.hpp) over the engine: Model wraps a HostModel, Engine
 // a device, its WaftModel (weights uploaded once) and the graphs of the last input size.
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -260,6 +261,19 @@ Engine::Engine(const Model& model, const EngineOptions& options) : impl_(std::ma
   impl_->description = describe(impl_->device->info());
   const HostModel& h = model.impl_->host;
   impl_->net = std::make_shared<WaftModel>(impl_->device, h.weights, h.config);
+  impl_->net->set_storage(options.precision == Precision::F16 ? DType::F16 : DType::F32);
+}
+
+Precision parse_precision(const std::string& name) {
+  std::string s;
+  for (char c : name) s += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (s == "f32" || s == "float32" || s == "float" || s == "fp32") return Precision::F32;
+  if (s == "f16" || s == "float16" || s == "half" || s == "fp16") return Precision::F16;
+  throw Error("precision '" + name + "': expected f32 or f16");
+}
+
+const char* precision_name(Precision p) {
+  return p == Precision::F16 ? "f16" : "f32";
 }
 
 Engine::~Engine() = default;

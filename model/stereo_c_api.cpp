@@ -152,6 +152,7 @@ waft_engine_options waft_engine_options_default(void) {
   o.tile_height = o.tile_width = 0;
   o.max_device_mib = 0;
   o.profile = 1;
+  o.precision = WAFT_PRECISION_F32;
   return o;
 }
 
@@ -171,6 +172,10 @@ waft_status waft_engine_create_ex(const waft_model* model, const waft_engine_opt
     return invalid("waft_engine_create: tiles must be multiples of 16 larger than 16 (or 0)");
   if (!(options->max_device_mib >= 0))
     return invalid("waft_engine_create: max_device_mib must not be negative");
+  if (options->precision != WAFT_PRECISION_F32 && options->precision != WAFT_PRECISION_F16)
+    return invalid(
+        "waft_engine_create: precision must be WAFT_PRECISION_F32 or "
+        "WAFT_PRECISION_F16");
   return guard([&] {
     EngineOptions o;
     if (options->device) o.device = options->device;
@@ -178,6 +183,7 @@ waft_status waft_engine_create_ex(const waft_model* model, const waft_engine_opt
     o.tile_width = options->tile_width;
     o.max_device_mib = options->max_device_mib;
     o.profile = options->profile != 0;
+    o.precision = options->precision == WAFT_PRECISION_F16 ? Precision::F16 : Precision::F32;
     Engine e(model->model, o);
     const std::string name = e.device().platform + " / " + e.device().name;
     *engine = owned(waft_engine{std::move(e), name});

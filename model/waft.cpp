@@ -73,6 +73,21 @@ WaftModel::WaftModel(std::shared_ptr<Device> device, std::shared_ptr<const Tenso
                      ModelConfig config)
     : device_(std::move(device)), weights_(std::move(merged)), config_(std::move(config)) {}
 
+void WaftModel::set_storage(DType storage) {
+  if (storage != storage_ && constants_->bytes() > 0)
+    throw Error("the model's storage type is set before its first graph (its weights are " +
+                std::string(dtype_name(storage_)) + " on the device already)");
+  storage_ = storage;
+}
+
+GraphOptions WaftModel::graph_options(bool profile) const {
+  GraphOptions go;
+  go.profile = profile;
+  go.constants = constants_;
+  go.storage = storage_;
+  return go;
+}
+
 const HostTensor& WaftModel::weight(const std::string& name,
                                     const std::vector<int64_t>& dims) const {
   auto it = weights_->find(name);
@@ -114,9 +129,10 @@ class WaftBuilder {
                               bias ? values(p + ".bias", {cout}) : std::vector<float>{}, cout, cin,
                               k, stride, pad);
   }
-  TensorId channel_vector(const std::string& n, int c) {
+  // Layer-scale factors: float whatever the storage (GEMM's `scale`, kernels/gemm.cl).
+  TensorId layer_scale_vector(const std::string& n, int c) {
     return g_.constant(n, Shape{1, 1, 1, ops::gemm_ldb(c)},
-                       ops::pack_channel_vector(values(n, {c}), c));
+                       ops::pack_channel_vector(values(n, {c}), c), DType::F32);
   }
   ops::LayerNormWeights ln_w(const std::string& p, int c) {
     return ops::upload_layer_norm(g_, p, values(p + ".weight", {c}), values(p + ".bias", {c}));
@@ -177,7 +193,7 @@ class WaftBuilder {
     const TensorId att = ops::attention(g_, p + ".attn", qkv);
     ops::GemmEpilogue e1;
     e1.residual = x;
-    if (layer_scale) e1.scale = channel_vector(p + ".ls1.gamma", dim);
+    if (layer_scale) e1.scale = layer_scale_vector(p + ".ls1.gamma", dim);
     const TensorId x1 =
         ops::linear(g_, p + ".attn.proj", att, linear_w(p + ".attn.proj", dim, dim), e1);
     const TensorId n2 =
@@ -186,7 +202,7 @@ class WaftBuilder {
         ops::linear(g_, p + ".mlp.fc1", n2, linear_w(p + ".mlp.fc1", dim, hid), {ops::Act::Gelu});
     ops::GemmEpilogue e2;
     e2.residual = x1;
-    if (layer_scale) e2.scale = channel_vector(p + ".ls2.gamma", dim);
+    if (layer_scale) e2.scale = layer_scale_vector(p + ".ls2.gamma", dim);
     return ops::linear(g_, p + ".mlp.fc2", h, linear_w(p + ".mlp.fc2", hid, dim), e2);
   }
 
@@ -353,7 +369,7 @@ void WaftBuilder::build() {
   // 3. The two DPT branches: fmap (per image) and hidden (the pair on channels).
   const TensorId fmap = upsample_feats("encoder.fmap_upsample",
                                        proj_feats("encoder.fmap_proj", fm_feats, c_.out_c), F);
-  const size_t image_bytes = size_t(Hh) * Wh * F * sizeof(float);
+  const size_t image_bytes = size_t(Hh) * Wh * F * g_.storage_bytes();
   const TensorId fmap1 = g_.view("fmap1", fmap, Shape{1, Hh, Wh, F}, 0);
   const TensorId fmap2 = g_.view("fmap2", fmap, Shape{1, Hh, Wh, F}, image_bytes);
   TensorId net = upsample_feats("encoder.hidden_upsample",
@@ -452,7 +468,7 @@ WaftGraph::WaftGraph(WaftModel& model, int height, int width, WaftGraphOptions o
       options_(options),
       height_(height),
       width_(width),
-      graph_(model.device(), GraphOptions{true, options.profile, model.constants()}) {
+      graph_(model.device(), model.graph_options(options.profile)) {
   if (height < 1 || width < 1)
     throw Error("input size " + std::to_string(height) + "x" + std::to_string(width) + " is empty");
   if (options.disp_init && options.read_init_logits)

@@ -50,11 +50,18 @@ class WaftModel {
   const HostTensor& weight(const std::string& name, const std::vector<int64_t>& dims = {}) const;
   std::shared_ptr<Device> device() const { return device_; }
   std::shared_ptr<ConstantPool> constants() const { return constants_; }
+  // Storage of the weights on the device and of every graph built from this model (F16: half
+  // storage, float arithmetic). Set before the first graph: the uploaded weights carry it.
+  DType storage() const { return storage_; }
+  void set_storage(DType storage);
+  // GraphOptions for a graph of this model: its storage and its shared constants.
+  GraphOptions graph_options(bool profile) const;
 
  private:
   std::shared_ptr<Device> device_;
   std::shared_ptr<const TensorMap> weights_;
   ModelConfig config_;
+  DType storage_ = DType::F32;
   std::shared_ptr<ConstantPool> constants_ = std::make_shared<ConstantPool>();
 };
 

@@ -29,6 +29,10 @@ mkdir -p "$WAFT_CACHE_DIR" "$POCL_CACHE_DIR"
 # every candidate covered by the kernel tests); the kernel families and the whole network again
 # with the built-in heuristics, as WAFT_TUNE=off gives them.
 WAFT_TUNE=off ./build/waft-tests --test-case='gemm*,attention*,conv2d*,winograd*,*model*,*inference*'
+# Every kernel family again with half storage (--precision f16: vload_half/vstore_half, float
+# arithmetic), against the same plain-loop references (tests/harness.hpp states the allowance);
+# the whole network in half is in the suite above (tests/test_model.cpp, test_api, test_cli).
+WAFT_TEST_STORAGE=f16 ./build/waft-tests --test-case='gemm*,conv2d*,conv_transpose*,attention*,winograd*,layernorm*,instancenorm*,resize*,warp*,softmax*,convex_upsample*,channels*,image*,layout*,tiling*,eltwise*'
 if [ "$QUICK" = "1" ]; then exit 0; fi
 scripts/test_python.sh  # the Python package: wheel, fresh venv, pytest with the Dask test
 unset WAFT_CACHE_DIR POCL_CACHE_DIR

@@ -3,16 +3,19 @@
 # an order that can hide a missing barrier, a race on local memory or an index that only goes
 # wrong with another work-group size; Oclgrind (Debian package oclgrind 21.10) simulates an
 # OpenCL 1.2 GPU with dedicated local memory, so the engine picks its tiled (GPU-style) kernels
-# there, and checks every access of every work-item. Three runs of the Release build (build/):
+# there, and checks every access of every work-item. Four runs of the Release build (build/):
 #   1. every kernel family's tests under `oclgrind --data-races --check-api` (the default
 #      simulated GPU: 32 KiB of local memory, work-groups up to 1024);
 #   2. the same tests on a smaller simulated GPU, `--local-mem-size 16384 --max-wgsize 256`, where
 #      the engine must choose its tiles from the reported limits (host/tuning.cpp) and refuse by
 #      name what a test forces beyond them;
-#   3. the whole network once: the official tiny-s fixture's 32x48 pair end to end against the
+#   3. the kernel families' tests again with half storage (WAFT_TEST_STORAGE=f16: vload_half and
+#      vstore_half at every width and offset) under `--check-api`;
+#   4. the whole network once: the official tiny-s fixture's 32x48 pair end to end against the
 #      official float64 outputs (test_model: the disparity and every intermediate), on the default
 #      simulated GPU under `--check-api`, without the race detector (the forward alone is already
-#      the longest of the three runs; with races it would not fit this stage's budget).
+#      the longest of the runs; with races, or again in half storage, it would not fit this
+#      stage's budget: half storage end to end runs on PoCL, tests/test_model.cpp).
 # WAFT_TEST_SMALL=1 makes the tests keep their small cases (tests/harness.hpp): the simulator runs
 # a work-item about four orders of magnitude slower than PoCL. Any Oclgrind report (each run
 # writes its messages to a --log file, which must stay empty) or failed assertion fails the stage.
@@ -120,6 +123,12 @@ start=$SECONDS
 oclgrind --version | head -n 2
 run kernels_races --data-races --check-api -- "$KERNELS"
 run kernels_small_gpu --check-api --local-mem-size 16384 --max-wgsize 256 -- "$KERNELS"
-run model_tiny_s_32x48 --check-api -- "model: official tiny-s*"
+# Half storage (vload_half/vstore_half at every width and offset, 2-byte accesses) under the
+# bounds and API checks; the race detector's verdicts do not depend on the element type (the
+# same indices, barriers and work-group shapes), so it is not run twice.
+export WAFT_TEST_STORAGE=f16
+run kernels_f16 --check-api -- "$KERNELS"
+unset WAFT_TEST_STORAGE
+run model_tiny_s_32x48 --check-api -- "model: official tiny-s (committed)*"
 echo "test_oclgrind: $((SECONDS - start)) s in all; logs in $LOGS"
 exit $failed

@@ -6,6 +6,8 @@
 #include <fstream>
 #include <random>
 
+#include "host/half.hpp"
+
 namespace waft::test {
 
 namespace {
@@ -41,12 +43,33 @@ std::string data_dir() {
   return v && *v ? std::string(v) : std::string(WAFT_TEST_DATA);
 }
 
+DType storage() {
+  const char* v = std::getenv("WAFT_TEST_STORAGE");
+  if (!v || !*v || std::string(v) == "f32") return DType::F32;
+  if (std::string(v) == "f16") return DType::F16;
+  FAIL("WAFT_TEST_STORAGE=" << v << ": expected f32 or f16");
+  return DType::F32;
+}
+
+GraphOptions graph_options() {
+  GraphOptions o;
+  o.storage = storage();
+  return o;
+}
+
 std::vector<float> random_vector(size_t n, unsigned seed, float lo, float hi) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<float> u(lo, hi);
   std::vector<float> v(n);
   for (float& x : v) x = u(rng);
+  round_to_storage(v);
   return v;
+}
+
+void round_to_storage(std::vector<float>& v) {
+  if (storage() != DType::F16) return;
+  const std::vector<uint16_t> h = float_to_half(v);
+  half_to_float(h.data(), h.size(), v.data());
 }
 
 Diff check_close(const std::vector<float>& got, const std::vector<float>& want, double atol,
@@ -54,10 +77,17 @@ Diff check_close(const std::vector<float>& got, const std::vector<float>& want, 
   Diff d;
   REQUIRE_MESSAGE(got.size() == want.size(),
                   label << ": size " << got.size() << " vs " << want.size());
+  const bool half = storage() == DType::F16;
+  double rms = 0;
+  if (half) {
+    for (float w : want) rms += std::isfinite(w) ? double(w) * w : 0.0;
+    rms = want.empty() ? 0 : std::sqrt(rms / double(want.size()));
+  }
   double worst_ratio = -1;
   for (size_t i = 0; i < got.size(); ++i) {
     const double e = std::fabs(double(got[i]) - double(want[i]));
-    const double tol = atol + rtol * std::fabs(double(want[i]));
+    double tol = atol + rtol * std::fabs(double(want[i]));
+    if (half) tol += kHalfStorageTol * (std::fabs(double(want[i])) + rms);
     if (!(e <= tol)) d.ok = false;  // also catches NaN
     if (std::isnan(got[i]) && !std::isnan(want[i])) d.ok = false;
     d.max_abs = std::max(d.max_abs, std::isnan(e) ? INFINITY : e);
@@ -69,7 +99,9 @@ Diff check_close(const std::vector<float>& got, const std::vector<float>& want, 
     }
   }
   MESSAGE(label << ": max abs err " << d.max_abs << ", max rel err " << d.max_rel << " (tolerance "
-                << atol << " + " << rtol << "*|ref|)");
+                << atol << " + " << rtol << "*|ref|"
+                << (half ? " + 2^-10*(|ref| + rms " + std::to_string(rms) + "), f16 storage" : "")
+                << ")");
   if (const char* f = std::getenv("WAFT_ERROR_REPORT"); f && *f) {
     std::ofstream out(f, std::ios::app);
     out << label << "\t" << d.max_abs << "\t" << d.max_rel << "\n";

@@ -35,8 +35,20 @@ bool skip_large(double work, const std::string& label, bool tiled = false);
 // machine, bench/gpu_check.sh), else the source tree this binary was built from.
 std::string data_dir();
 
-// n values uniform in [lo, hi), deterministic in seed.
+// WAFT_TEST_STORAGE=f16 (scripts/test.sh's half-storage pass): the kernel tests build their
+// graphs with half storage (test::graph_options()), random_vector() gives values that half
+// represents exactly (so the plain-loop references see the device's inputs), and check_close()
+// widens every tolerance by what storing the result in half may add: two half ulps of the value
+// plus two of the reference's root mean square (kHalfStorageTol = 2^-10 each; the rms term
+// covers results that pass through a stored intermediate or cancel). Unset: float storage.
+DType storage();
+GraphOptions graph_options();
+constexpr double kHalfStorageTol = 1.0 / 1024;
+
+// n values uniform in [lo, hi), deterministic in seed (rounded to half under f16 storage).
 std::vector<float> random_vector(size_t n, unsigned seed, float lo = -1.f, float hi = 1.f);
+// Rounds test inputs made some other way to what the storage holds (nothing under f32).
+void round_to_storage(std::vector<float>& v);
 
 struct Diff {
   double max_abs = 0;  // max |got - want|
@@ -45,7 +57,8 @@ struct Diff {
   bool ok = true;
 };
 
-// Element-wise |got - want| <= atol + rtol * |want|. Prints the largest error under `label`
+// Element-wise |got - want| <= atol + rtol * |want| (+ the half-storage allowance above, under
+// WAFT_TEST_STORAGE=f16). Prints the largest error under `label`
 // (and appends it to the file named by WAFT_ERROR_REPORT, for the issue notes), and CHECKs.
 Diff check_close(const std::vector<float>& got, const std::vector<float>& want, double atol,
                  double rtol, const std::string& label);

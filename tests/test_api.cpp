@@ -244,3 +244,73 @@ TEST_CASE("api: disparity files round trip through .pfm, .npy and 16-bit .png") 
                        doctest::Contains("no such file"), waft::Error);
   fs::remove_all(dir);
 }
+
+TEST_CASE(
+    "api: half storage through C++ and C: the same bytes, near float32, tiles and warm starts") {
+  CHECK(parse_precision("f16") == Precision::F16);
+  CHECK(parse_precision("FLOAT32") == Precision::F32);
+  CHECK_THROWS_WITH_AS(parse_precision("int8"), doctest::Contains("precision 'int8'"), waft::Error);
+  CHECK(std::string(precision_name(Precision::F16)) == "f16");
+  std::ifstream lj(kRoot + "/lowp.json");
+  const auto lowp = nlohmann::json::parse(lj);
+  const Model model = Model::load(kRoot + "/model.pth", tiny_options());
+  EngineOptions half;
+  half.precision = Precision::F16;
+  Engine engine(model, half);
+  const std::string input = "in_64x96";
+  const Image l = load_image(kRoot + "/" + input + "/left.png");
+  const Image r = load_image(kRoot + "/" + input + "/right.png");
+  const Result res = engine.run(l, r);
+  const waft::NpyArray ref = waft::read_npy(kRoot + "/" + input + "/disp_pred_f64.npy");
+  // Twice the official half run's distance from float64 (tests/test_model.cpp).
+  const double bar =
+      2 * lowp["cases"][input]["f16_half_emulated"]["disp_pred"]["max_abs"].get<double>();
+  const double err = max_diff(res.disparity, ref.data);
+  MESSAGE("api f16 " << input << ": max error " << err << " px (bar " << bar << ")");
+  CHECK(err <= bar);
+  CHECK(err > 0);
+
+  // Tiled (float accumulators over half tiles) and warm-started runs: each within the bar of the
+  // same run in float storage (both are near float64; the bar covers the half run's distance).
+  EngineOptions tiles = half;
+  tiles.tile_height = 48;
+  tiles.tile_width = 64;
+  EngineOptions tiles32 = tiles;
+  tiles32.precision = Precision::F32;
+  const Result t16 = Engine(model, tiles).run(l, r), t32 = Engine(model, tiles32).run(l, r);
+  MESSAGE("api f16 tiled: max |f16 - f32| " << max_diff(t16.disparity, t32.disparity));
+  CHECK(max_diff(t16.disparity, t32.disparity) <= bar);
+  Engine engine32(model);
+  const Result full32 = engine32.run(l, r);
+  RunOptions warm;
+  warm.disparity_init = &full32.disparity;
+  const Result w16 = engine.run(l, r, warm), w32 = engine32.run(l, r, warm);
+  MESSAGE("api f16 warm start: max |f16 - f32| " << max_diff(w16.disparity, w32.disparity));
+  CHECK(max_diff(w16.disparity, w32.disparity) <= bar);
+
+  // The C API's precision field gives the C++ API's bytes; bad values are refused.
+  waft_model* m = nullptr;
+  REQUIRE(waft_model_load((kRoot + "/model.pth").c_str(), (kRoot + "/config.yaml").c_str(), &m) ==
+          WAFT_OK);
+  waft_engine_options o = waft_engine_options_default();
+  CHECK(o.precision == WAFT_PRECISION_F32);
+  o.precision = 7;
+  waft_engine* e = nullptr;
+  CHECK(waft_engine_create_ex(m, &o, &e) == WAFT_ERROR_INVALID_ARGUMENT);
+  CHECK(std::string(waft_last_error()).find("precision") != std::string::npos);
+  CHECK(e == nullptr);
+  o.precision = WAFT_PRECISION_F16;
+  REQUIRE(waft_engine_create_ex(m, &o, &e) == WAFT_OK);
+  waft_image *li = nullptr, *ri = nullptr;
+  REQUIRE(waft_image_from_rgb(l.rgb.data(), l.height, l.width, &li) == WAFT_OK);
+  REQUIRE(waft_image_from_rgb(r.rgb.data(), r.height, r.width, &ri) == WAFT_OK);
+  waft_result* cres = nullptr;
+  REQUIRE(waft_engine_run(e, li, ri, &cres) == WAFT_OK);
+  const float* d = waft_result_disparity(cres);
+  CHECK(std::vector<float>(d, d + res.disparity.size()) == res.disparity);
+  waft_result_free(cres);
+  waft_image_free(li);
+  waft_image_free(ri);
+  waft_engine_free(e);
+  waft_model_free(m);
+}

@@ -51,7 +51,7 @@ void run_case(const Case& c, KernelStyle style, int cpu_queries = 4, int cpu_key
                            " D=" + std::to_string(c.d),
                        style == KernelStyle::Tiled))
     return;
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   Tuning t = g.tuning();
   t.attention = style;
   t.attn_cpu_queries = cpu_queries;
@@ -123,7 +123,7 @@ TEST_CASE("attention: tiled variant") {
 }
 
 TEST_CASE("attention: shape errors are reported") {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   const TensorId qkv = g.input("qkv", Shape{1, 1, 4, 3 * 48});
   CHECK_THROWS_WITH_AS(ops::attention(g, "attn", qkv), doctest::Contains("multiple of 64"), Error);
 }

@@ -9,7 +9,7 @@ TEST_CASE("channels: copy into an offset, slice, concat, both variants") {
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
     for (Shape s :
          {Shape{1, 1, 1, 1}, Shape{2, 5, 7, 3}, Shape{1, 9, 11, 48}, Shape{1, 4, 3, 41}}) {
-      Graph g(test::device());
+      Graph g(test::device(), test::graph_options());
       Tuning t = g.tuning();
       t.conv = st;
       g.set_tuning(t);
@@ -42,7 +42,7 @@ TEST_CASE("channels: copy into an offset, slice, concat, both variants") {
 }
 
 TEST_CASE("channels: ranges that do not fit are refused") {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   const TensorId a = g.input("a", Shape{1, 2, 2, 4}), b = g.input("b", Shape{1, 2, 2, 6});
   const TensorId c = g.input("c", Shape{1, 2, 3, 6});
   CHECK_THROWS_AS(ops::copy_channels(g, "x1", a, {}, b, 3), Error);      // 3 + 4 > 6

@@ -332,3 +332,39 @@ TEST_CASE("cli: gray, RGBA and 16-bit images are converted with a notice, to the
   CHECK(g.second.size() == base.second.size());
   fs::remove_all(d);
 }
+
+TEST_CASE(
+    "cli: --precision f16 runs tiny-s within the official half run's error; bad values fail") {
+  // The bar of tests/test_model.cpp: twice the official forward's distance from float64 when it
+  // stores every tensor in half (tests/data/official-tiny-s/lowp.json, bench/official_lowp.py).
+  const std::string T = std::string(WAFT_TEST_DATA) + "/official-tiny-s";
+  std::ifstream lj(T + "/lowp.json");
+  const auto lowp = nlohmann::json::parse(lj);
+  const fs::path d = scratch();
+  const std::string input = "in_53x75", dir = T + "/" + input;
+  const fs::path out = d / "f16.pfm";
+  const Result r = sh("run --weights " + T + "/model.pth --config " + T + "/config.yaml --left " +
+                      dir + "/left.png --right " + dir + "/right.png --out " + out.string() +
+                      " --precision f16 --quiet");
+  REQUIRE_MESSAGE(r.rc == 0, r.output);
+  int h = 0, w = 0;
+  const std::vector<float> got = read_pfm(out.string(), h, w);
+  const NpyArray ref = read_npy(dir + "/disp_pred_f64.npy");
+  REQUIRE(ref.data.size() == got.size());
+  double mx = 0;
+  for (size_t i = 0; i < got.size(); ++i)
+    mx = std::max(mx, std::fabs(double(got[i]) - ref.data[i]));
+  const double bar =
+      lowp["cases"][input]["f16_half_emulated"]["disp_pred"]["max_abs"].get<double>();
+  MESSAGE("cli --precision f16 " << input << ": max error " << mx << " px (official half run "
+                                 << bar << ")");
+  CHECK(mx <= 2 * bar);
+  CHECK(mx > 0);  // half storage does change the result: the flag reached the engine
+  const Result bad = sh("run --weights " + T + "/model.pth --left " + dir + "/left.png --right " +
+                        dir + "/right.png --out " + (d / "bad.pfm").string() + " --precision f8");
+  CHECK(bad.rc != 0);
+  CHECK_MESSAGE(bad.output.find("--precision f8: expected f32 or f16") != std::string::npos,
+                bad.output);
+  CHECK(!fs::exists(d / "bad.pfm"));
+  fs::remove_all(d);
+}

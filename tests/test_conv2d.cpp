@@ -56,7 +56,7 @@ double tolerance(int cin, int k) {
 // small_tiles: the 32x32 tiles (64 work-items) of devices with small work-groups.
 // px: CPU pixels per work-item for 1/2/3 vectors ({0,0,0}: the device's choice).
 Graph make_graph(KernelStyle style, bool small_tiles = false, std::array<int, 3> px = {0, 0, 0}) {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   Tuning t = g.tuning();
   t.conv = style;
   t.conv_winograd = 0;  // the direct kernels, also under WAFT_WINOGRAD (tests/test_winograd.cpp)
@@ -185,7 +185,7 @@ TEST_CASE("conv2d: reads and writes channel slices, residual in place") {
 }
 
 TEST_CASE("conv2d: shape errors are reported") {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   const TensorId x = g.input("x", Shape{1, 8, 8, 4});
   const auto w = ops::upload_conv2d(g, "conv", test::random_vector(2 * 4 * 9, 1), {}, 2, 4, 3);
   const TensorId bad = g.tensor("bad", Shape{1, 7, 8, 2});

@@ -44,7 +44,7 @@ double tolerance(int cin) {
 
 // small_tiles: the 32x32 tiles (64 work-items) of devices with small work-groups.
 Graph make_graph(KernelStyle style, bool small_tiles = false) {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   Tuning t = g.tuning();
   t.conv = style;
   if (small_tiles) t.gemm_tm = t.gemm_tn = 32;
@@ -124,7 +124,7 @@ TEST_CASE("conv_transpose: reads and writes channel slices") {
 }
 
 TEST_CASE("conv_transpose: shape errors are reported") {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   const TensorId x = g.input("x", Shape{1, 3, 3, 8});
   const auto w =
       ops::upload_conv_transpose(g, "up", test::random_vector(8 * 4 * 4, 1), {}, 8, 4, 2);

@@ -65,7 +65,7 @@ TEST_CASE("convex_upsample: C in {1, 4, 41}, borders, both variants") {
   };
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
     for (const Case& k : cases) {
-      Graph g(test::device());
+      Graph g(test::device(), test::graph_options());
       set_style(g, st);
       const TensorId x = g.input("x", Shape{k.n, k.h, k.w, k.c});
       const TensorId m = g.input("mask", Shape{k.n, k.h, k.w, 36});
@@ -96,7 +96,7 @@ TEST_CASE("convex_upsample: channel ranges of fused tensors, into a channel offs
   // x = channels [1, 5) of a 6-channel tensor, the mask = channels [5, 41) of a 41-channel head
   // output, written into channels [2, 6) of a 9-channel output (the rest keeps its values).
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled}) {
-    Graph g(test::device());
+    Graph g(test::device(), test::graph_options());
     set_style(g, st);
     const int N = 2, H = 5, W = 6;
     const TensorId x = g.input("x", Shape{N, H, W, 6});

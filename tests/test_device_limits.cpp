@@ -120,7 +120,7 @@ TEST_CASE("device limits: parameters the device under test cannot take are refus
   const DeviceInfo& info = test::device()->info();
   {
     // 128x128 work-items a group: more than any OpenCL device allows.
-    Graph g(test::device());
+    Graph g(test::device(), test::graph_options());
     Tuning t = g.tuning();
     t.gemm = KernelStyle::Tiled;
     t.gemm_tm = t.gemm_tn = 512;
@@ -131,7 +131,7 @@ TEST_CASE("device limits: parameters the device under test cannot take are refus
   }
   {
     // Key blocks of 2^16 tokens: 32 MiB of local memory.
-    Graph g(test::device());
+    Graph g(test::device(), test::graph_options());
     Tuning t = g.tuning();
     t.attention = KernelStyle::Tiled;
     t.attn_block_q = 8;
@@ -144,7 +144,7 @@ TEST_CASE("device limits: parameters the device under test cannot take are refus
   }
   {
     // A node whose work-group exceeds CL_DEVICE_MAX_WORK_GROUP_SIZE.
-    Graph g(test::device());
+    Graph g(test::device(), test::graph_options());
     const TensorId x = g.input("x", Shape{1, 1, 1, 4});
     NodeDesc n;
     n.name = "too_wide";

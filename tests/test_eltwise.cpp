@@ -8,7 +8,7 @@ using namespace waft;
 
 TEST_CASE("eltwise: unary GELU/SiLU/affine and add") {
   for (Shape s : {Shape{1, 1, 1, 1}, Shape{2, 7, 5, 3}, Shape{1, 33, 17, 48}}) {
-    Graph g(test::device());
+    Graph g(test::device(), test::graph_options());
     const TensorId x = g.input("x", s), b = g.input("b", s);
     const TensorId ge = ops::gelu(g, "gelu", x), si = ops::silu(g, "silu", x);
     const TensorId af = ops::unary(g, "affine", x, ops::Act::None, 0.25f, -1.5f);

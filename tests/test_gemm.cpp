@@ -66,7 +66,7 @@ void run_case(const Case& c, const Variant& variant) {
                            std::to_string(c.k) + "x" + std::to_string(c.n),
                        variant.style == KernelStyle::Tiled))
     return;
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   set_variant(g, variant);
   const auto xv = test::random_vector(size_t(c.m) * c.k, 11);
   const auto wv = test::random_vector(size_t(c.n) * c.k, 12);  // PyTorch [out, in]
@@ -79,8 +79,8 @@ void run_case(const Case& c, const Variant& variant) {
   ops::GemmEpilogue e;
   e.act = c.act;
   if (c.scale)
-    e.scale =
-        g.constant("ls", Shape{1, 1, 1, ops::gemm_ldb(c.n)}, ops::pack_channel_vector(sv, c.n));
+    e.scale = g.constant("ls", Shape{1, 1, 1, ops::gemm_ldb(c.n)},
+                         ops::pack_channel_vector(sv, c.n), DType::F32);
   TensorId r = kNoTensor;
   if (c.residual) {
     r = g.input("r", Shape{1, 1, c.m, c.n});
@@ -162,7 +162,7 @@ TEST_CASE("gemm: heuristic tiles fit the register file and pad little") {
 TEST_CASE("gemm: writes into a channel slice and reads a channel slice") {
   // out[:, 5:5+12] = x[:, 3:3+10] W ; the rest of out keeps its values (concat without copies).
   for (const Variant& v : kVariants) {
-    Graph g(test::device());
+    Graph g(test::device(), test::graph_options());
     set_variant(g, v);
     const int m = 19, cx = 20, k = 10, n = 12, co = 30;
     const auto xv = test::random_vector(size_t(m) * cx, 21);

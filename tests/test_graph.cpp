@@ -44,7 +44,7 @@ Chain build_chain(Graph& g) {
 }  // namespace
 
 TEST_CASE("graph: planner reuses buffers only between disjoint lifetimes") {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   const Chain c = build_chain(g);
   g.compile();
   const MemoryPlan& p = g.memory_plan();
@@ -85,7 +85,7 @@ TEST_CASE("graph: results with reuse equal results without, and replays are iden
 }
 
 TEST_CASE("graph: per-node and per-family timings come from events") {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   const Chain c = build_chain(g);
   test::run_graph(g, {{c.x, test::random_vector(9 * 11 * 40, 8)}});
   const auto nodes = g.node_timings();
@@ -100,7 +100,7 @@ TEST_CASE("graph: per-node and per-family timings come from events") {
 }
 
 TEST_CASE("graph: misuse is reported, not crashed on") {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   const TensorId x = g.input("x", Shape{1, 2, 2, 4});
   CHECK_THROWS_AS(g.read(x), Error);  // before compile
   CHECK_THROWS_AS(g.tensor("bad", Shape{1, 0, 2, 2}), Error);
@@ -178,7 +178,7 @@ TEST_CASE("graph: a constant pool shares weight buffers between graphs of differ
 }
 
 TEST_CASE("graph: views reshape and slice batches, and keep their base alive") {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   const Shape s{2, 3, 4, 8};  // one image = 96 floats = 384 bytes, a multiple of PoCL's alignment
   const TensorId x = g.input("x", s);
   const TensorId a = ops::gelu(g, "a", x);

@@ -52,7 +52,7 @@ TEST_CASE("image: the 16-padder split") {
 TEST_CASE("image: normalise and pad, interleaved into the encoder batch over stale data") {
   for (Shape s : {Shape{1, 85, 117, 3}, Shape{1, 32, 48, 3}, Shape{2, 5, 3, 3}}) {
     const ops::Padding p = ops::pad_to_multiple(s.h, s.w);
-    Graph g(test::device());
+    Graph g(test::device(), test::graph_options());
     const TensorId left = g.input("left", s), right = g.input("right", s);
     // The batch [b0-left, b0-right, b1-left, ...], prefilled with garbage: the kernel must
     // write the padding zeros itself.
@@ -84,7 +84,7 @@ TEST_CASE("image: unpad/crop and zero-pad, both variants") {
       if (test::skip_large(double(ps.numel()), "unpad/crop " + ps.str())) continue;
       const Shape fs{1, 7, 5, c};
       const ops::Padding q{2, 0, 3, 1};  // arbitrary sides
-      Graph g(test::device());
+      Graph g(test::device(), test::graph_options());
       set_style(g, st);
       const TensorId padded = g.input("padded", ps), f = g.input("f", fs);
       const TensorId un = ops::unpad(g, "unpad", padded, p);

@@ -22,6 +22,7 @@ std::vector<float> make_input(const Shape& s, unsigned seed) {
     else
       v[i] = 3.f + 1e-3f * v[i];
   }
+  test::round_to_storage(v);
   return v;
 }
 
@@ -57,7 +58,7 @@ Ref instance_norm_ref(const std::vector<float>& x, const Shape& s, double eps, b
 }
 
 void run_case(const Shape& s, bool silu, unsigned seed) {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   const TensorId x = g.input("x", s);
   const TensorId st = ops::instance_norm_stats(g, "in", x, 1e-5f);
   const TensorId y =
@@ -105,7 +106,7 @@ TEST_CASE("instancenorm: shapes, tiny variances, SiLU on and off") {
 }
 
 TEST_CASE("instancenorm: statistics shape errors are reported") {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   const TensorId x = g.input("x", Shape{1, 4, 4, 8});
   const TensorId z = g.input("z", Shape{1, 4, 4, 6});
   const TensorId st = ops::instance_norm_stats(g, "in", z, 1e-5f);

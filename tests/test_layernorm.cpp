@@ -25,10 +25,11 @@ std::vector<float> layer_norm_ref(const std::vector<float>& x, const std::vector
 }
 
 void run_case(int n, int t, int c, float offset, float spread, unsigned seed) {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   const Shape s{n, 1, t, c};
   auto xv = test::random_vector(s.numel(), seed, -spread, spread);
   for (float& v : xv) v += offset;
+  test::round_to_storage(xv);
   const auto wv = test::random_vector(c, seed + 1, 0.5f, 1.5f);
   const auto bv = test::random_vector(c, seed + 2);
   const TensorId x = g.input("x", s);
@@ -59,7 +60,7 @@ TEST_CASE("layernorm: large mean, small spread (variance accuracy)") {
 }
 
 TEST_CASE("layernorm: shape errors are reported") {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   const TensorId x = g.input("x", Shape{1, 1, 4, 8});
   const auto w =
       ops::upload_layer_norm(g, "ln", std::vector<float>(6, 1.f), std::vector<float>(6, 0.f));

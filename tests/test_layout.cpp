@@ -7,7 +7,7 @@ using namespace waft;
 TEST_CASE("layout: copy3d drops the class token and lays batches side by side on channels") {
   for (auto [N, h, w, C] :
        {std::tuple{2, 3, 5, 64}, std::tuple{2, 1, 1, 7}, std::tuple{2, 4, 6, 384}}) {
-    Graph g(test::device());
+    Graph g(test::device(), test::graph_options());
     const int T = 1 + h * w;
     const TensorId tok = g.input("tok", Shape{N, 1, T, C});
     const TensorId fm = g.tensor("fm", Shape{N, h, w, C});
@@ -34,7 +34,7 @@ TEST_CASE("layout: copy3d drops the class token and lays batches side by side on
 }
 
 TEST_CASE("layout: assemble_tokens puts the class token first and adds the positional embedding") {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   const int N = 2, h = 3, w = 4, C = 20, T = 1 + h * w;
   const TensorId cls = g.input("cls", Shape{1, 1, 1, C});
   const TensorId patch = g.input("patch", Shape{N, h, w, C});

@@ -126,6 +126,57 @@ void check_fixture(const std::string& root) {
   }
 }
 
+// Half storage (--precision f16) against the same float64 references. The bar is the official
+// code's own run with every tensor stored in half and every op computed in float32 (mode
+// f16_half_emulated of bench/official_lowp.py, recorded per input in `lowp`): the same numerics
+// as ours with rounding at other places, so the disparities (final and per iteration) may be at
+// most kHalfFactor times as far from float64 as it, in largest and in mean absolute error. (The
+// official bf16 autocast, what its demo runs on a GPU, lands 4-7 times farther still.)
+constexpr double kHalfFactor = 2;
+
+void check_fixture_half(const std::string& root, const std::string& lowp_path) {
+  std::ifstream lj(lowp_path);
+  REQUIRE_MESSAGE(lj.good(), "cannot read " << lowp_path);
+  const auto lowp = nlohmann::json::parse(lj);
+  auto model = WaftModel::load(test::device(), root + "/model.pth", [&] {
+    LoadOptions lo;
+    lo.config_path = root + "/config.yaml";
+    return lo;
+  }());
+  model->set_storage(DType::F16);
+  int inputs = 0;
+  for (const auto& [input, modes] : lowp["cases"].items()) {
+    const std::string dir = root + "/" + input;
+    if (test::small_shapes() && inputs > 0) break;
+    ++inputs;
+    const RgbImage left = load_rgb(dir + "/left.png"), right = load_rgb(dir + "/right.png");
+    WaftGraph graph(*model, left.height, left.width);
+    const WaftOutputs out = graph.run(left.data, right.data);
+    const auto& bar = modes.at("f16_half_emulated");
+    auto compare = [&](const std::string& n, const std::vector<float>& got) {
+      const auto ref = read_npy(dir + "/" + n + "_f64.npy").data;
+      REQUIRE(got.size() == ref.size());
+      double max_abs = 0, mean_abs = 0;
+      for (size_t i = 0; i < got.size(); ++i) {
+        const double e = std::fabs(double(got[i]) - ref[i]);
+        max_abs = std::max(max_abs, std::isnan(e) ? INFINITY : e);
+        mean_abs += e;
+      }
+      mean_abs /= double(got.size());
+      const double bar_max = bar.at(n).at("max_abs").get<double>();
+      const double bar_mean = bar.at(n).at("mean_abs").get<double>();
+      MESSAGE(input << " " << n << " f16 storage: max abs err " << max_abs << " (official half "
+                    << bar_max << "), mean " << mean_abs << " (official half " << bar_mean << ")");
+      CHECK(max_abs <= kHalfFactor * bar_max);
+      CHECK(mean_abs <= kHalfFactor * bar_mean);
+    };
+    compare("disp_pred", out.disparity);
+    for (size_t t = 0; t < out.iter_disparity.size(); ++t)
+      compare("delta_disp_preds_" + std::to_string(t), out.iter_disparity[t]);
+  }
+  CHECK(inputs > 0);
+}
+
 }  // namespace
 
 TEST_CASE("model: official tiny-s (committed) end to end against float64") {
@@ -139,4 +190,19 @@ TEST_CASE("model: official tiny-a (Middlebury crops, ../shared) end to end again
     return;
   }
   check_fixture(root);
+}
+
+TEST_CASE("model: official tiny-s with half storage against float64 and the official half run") {
+  const std::string root = test::data_dir() + "/official-tiny-s";
+  check_fixture_half(root, root + "/lowp.json");
+}
+
+TEST_CASE("model: official tiny-a with half storage (Middlebury crops, ../shared)") {
+  const std::string root = std::string(WAFT_SHARED_DIR) + "/fixtures/official-tiny-a";
+  if (!fs::exists(root + "/model.pth")) {
+    MESSAGE("skipped: " << root << " is absent");
+    return;
+  }
+  // The official half run's errors on these crops (numbers only; the crops stay in ../shared).
+  check_fixture_half(root, test::data_dir() + "/official-tiny-a-lowp.json");
 }

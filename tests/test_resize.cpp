@@ -91,7 +91,7 @@ TEST_CASE("resize: bilinear align_corners=True, shapes and edges, both variants"
   };
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
     for (const Case& k : cases) {
-      Graph g(test::device());
+      Graph g(test::device(), test::graph_options());
       set_style(g, st);
       const TensorId x = g.input("x", k.in);
       const TensorId y = ops::resize_bilinear(g, "up", x, k.ho, k.wo);
@@ -108,7 +108,7 @@ TEST_CASE("resize: bilinear align_corners=True, shapes and edges, both variants"
 
 TEST_CASE("resize: bilinear into a channel offset keeps the other channels") {
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled}) {
-    Graph g(test::device());
+    Graph g(test::device(), test::graph_options());
     set_style(g, st);
     const Shape in{2, 7, 5, 19};
     const TensorId x = g.input("x", in);
@@ -130,7 +130,7 @@ TEST_CASE("resize: bicubic pos-embed (37x37 -> h x w, ratio 37/(h+0.1)), both va
   const auto grid = test::random_vector(37 * 37 * C, 41);
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
     for (auto [h, w] : sizes) {
-      Graph g(test::device());
+      Graph g(test::device(), test::graph_options());
       set_style(g, st);
       const TensorId x = g.input("grid", Shape{1, 37, 37, C});
       const float rh = ops::pos_embed_ratio(h), rw = ops::pos_embed_ratio(w);
@@ -154,7 +154,7 @@ TEST_CASE("resize: bicubic between grids stored inside token sequences") {
   const float rh = ops::bicubic_ratio(double(ho) / hi * 1.01),
               rw = ops::bicubic_ratio(double(wo) / wi * 0.97);
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled}) {
-    Graph g(test::device());
+    Graph g(test::device(), test::graph_options());
     set_style(g, st);
     const TensorId x = g.input("x", Shape{2, 1, 1 + hi * wi, C});
     const TensorId out = g.input("out", Shape{2, 1, 1 + ho * wo, C});

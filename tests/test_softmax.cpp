@@ -36,7 +36,7 @@ const Logits kRanges[] = {{"[-4,4]", -4.f, 4.f},
 TEST_CASE("softmax: over all channels and over a channel range") {
   for (const Logits& lg : kRanges)
     for (Shape s : {Shape{1, 1, 1, 1}, Shape{2, 7, 9, 41}, Shape{1, 5, 3, 64}}) {
-      Graph g(test::device());
+      Graph g(test::device(), test::graph_options());
       const TensorId x = g.input("x", s);
       const TensorId all = ops::softmax_channels(g, "sm", x);
       // A sub-range written into the middle of a wider tensor.
@@ -65,7 +65,7 @@ TEST_CASE("softmax: over all channels and over a channel range") {
 
 TEST_CASE("softmax: in place") {
   const Shape s{1, 6, 5, 41};
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   const TensorId x = g.input("x", s);
   ops::softmax_channels_into(g, "sm", x, {}, x, 0);
   g.mark_output(x);
@@ -84,7 +84,7 @@ TEST_CASE("softmax: soft-argmax over 41 bins and the uncertainty pick") {
   const float step = ops::soft_argmax_step(800.0 / 2, bins);  // MAX_DISP/2 at half resolution
   for (const Logits& lg : kRanges)
     for (Shape s : {Shape{1, 1, 1, bins}, Shape{2, 9, 7, bins}, Shape{1, 17, 31, bins}}) {
-      Graph g(test::device());
+      Graph g(test::device(), test::graph_options());
       const TensorId x = g.input("x", s);
       const TensorId d = ops::soft_argmax(g, "disp", x, step);
       // The uncertainty: softmax over channels [0, 2) of a 4-channel info tensor, channel 0,

@@ -60,7 +60,7 @@ TEST_CASE("warp: disparity cases, shapes and both variants") {
   };
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
     for (const Case& k : cases) {
-      Graph g(test::device());
+      Graph g(test::device(), test::graph_options());
       set_style(g, st);
       const Shape ds{k.s.n, k.s.h, k.s.w, 1};
       const TensorId f = g.input("f", k.s), d = g.input("d", ds);
@@ -82,7 +82,7 @@ TEST_CASE("warp: into a channel offset, disparity from a channel of a wider tens
   // The delta_proj input [fmap1 (C), warped (C), net (C), disp (1)] with C = 5: warp into
   // channels [5, 10) reading the disparity from channel 15 of the same-layout tensor d.
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled}) {
-    Graph g(test::device());
+    Graph g(test::device(), test::graph_options());
     set_style(g, st);
     const Shape fs{2, 6, 9, 5}, cs{2, 6, 9, 16};
     const TensorId f = g.input("f", fs), d = g.input("d", cs), out = g.input("out", cs);
@@ -99,7 +99,7 @@ TEST_CASE("warp: into a channel offset, disparity from a channel of a wider tens
 }
 
 TEST_CASE("warp: a single row or column is refused") {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   const TensorId f1 = g.input("f1", Shape{1, 1, 8, 4}), d1 = g.input("d1", Shape{1, 1, 8, 1});
   const TensorId f2 = g.input("f2", Shape{1, 8, 1, 4}), d2 = g.input("d2", Shape{1, 8, 1, 1});
   CHECK_THROWS_AS(ops::disp_warp(g, "warp1", f1, d1), Error);

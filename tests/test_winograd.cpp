@@ -75,7 +75,7 @@ double tolerance(int cin, int m) {
 // m: 0 = the direct conv2d_cpu (for the error ratio in the messages), else F(m x m, 3x3).
 // narrow: the AVX2 micro-kernel (6 tiles x 16 channels).
 test::Diff run_case(const Case& c, int m, bool narrow) {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   Tuning t = g.tuning();
   t.conv = KernelStyle::CPU;
   t.conv_winograd = m;
@@ -174,7 +174,7 @@ TEST_CASE("winograd: error against the direct kernel on a ResNet-block shape") {
 }
 
 TEST_CASE("winograd: other strides and kernels keep the direct kernel") {
-  Graph g(test::device());
+  Graph g(test::device(), test::graph_options());
   Tuning t = g.tuning();
   t.conv = KernelStyle::CPU;
   t.conv_winograd = 4;

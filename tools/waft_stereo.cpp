@@ -63,6 +63,9 @@ Device options (run, eval, video):
                       the first CPU device (PoCL)
   --max-mem MiB       device memory to plan for (default: 90 % of the device's); an input that
                       does not fit is tiled automatically, with a notice
+  --precision P       storage of weights and activations on the device: f32 (default) or f16
+                      (IEEE half, arithmetic in float: half the device memory and traffic, a
+                      small loss of accuracy; any OpenCL 1.2 device)
   --quiet             no progress lines
 
 Environment:
@@ -223,9 +226,10 @@ struct Flags {
   std::string dataset, root, split, json, csv;
   int max_pairs = 0;
   bool half = false, quiet = false;
-  std::string arch;                // tune --arch
-  int size_h = 544, size_w = 960;  // tune --size
-  bool force = false;              // tune --force
+  Precision precision = Precision::F32;  // --precision
+  std::string arch;                      // tune --arch
+  int size_h = 544, size_w = 960;        // tune --size
+  bool force = false;                    // tune --force
   ModelOptions model;
 };
 
@@ -234,7 +238,7 @@ Flags parse(const std::vector<std::string>& args) {
   f.cmd = args[0];
   // Which flags each command accepts: anything else is an error that names it.
   const std::vector<std::string> model = {"--config", "--iters", "--max-disp", "--lora-alpha"};
-  const std::vector<std::string> device = {"--device", "--max-mem", "--quiet"};
+  const std::vector<std::string> device = {"--device", "--max-mem", "--precision", "--quiet"};
   std::map<std::string, std::vector<std::string>> accepted = {
       {"run",
        {"--left", "--right", "--weights", "-o", "--out", "--output", "--vis", "--uncertainty",
@@ -354,6 +358,13 @@ Flags parse(const std::vector<std::string>& args) {
     } else if (a == "--max-mem") {
       f.max_mem_mib = parse_double(a, value());
       if (!(f.max_mem_mib > 0)) throw Error("--max-mem must be positive (MiB)");
+    } else if (a == "--precision") {
+      const std::string v = value();
+      try {
+        f.precision = parse_precision(v);
+      } catch (const Error&) {
+        throw Error("--precision " + v + ": expected f32 or f16");
+      }
     } else if (a == "--uncertainty")
       f.uncertainty = value();
     else if (a == "--save-iters")
@@ -463,6 +474,7 @@ EngineOptions engine_options(const Flags& f) {
   eo.tile_width = f.tile_w;
   eo.scales = !f.hierarchy.empty() ? f.hierarchy : std::vector<double>{f.scale > 0 ? f.scale : 1.0};
   eo.max_device_mib = f.max_mem_mib;
+  eo.precision = f.precision;
   return eo;
 }
 

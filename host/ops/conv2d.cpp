@@ -258,7 +258,7 @@ void conv2d_into(Graph& g, const std::string& name, TensorId x, int x_offset,
   }
   node.flops = 2.0 * M * Cout * Cin * K * K;
   node.fused_ops = (w.bias != kNoTensor) + (e.act != Act::None) + (e.residual != kNoTensor);
-  node.fused_bytes = node.fused_ops * 2.0 * M * Cout * sizeof(float);
+  node.fused_bytes = node.fused_ops * 2.0 * M * Cout * g.storage_bytes();
   g.add_node(std::move(node));
 }
 

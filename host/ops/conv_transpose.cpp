@@ -102,7 +102,7 @@ void conv_transpose_into(Graph& g, const std::string& name, TensorId x, int x_of
   }
   node.flops = 2.0 * M * Cin * K * K * Cout;
   node.fused_ops = (w.bias != kNoTensor) + (act != Act::None);
-  node.fused_bytes = node.fused_ops * 2.0 * M * K * K * Cout * sizeof(float);
+  node.fused_bytes = node.fused_ops * 2.0 * M * K * K * Cout * g.storage_bytes();
   g.add_node(std::move(node));
 }
 

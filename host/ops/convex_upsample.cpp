@@ -58,7 +58,7 @@ void convex_upsample_into(Graph& g, const std::string& name, TensorId x, Channel
   node.flops = pixels * (4.0 * 9 * 4 + 4.0 * 9 * 2 * C);  // softmaxes + blends
   // The mask's 0.25 scale and its softmax over the 9 neighbours, done in the blend.
   node.fused_ops = 2;
-  node.fused_bytes = 2 * 2.0 * pixels * 36 * sizeof(float);
+  node.fused_bytes = 2 * 2.0 * pixels * 36 * g.storage_bytes();
   g.add_node(std::move(node));
 }
 

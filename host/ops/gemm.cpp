@@ -210,7 +210,7 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
                Arg::in(w.w),
                Arg::integer(w.panel ? w.panel : gemm_ldb(N)),
                Arg::in(w.bias != kNoTensor ? w.bias : dummy),
-               Arg::in(e.scale != kNoTensor ? e.scale : dummy),
+               e.scale != kNoTensor ? Arg::in_f32(e.scale) : Arg::in(dummy),
                Arg::in(e.residual != kNoTensor ? e.residual : dummy),
                Arg::integer(0),
                Arg::integer(ldr),
@@ -242,7 +242,7 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
   node.flops = 2.0 * M * N * K;
   node.fused_ops = (w.bias != kNoTensor) + (e.act != Act::None) + (e.scale != kNoTensor) +
                    (e.residual != kNoTensor);
-  node.fused_bytes = node.fused_ops * 2.0 * M * N * sizeof(float);
+  node.fused_bytes = node.fused_ops * 2.0 * M * N * g.storage_bytes();
   g.add_node(std::move(node));
 }
 

@@ -20,18 +20,19 @@ TensorId instance_norm_stats(Graph& g, const std::string& name, TensorId x, floa
   const int HW = hw_of(s), C = s.c;
   const int nblocks = ceil_div(HW, kInstanceNormBlock);
   const size_t chunks = size_t(ceil_div(C, kChunk));
-  const TensorId stats = g.tensor(name + ".stats", Shape{s.n, 1, 1, 2 * C});
+  // Float whatever the storage (kernels/instancenorm.cl says why).
+  const TensorId stats = g.tensor(name + ".stats", Shape{s.n, 1, 1, 2 * C}, DType::F32);
   // A map that fits one block writes the final statistics from the first kernel.
   const bool single = nblocks == 1;
   const TensorId partial =
-      single ? stats : g.tensor(name + ".partial", Shape{s.n, 1, nblocks, 2 * C});
+      single ? stats : g.tensor(name + ".partial", Shape{s.n, 1, nblocks, 2 * C}, DType::F32);
 
   NodeDesc part;
   part.name = name + (single ? ".stats" : ".partial");
   part.family = "instancenorm";
   part.kernel = "instnorm_partial";
   part.args = {Arg::in(x),
-               Arg::out(partial),
+               Arg::out_f32(partial),
                Arg::integer(HW),
                Arg::integer(C),
                Arg::integer(kInstanceNormBlock),
@@ -47,8 +48,8 @@ TensorId instance_norm_stats(Graph& g, const std::string& name, TensorId x, floa
     comb.name = name + ".stats";
     comb.family = "instancenorm";
     comb.kernel = "instnorm_combine";
-    comb.args = {Arg::in(partial),
-                 Arg::out(stats),
+    comb.args = {Arg::in_f32(partial),
+                 Arg::out_f32(stats),
                  Arg::integer(HW),
                  Arg::integer(C),
                  Arg::integer(kInstanceNormBlock),
@@ -74,13 +75,13 @@ TensorId instance_norm_apply(Graph& g, const std::string& name, TensorId x, Tens
   node.family = "instancenorm";
   node.kernel = "instnorm_apply";
   node.options = "-DACT=" + std::to_string(static_cast<int>(act));
-  node.args = {Arg::in(x), Arg::in(stats), Arg::out(y), Arg::integer(HW), Arg::integer(s.c)};
+  node.args = {Arg::in(x), Arg::in_f32(stats), Arg::out(y), Arg::integer(HW), Arg::integer(s.c)};
   node.local = {1, kApplyGroup, 1};
   node.global = {size_t(ceil_div(s.c, kChunk)), round_up(ceil_div(HW, kApplyPixels), kApplyGroup),
                  size_t(s.n)};
   node.flops = (act == Act::None ? 2.0 : 6.0) * s.numel();
   node.fused_ops = act != Act::None;
-  node.fused_bytes = node.fused_ops * 2.0 * s.numel() * sizeof(float);
+  node.fused_bytes = node.fused_ops * 2.0 * s.numel() * g.storage_bytes();
   g.add_node(std::move(node));
   return y;
 }

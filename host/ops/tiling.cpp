@@ -27,7 +27,7 @@ void crop_at(Graph& g, const std::string& name, TensorId src, TensorId origin, T
   require(g.shape(origin).numel() == 3, "crop_at", name,
           "origin is not (row, column, multiplicity)");
   NodeDesc n = grid_node(name, "crop_at", d.c, d.w, d.h);
-  n.args = {Arg::in(src),      Arg::integer(s.w), Arg::in(origin),  Arg::out(dst),
+  n.args = {Arg::in(src),      Arg::integer(s.w), Arg::in_f32(origin), Arg::out(dst),
             Arg::integer(d.h), Arg::integer(d.w), Arg::integer(d.c)};
   g.add_node(std::move(n));
 }
@@ -40,25 +40,28 @@ void blend_at(Graph& g, const std::string& name, TensorId tile, TensorId window,
   require(w.h == t.h && w.w == t.w && w.c == 1, "blend_at", name,
           "window " + w.str() + " is not [th, tw, 1]");
   NodeDesc n = grid_node(name, "blend_at", t.c, t.w, t.h);
-  n.args = {Arg::in(tile),     Arg::in(window),   Arg::in(origin),   Arg::inout(acc),
-            Arg::integer(a.w), Arg::integer(t.h), Arg::integer(t.w), Arg::integer(t.c)};
+  n.args = {Arg::in(tile),     Arg::in(window),   Arg::in_f32(origin), Arg::inout_f32(acc),
+            Arg::integer(a.w), Arg::integer(t.h), Arg::integer(t.w),   Arg::integer(t.c)};
   n.flops = 2.0 * t.numel();
   g.add_node(std::move(n));
 }
 
-void divide_by(Graph& g, const std::string& name, TensorId x, TensorId w) {
+TensorId divide_by(Graph& g, const std::string& name, TensorId x, TensorId w) {
   const Shape s = g.shape(x);
   require(g.shape(w).pixels() == s.pixels() && g.shape(w).c == 1, "divide_by", name,
           "weights " + g.shape(w).str() + " do not match " + s.str());
+  const TensorId y = g.tensor(name, s);
   NodeDesc n;
   n.name = name;
   n.family = "tiling";
   n.kernel = "divide_by";
-  n.args = {Arg::inout(x), Arg::in(w), Arg::integer(int(s.pixels())), Arg::integer(s.c)};
+  n.args = {Arg::in_f32(x), Arg::in_f32(w), Arg::out(y), Arg::integer(int(s.pixels())),
+            Arg::integer(s.c)};
   n.global = {round_up(s.c, kLocalC), s.pixels()};
   n.local = {kLocalC, 1};
   n.flops = double(s.numel());
   g.add_node(std::move(n));
+  return y;
 }
 
 void zero(Graph& g, const std::string& name, TensorId x) {
@@ -67,7 +70,7 @@ void zero(Graph& g, const std::string& name, TensorId x) {
   n.name = name;
   n.family = "tiling";
   n.kernel = "zero";
-  n.args = {Arg::out(x), Arg::integer(count)};
+  n.args = {Arg::out_f32(x), Arg::integer(count)};
   const size_t group = group_1d(g, 256);
   n.global = {round_up(count, group)};
   n.local = {group};

@@ -96,9 +96,10 @@ std::vector<float> winograd_transform_weight(const std::vector<float>& w, int co
 TensorId upload_winograd_weight(Graph& g, const std::string& name, const std::vector<float>& w,
                                 int cout, int cin, int m) {
   const int nv = winograd_vectors(g.tuning(), cout), cn = 16 * nv;
+  // Float whatever the storage (kernels/winograd.cl: U's entries go below half's normal range).
   return g.constant(name + ".winograd" + std::to_string(m),
                     Shape{ceil_div(cout, cn), winograd_alpha2(m), c16(cin), cn},
-                    winograd_transform_weight(w, cout, cin, m, nv));
+                    winograd_transform_weight(w, cout, cin, m, nv), DType::F32);
 }
 
 void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_offset,
@@ -161,7 +162,7 @@ void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_
                  " -DACT=" + std::to_string(static_cast<int>(e.act)) +
                  " -DNV=" + std::to_string(nv) + " -DRM=" + std::to_string(rm) +
                  " -DWM=" + std::to_string(m);
-  const TensorId dummy = w.winograd;  // a valid buffer for operands the variant never reads
+  const TensorId dummy = x;  // a valid buffer for operands the variant never reads
   const bool in_place = e.residual == out;
   node.args = {Arg::integer(xs.n),
                Arg::integer(xs.h),
@@ -173,7 +174,7 @@ void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_
                Arg::in(x),
                Arg::integer(x_offset),
                Arg::integer(xs.c),
-               Arg::in(w.winograd),
+               Arg::in_f32(w.winograd),
                Arg::in(w.bias != kNoTensor ? w.bias : dummy),
                Arg::in(e.residual != kNoTensor ? e.residual : dummy),
                Arg::integer(e.residual_offset),
@@ -188,7 +189,7 @@ void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_
   const size_t M = xs.pixels();
   node.flops = 2.0 * M * Cout * Cin * 9;
   node.fused_ops = (w.bias != kNoTensor) + (e.act != Act::None) + (e.residual != kNoTensor);
-  node.fused_bytes = node.fused_ops * 2.0 * M * Cout * sizeof(float);
+  node.fused_bytes = node.fused_ops * 2.0 * M * Cout * g.storage_bytes();
   g.add_node(std::move(node));
 }
 

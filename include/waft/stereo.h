@@ -67,7 +67,11 @@ typedef struct waft_engine_options {
   int tile_width;
   double max_device_mib; /* memory to plan for; 0: 90 % of the device's (then tiles) */
   int profile;           /* non-zero: per-stage device times in results */
+  int precision; /* storage of weights and activations: WAFT_PRECISION_F32 or WAFT_PRECISION_F16
+                    (half storage, float arithmetic: half the device memory) */
 } waft_engine_options;
+#define WAFT_PRECISION_F32 0
+#define WAFT_PRECISION_F16 1
 
 WAFT_API waft_engine_options waft_engine_options_default(void);
 WAFT_API waft_status waft_engine_create_ex(const waft_model* model,

@@ -94,6 +94,14 @@ class WAFT_API Model {
 
 // ---- engines -------------------------------------------------------------------------------
 
+// Storage of weights and activations on the device. F16 stores them as IEEE half (vload_half /
+// vstore_half, core OpenCL 1.2: every device has it) and computes in float: half the device memory
+// and memory traffic, at a small cost in accuracy (bench/RESULTS.md states it).
+enum class Precision { F32, F16 };
+// "f32" / "f16" (also "float32", "float16", "half"); throws naming the value otherwise.
+WAFT_API Precision parse_precision(const std::string& name);
+WAFT_API const char* precision_name(Precision p);
+
 struct EngineOptions {
   std::string device;  // index or case-insensitive name substring; "": WAFT_DEVICE, else the
                        // first GPU, else the first CPU device
@@ -102,6 +110,7 @@ struct EngineOptions {
   double max_device_mib = 0;  // memory to plan for (0: 90 % of the device's); inputs that do
                               // not fit are tiled automatically (a notice in Result::notices)
   bool profile = true;        // per-stage device timings (OpenCL events)
+  Precision precision = Precision::F32;  // storage of weights and activations
 };
 
 struct StageTime {

@@ -223,7 +223,8 @@ struct Engine {
 
 std::unique_ptr<Engine> make_engine(const Model& model, const std::string& device, int tile_height,
                                     int tile_width, const std::vector<double>& scales,
-                                    double max_mem_mib, bool profile) {
+                                    double max_mem_mib, bool profile,
+                                    const std::string& precision) {
   ws::EngineOptions o;
   o.device = device;
   o.tile_height = tile_height;
@@ -231,6 +232,11 @@ std::unique_ptr<Engine> make_engine(const Model& model, const std::string& devic
   o.scales = scales;
   o.max_device_mib = max_mem_mib;
   o.profile = profile;
+  try {
+    o.precision = ws::parse_precision(precision);
+  } catch (const waft::Error& e) {
+    raise(PyExc_ValueError, e.what());
+  }
   try {
     nb::gil_scoped_release unlocked;  // opening the device and uploading weights
     return std::make_unique<Engine>(ws::Engine(model.model, o));
@@ -500,7 +506,7 @@ NB_MODULE(_waft_stereo, m) {
   nb::class_<Engine>(m, "Engine")
       .def_static("create", &make_engine, nb::arg("model"), nb::arg("device"),
                   nb::arg("tile_height"), nb::arg("tile_width"), nb::arg("scales"),
-                  nb::arg("max_mem_mib"), nb::arg("profile"))
+                  nb::arg("max_mem_mib"), nb::arg("profile"), nb::arg("precision"))
       .def_prop_ro("device", [](const Engine& s) { return describe_device(s.engine.device()); })
       .def("prepare", &prepare, nb::arg("height"), nb::arg("width"), nb::arg("warm_start"))
       .def("run", &run, nb::arg("left"), nb::arg("right"), nb::arg("disp_init").none(),

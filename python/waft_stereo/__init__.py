@@ -284,6 +284,9 @@ class Engine:
         max_mem_mib: device memory to plan for (None: 90 % of the device's); inputs that do
             not fit are tiled automatically, with a notice in :attr:`Result.notices`.
         profile: time each stage on the device (:attr:`Result.stage_ms`).
+        precision: storage of weights and activations on the device, ``"f32"`` or ``"f16"``
+            (IEEE half, arithmetic in float: half the device memory, a small loss of accuracy;
+            every OpenCL device).
 
     Raises:
         ValueError: an option is out of range. Error: no such device, or the device failed.
@@ -298,6 +301,7 @@ class Engine:
         hierarchical: Optional[Sequence[float]] = None,
         max_mem_mib: Optional[float] = None,
         profile: bool = True,
+        precision: str = "f32",
     ) -> None:
         if not isinstance(model, Model):
             raise TypeError(f"model must be a waft_stereo.Model, not {type(model).__name__}")
@@ -327,6 +331,7 @@ class Engine:
             scales,
             0.0 if max_mem_mib is None else float(max_mem_mib),
             bool(profile),
+            str(precision),
         )
         self.model = model
         self.device = Device._from(self._native.device)

@@ -54,6 +54,7 @@ class Engine:
         scales: List[float],
         max_mem_mib: float,
         profile: bool,
+        precision: str,
     ) -> Engine: ...
     @property
     def device(self) -> Dict[str, object]: ...

@@ -59,6 +59,25 @@ def test_safetensors_match_official_float64(model, tmp_path):
     check_parity(ws.Engine(converted), ".safetensors")
 
 
+def test_half_storage_within_the_official_half_run(model):
+    # The bar of tests/test_model.cpp: twice the official forward's distance from float64 when
+    # it stores every tensor in half (tests/data/official-tiny-s/lowp.json).
+    import json
+
+    lowp = json.loads((TINY / "lowp.json").read_text())
+    half = ws.Engine(model, precision="f16")
+    for name in INPUTS:
+        left, right = pair(name)
+        err = float(np.abs(half.run(left, right).disparity.astype(np.float64) -
+                           reference(name)).max())
+        bar = lowp["cases"][name]["f16_half_emulated"]["disp_pred"]["max_abs"]
+        print(f"python f16 {name}: max |disparity - official float64| = {err:.3g} px "
+              f"(official half run {bar:.3g})")
+        assert 0 < err <= 2 * bar
+    with pytest.raises(ValueError, match="expected f32 or f16"):
+        ws.Engine(model, precision="int8")
+
+
 def test_uint8_float32_and_strided_inputs_agree(engine):
     left, right = pair("in_64x96")
     want = engine.run(left, right).disparity

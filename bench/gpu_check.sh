@@ -142,7 +142,7 @@ printf '%s\n' "${STEPS[@]}" > "$OUT/steps.tsv"
 # summary.json, written with nothing beyond coreutils and awk (the GPU machine may lack Python).
 {
   esc() { sed 's/\\/\\\\/g; s/"/\\"/g; s/\t/ /g' | awk 'BEGIN { ORS = "" } NR > 1 { print "\\n" } { print }'; }
-  dev="$(sed -n '1,/^ *kernel styles/p' "$OUT/devices.txt" 2>/dev/null | head -40 | esc)"
+  dev="$(sed -n '1,/^ *kernel styles/p' "$OUT/devices.txt" 2>/dev/null | sed -n 1,40p | esc)"
   echo "{"
   echo "  \"build\": \"$(echo "$BUILD" | esc)\","
   echo "  \"device_spec\": \"${WAFT_DEVICE:-}\","

@@ -111,7 +111,7 @@ run() {  # run NAME OCLGRIND_OPTIONS... -- TEST_CASES
   echo "test_oclgrind: $name ($((SECONDS - t0)) s): exit $rc; $summary"
   if [ $rc != 0 ]; then
     failed=1
-    grep -a -B2 -A6 'ERROR\|FAILED' "$out" | head -60
+    grep -a -B2 -A6 'ERROR\|FAILED' "$out" | sed -n 1,60p  # sed reads to the end: no SIGPIPE
   fi
   if [ -s "$log" ]; then
     failed=1
@@ -120,7 +120,9 @@ run() {  # run NAME OCLGRIND_OPTIONS... -- TEST_CASES
   fi
 }
 start=$SECONDS
-oclgrind --version | head -n 2
+# sed, not head: head exits after two lines and oclgrind, still writing, dies of SIGPIPE, which
+# pipefail makes this stage's exit status (141; seen once in .ci/run).
+oclgrind --version | sed -n 1,2p
 run kernels_races --data-races --check-api -- "$KERNELS"
 run kernels_small_gpu --check-api --local-mem-size 16384 --max-wgsize 256 -- "$KERNELS"
 # Half storage (vload_half/vstore_half at every width and offset, 2-byte accesses) under the

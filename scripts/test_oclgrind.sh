@@ -21,7 +21,8 @@
 # writes its messages to a --log file, which must stay empty) or failed assertion fails the stage.
 # Measured 2026-12-15 on the 2-core machine: idle, in .ci/run on a fresh clone, 103 s, 77 s and
 # 401 s (581 s in all); while other builds ran (load average about 10) 481 s, 401 s and 1613 s.
-# No Oclgrind report; tiny-s 32x48 disparity within 4.3e-5 px of the official float64.
+# No Oclgrind report; tiny-s 32x48 disparity within 4.3e-5 px of the official float64. With the
+# half-storage run (3.), in .ci/run on a fresh clone: 117, 79, 80 and 430 s (706 s in all).
 #
 # Oclgrind 21.10 bug, worked around in tests/test_main.cpp: an OpenCL call made after exit() has
 # begun (from a static destructor or an atexit handler) writes into freed memory. Its runtime

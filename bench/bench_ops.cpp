@@ -11,6 +11,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "host/device.hpp"
@@ -52,6 +53,7 @@ Options:
   --repeat N        timed runs (default 5); the median is reported
   --style cpu|tiled force the kernel style (default: the device's)
   --gemm-tile RxC   CPU GEMM micro-tile, R in 1..12 rows, C in {16, 32, 48, 64} columns
+  --attn-block QxK  CPU attention blocking: Q in {4, 8, 12} queries x K in {16, 32} keys
   --winograd M      conv3x3: also Winograd F(M x M, 3x3), M = 2 or 4, timed interleaved with
                     the direct kernel (GFLOP/s are direct-equivalent: direct FLOPs / time)
 )";
@@ -65,8 +67,9 @@ struct Options {
   std::string device;
   int repeat = 5;
   std::string style;
-  int tile_rows = 0, tile_cols = 0;  // CPU GEMM micro-tile override (0: the device's)
-  int winograd = 0;                  // conv3x3: also time Winograd F(m x m, 3x3)
+  int tile_rows = 0, tile_cols = 0;     // CPU GEMM micro-tile override (0: the device's)
+  int winograd = 0;                     // conv3x3: also time Winograd F(m x m, 3x3)
+  int attn_queries = 0, attn_keys = 0;  // CPU attention blocking override (0: the device's)
 };
 
 // Runs the graph once to warm up, then `repeat` times; returns the median device time of the
@@ -86,6 +89,10 @@ void apply_style(Graph& g, const Options& o) {
   if (o.tile_rows > 0) {
     t.gemm_cpu_rows = o.tile_rows;
     t.gemm_cpu_col_vectors = o.tile_cols / 16;
+  }
+  if (o.attn_queries > 0) {
+    t.attn_cpu_queries = o.attn_queries;
+    t.attn_cpu_key_vectors = o.attn_keys / 16;
   }
   g.set_tuning(t);
   if (o.style.empty()) return;
@@ -127,9 +134,8 @@ void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options&
   g.write(x, std::vector<float>(size_t(M) * K, 1.f));
   const double ms = time_graph(g, o.repeat);
   const double flop = 2.0 * M * N * K;
-  std::printf("gemm %dx%dx%d (%s %s): %.3f ms, %.1f GFLOP/s", M, N, K,
-              style_name(g.tuning().gemm), w.tile.valid() ? w.tile.str().c_str() : "tiled", ms,
-              flop / ms * 1e-6);
+  std::printf("gemm %dx%dx%d (%s %s): %.3f ms, %.1f GFLOP/s", M, N, K, style_name(g.tuning().gemm),
+              w.tile.valid() ? w.tile.str().c_str() : "tiled", ms, flop / ms * 1e-6);
   const double blas = bench_blas(M, N, K, o.repeat);
   if (blas > 0)
     std::printf(" | OpenBLAS %.3f ms, %.1f GFLOP/s | ratio %.2fx", blas, flop / blas * 1e-6,
@@ -215,6 +221,13 @@ int to_int(const std::string& s) {
   const long v = std::strtol(s.c_str(), &end, 10);
   if (s.empty() || *end || v <= 0) throw Error("expected a positive integer, got '" + s + "'");
   return static_cast<int>(v);
+}
+
+// "AxB" as two integers, for the options that take a pair.
+std::pair<int, int> two_ints(const std::string& flag, const std::string& v, const char* form) {
+  const auto x = v.find('x');
+  if (x == std::string::npos) throw Error(flag + " expects " + form);
+  return {to_int(v.substr(0, x)), to_int(v.substr(x + 1))};
 }
 
 // --- native reference for `peak` ---------------------------------------------------------------
@@ -482,14 +495,15 @@ int main(int argc, char** argv) {
         o.style = value();
         if (o.style != "cpu" && o.style != "tiled") throw Error("--style expects cpu or tiled");
       } else if (a == "--gemm-tile") {
-        const std::string v = value();
-        const auto x = v.find('x');
-        if (x == std::string::npos) throw Error("--gemm-tile expects RxC, e.g. 6x16");
-        o.tile_rows = to_int(v.substr(0, x));
-        o.tile_cols = to_int(v.substr(x + 1));
+        std::tie(o.tile_rows, o.tile_cols) = two_ints(a, value(), "RxC, e.g. 6x16");
         if (o.tile_rows < 1 || o.tile_rows > 12 || o.tile_cols % 16 != 0 || o.tile_cols < 16 ||
             o.tile_cols > 64)
           throw Error("--gemm-tile: rows 1..12, columns 16, 32, 48 or 64");
+      } else if (a == "--attn-block") {
+        std::tie(o.attn_queries, o.attn_keys) = two_ints(a, value(), "QxK, e.g. 8x32");
+        if ((o.attn_queries != 4 && o.attn_queries != 8 && o.attn_queries != 12) ||
+            (o.attn_keys != 16 && o.attn_keys != 32))
+          throw Error("--attn-block: queries 4, 8 or 12, keys 16 or 32");
       } else if (a == "--winograd") {
         o.winograd = to_int(value());
         if (o.winograd != 2 && o.winograd != 4) throw Error("--winograd expects 2 or 4");

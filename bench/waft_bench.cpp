@@ -36,7 +36,7 @@ Usage:
   waft-bench (--arch dav2s-4|dav2b-4|dav2l-5 | --weights MODEL [--config CFG]) --size HxW
              [--iters T] [--warmup N] [--repeat N] [--device SPEC] [--precision f32|f16]
              [--json FILE]
-             [--plot FILE.png] [--iters-sweep 1,2,4,8] [--remeasure-peak]
+             [--plot FILE.png] [--iters-sweep 1,2,4,8] [--remeasure-peak] [--top N]
 
   --arch NAME     an official architecture with seeded random weights (no download)
   --weights FILE  a checkpoint (.pth or .safetensors), with --config its YAML
@@ -50,11 +50,14 @@ Usage:
   --json FILE     also write the results as JSON (keys: device, size, iters, precision, total_ms
                   {median,min,max}, stages [{name,ms}], iterations [{index,ms}], kernels
                   [{family,ms,gflops,gbps,bound,pct_peak}], peak_gflops, peak_gbps,
-                  gflops, pct_peak, tuning, iters_sweep [{iters,median_ms}],
+                  gflops, pct_peak, peak_suspect, tuning, iters_sweep [{iters,median_ms}],
                   peak_device_bytes, ...)
   --plot FILE     draw the per-stage and per-family breakdown (and the sweep) as a PNG
   --iters-sweep L also time the whole inference at each iteration count of the list L
                   (e.g. 1,2,4,8: latency against iterations, in the table, JSON and plot)
+  --top N         also list the N costliest kernel variants: launches of one kernel with the
+                  same build options and global size, summed (median over the runs), with
+                  their GFLOP/s and one node's name (JSON key top)
   --remeasure-peak  measure the device's FMA peak and copy bandwidth again (they are cached
                   per device in WAFT_CACHE_DIR; waft-bench-ops peak measures them too)
 
@@ -109,7 +112,7 @@ bool memory_bound(const std::string& family, double flops, double bytes, const P
 int main(int argc, char** argv) {
   try {
     std::string arch, weights, config, device, json_path, plot_path;
-    int H = 0, W = 0, warmup = 1, repeat = 3, iters = -1;
+    int H = 0, W = 0, warmup = 1, repeat = 3, iters = -1, top = 0;
     std::vector<int> sweep;
     bool remeasure_peak = false;
     DType storage = DType::F32;
@@ -146,6 +149,8 @@ int main(int argc, char** argv) {
         sweep = int_list(a, value());
       else if (a == "--remeasure-peak")
         remeasure_peak = true;
+      else if (a == "--top")
+        top = to_int(a, value(), 1);
       else if (a == "--warmup")
         warmup = to_int(a, value(), 0);
       else if (a == "--repeat")
@@ -245,6 +250,22 @@ int main(int argc, char** argv) {
     std::vector<std::string> stage_order;
     std::map<std::string, std::vector<double>> fam_ms;
     std::map<std::string, double> fam_flops;
+    // --top: per kernel variant (kernel, build options, global size) its time in each run.
+    const auto& graph_nodes = graph->graph().nodes();
+    auto variant_key = [&](size_t i) {
+      const NodeDesc& n = graph_nodes[i];
+      std::string k = n.family + "/" + n.kernel + " [";
+      for (size_t d = 0; d < n.global.size(); ++d)
+        k += (d ? "x" : "") + std::to_string(n.global[d]);
+      return k + "] " + n.options;
+    };
+    struct Variant {
+      std::vector<double> ms;  // per run
+      double flops = 0;        // per run
+      int launches = 0;        // per run
+      std::string example;     // one node's name
+    };
+    std::map<std::string, Variant> variants;
     for (int r = 0; r < repeat; ++r) {
       t = std::chrono::steady_clock::now();
       graph->run(left, right);
@@ -256,6 +277,18 @@ int main(int argc, char** argv) {
       for (const auto& f : graph->graph().family_timings()) {
         fam_ms[f.family].push_back(f.ms);
         fam_flops[f.family] = f.flops;
+      }
+      if (top > 0) {
+        for (const auto& n : graph->graph().node_timings()) {
+          Variant& v = variants[variant_key(n.node)];
+          if (v.ms.size() <= size_t(r)) v.ms.resize(r + 1, 0.0);
+          v.ms[r] += n.ms;
+          if (r == 0) {
+            v.flops += n.flops;
+            ++v.launches;
+            if (v.example.empty()) v.example = n.name;
+          }
+        }
       }
       std::printf("run %d: %.1f ms\n", r + 1, totals.back());
     }
@@ -323,6 +356,44 @@ int main(int argc, char** argv) {
                               {"pct_peak", pct}});
       fam_bars.push_back({f, ms, pct, mem});
     }
+    if (top > 0) {
+      std::vector<std::pair<double, std::string>> order;
+      for (const auto& [k, v] : variants) order.emplace_back(median(v.ms), k);
+      std::sort(order.rbegin(), order.rend());
+      if (order.size() > size_t(top)) order.resize(top);
+      std::printf("\ncostliest kernel variants (median of the runs; launches per run)\n");
+      j["top"] = nlohmann::json::array();
+      for (const auto& [ms, k] : order) {
+        const Variant& v = variants[k];
+        const double gflops = ms > 0 ? v.flops / (ms * 1e6) : 0;
+        std::printf("  %9.1f ms %5.1f%% %8.1f GFLOP/s %4dx  %s\n      e.g. %s\n", ms,
+                    device_total > 0 ? 100 * ms / device_total : 0.0, gflops, v.launches, k.c_str(),
+                    v.example.c_str());
+        j["top"].push_back({{"variant", k},
+                            {"ms", ms},
+                            {"gflops", gflops},
+                            {"launches", v.launches},
+                            {"example", v.example}});
+      }
+    }
+    // No kernel that does its FLOPs (Winograd's are counted as the direct convolution's, so it
+    // may) can beat the FMA peak: a family above it means the cached peak was measured while
+    // other work ran (seen: 142 GFLOP/s stored for a 412 GFLOP/s device).
+    std::string peak_suspect;
+    for (const auto& [ms, f] : fams) {
+      if (f == "winograd" || ms <= 0 || peak.gflops <= 0) continue;
+      if (!memory_bound(f, fam_flops[f], fam_bytes[f], peak) &&
+          fam_flops[f] / (ms * 1e6) > 1.05 * peak.gflops)
+        peak_suspect += (peak_suspect.empty() ? "" : ", ") + f;
+    }
+    if (!peak_suspect.empty())
+      std::printf(
+          "\nwarning: %s ran above the FMA peak of %.1f GFLOP/s %s%s: that peak is too low "
+          "(measured while the machine was busy?); rerun with --remeasure-peak on an idle "
+          "machine\n",
+          peak_suspect.c_str(), peak.gflops, peak.from_cache ? "cached at " : "measured at ",
+          peak.measured_utc.c_str());
+    j["peak_suspect"] = !peak_suspect.empty();
     const double inf_gflops = device_total > 0 ? total_flops / (device_total * 1e6) : 0;
     const double inf_pct = peak.gflops > 0 ? 100 * inf_gflops / peak.gflops : 0;
     const double e2e_gflops = tmed > 0 ? total_flops / (tmed * 1e6) : 0;

@@ -487,7 +487,7 @@ std::vector<NodeTiming> Graph::node_timings() const {
   if (!options_.profile || !ran_) return out;
   for (size_t i = 0; i < nodes_.size(); ++i) {
     if (i >= ran_nodes_.size() || !ran_nodes_[i]) continue;
-    NodeTiming t{nodes_[i].name, nodes_[i].family, 0, nodes_[i].flops};
+    NodeTiming t{i, nodes_[i].name, nodes_[i].family, 0, nodes_[i].flops};
     cl_try("reading the profile of node '" + nodes_[i].name + "'", [&] {
       const cl_ulong s = events_[i].getProfilingInfo<CL_PROFILING_COMMAND_START>();
       const cl_ulong e = events_[i].getProfilingInfo<CL_PROFILING_COMMAND_END>();

@@ -109,6 +109,7 @@ struct MemoryPlan {
 };
 
 struct NodeTiming {
+  size_t node = 0;  // index into Graph::nodes()
   std::string name, family;
   double ms = 0;
   double flops = 0;

@@ -104,7 +104,7 @@ std::pair<int, int> Tuning::attn_cpu_heuristic() const {
 }
 
 std::vector<std::pair<int, int>> Tuning::attn_cpu_candidates() const {
-  if (native_float_width >= 16) return {{8, 2}, {8, 1}, {4, 2}, {4, 1}};
+  if (native_float_width >= 16) return {{8, 2}, {12, 2}, {8, 1}, {4, 2}, {4, 1}};
   return {{4, 1}, {8, 1}, {4, 2}};
 }
 

@@ -84,8 +84,10 @@ inline float hsum16(float16 v) {
 #define FOR_Q(X) X(0) X(1) X(2) X(3)
 #elif QB == 8
 #define FOR_Q(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7)
+#elif QB == 12
+#define FOR_Q(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7) X(8) X(9) X(10) X(11)
 #else
-#error "QB must be 4 or 8"
+#error "QB must be 4, 8 or 12"
 #endif
 #if KV == 1
 #define KV1(x)
@@ -111,22 +113,22 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
   FOR_Q(MDECL)
   __global const store_t* kth = kt + (size_t)(b * heads + h) * HEAD_DIM * Tp;
   __global const store_t* vh = vp + (size_t)(b * heads + h) * HEAD_DIM * Tp;
-  float p[QB * KB];        // probabilities of the current key block, [query][key]
-  float o[QB * HEAD_DIM];  // output accumulators, [query][channel]
+  // Private arrays aligned to whole vectors and written as float16 lvalues: PoCL's vstore16
+  // into a float array was four 16-byte stores each.
+  float p[QB * KB] __attribute__((aligned(64)));        // probabilities, [query][key]
+  float o[QB * HEAD_DIM] __attribute__((aligned(64)));  // output accumulators, [query][channel]
+#define PV(off) (*(float16*)(p + (off)))
+#define OV(off) (*(float16*)(o + (off)))
   const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-#ifdef WAFT_HALF
-  // Half queries converted once into private floats: a scalar vload_half per query element and
-  // key block (a load, a conversion and a broadcast on the FMA ports) cost 2.9x the float time.
-  float qf[QB * HEAD_DIM];
-#define QCONV(i)                            \
-  for (int d = 0; d < HEAD_DIM; d += 16)    \
-    vstore16(loadv16(0, q##i + d), 0, qf + i * HEAD_DIM + d);
+  // Queries converted (from half storage) and scaled by 1/8 once, into private floats: the
+  // scale is a power of two, so q/8 . k rounds as (q . k)/8, and the score loop has no multiply.
+  float qf[QB * HEAD_DIM] __attribute__((aligned(64)));
+#define QCONV(i)                         \
+  for (int d = 0; d < HEAD_DIM; d += 16) \
+    *(float16*)(qf + i * HEAD_DIM + d) = loadv16(0, q##i + d) * SCALE;
   FOR_Q(QCONV)
 #undef QCONV
 #define QELEM(i, d) qf[i * HEAD_DIM + (d)]
-#else
-#define QELEM(i, d) q##i[d]
-#endif
 
   for (int j0 = 0; j0 < T; j0 += KB) {
     const int nk = min(KB, T - j0);
@@ -149,15 +151,20 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
   }
         FOR_Q(SFMA)
       }
-      // Keys past T (zero padding of kt) get -inf, so probability exactly 0.
-      const int16 valid = lane + (j0 + jb) < T;
-      KV1(const int16 valid2 = lane + (j0 + jb + 16) < T;)
-#define SSTORE(i)                                                 \
-  s##i = select((float16)(-INFINITY), s##i * SCALE, valid);       \
-  bm##i = fmax(bm##i, s##i);                                      \
-  vstore16(s##i, 0, p + i * KB + jb);                             \
-  KV1(t##i = select((float16)(-INFINITY), t##i * SCALE, valid2);  \
-      bm##i = fmax(bm##i, t##i); vstore16(t##i, 0, p + i * KB + jb + 16);)
+      // Keys past T (zero padding of kt) get -inf, so probability exactly 0; only the last
+      // step of the last block has any.
+      if (j0 + jb + KSTEP > T) {
+        const int16 valid = lane + (j0 + jb) < T;
+        KV1(const int16 valid2 = lane + (j0 + jb + 16) < T;)
+#define SMASK(i)                                         \
+  s##i = select((float16)(-INFINITY), s##i, valid); \
+  KV1(t##i = select((float16)(-INFINITY), t##i, valid2);)
+        FOR_Q(SMASK)
+      }
+#define SSTORE(i)                \
+  bm##i = fmax(bm##i, s##i);     \
+  PV(i * KB + jb) = s##i;        \
+  KV1(bm##i = fmax(bm##i, t##i); PV(i * KB + jb + 16) = t##i;)
       FOR_Q(SSTORE)
     }
     // Online softmax: new maxima, rescale factors, probabilities in place. Entries of p past
@@ -169,9 +176,9 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
     alpha##i = exp(m##i - mn);                                 \
     float16 sum = (float16)(0.0f);                             \
     for (int jb = 0; jb < nkp; jb += 16) {                     \
-      const float16 e = exp(vload16(0, p + i * KB + jb) - mn); \
+      const float16 e = exp16_poly(PV(i * KB + jb) - mn);      \
       sum += e;                                                \
-      vstore16(e, 0, p + i * KB + jb);                         \
+      PV(i * KB + jb) = e;                                     \
     }                                                          \
     l##i = fma(l##i, alpha##i, hsum16(sum));                   \
     m##i = mn;                                                 \
@@ -180,9 +187,8 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
     // Phase B: o = o * alpha + p @ v, 16 * KV channels at a time.
     for (int c = 0; c < HEAD_DIM; c += 16 * KV) {
 #define ALOAD(i)                                                                         \
-  float16 a##i = j0 == 0 ? (float16)(0.0f) : vload16(0, o + i * HEAD_DIM + c) * alpha##i; \
-  KV1(float16 b##i =                                                                     \
-          j0 == 0 ? (float16)(0.0f) : vload16(0, o + i * HEAD_DIM + c + 16) * alpha##i;)
+  float16 a##i = j0 == 0 ? (float16)(0.0f) : OV(i * HEAD_DIM + c) * alpha##i; \
+  KV1(float16 b##i = j0 == 0 ? (float16)(0.0f) : OV(i * HEAD_DIM + c + 16) * alpha##i;)
       FOR_Q(ALOAD)
       __global const store_t* vc = vh + c;
       for (int jj = 0; jj < nk; ++jj) {
@@ -196,9 +202,9 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
   }
         FOR_Q(AFMA)
       }
-#define ASTORE(i)                             \
-  vstore16(a##i, 0, o + i * HEAD_DIM + c); \
-  KV1(vstore16(b##i, 0, o + i * HEAD_DIM + c + 16);)
+#define ASTORE(i)        \
+  OV(i * HEAD_DIM + c) = a##i; \
+  KV1(OV(i * HEAD_DIM + c + 16) = b##i;)
       FOR_Q(ASTORE)
     }
   }
@@ -207,7 +213,7 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
     __global store_t* orow = out + ((size_t)b * T + i0 + i) * D + h * HEAD_DIM; \
     const float r = 1.0f / l##i;                                                \
     for (int c = 0; c < HEAD_DIM; c += 16)                                      \
-      storev16(vload16(0, o + i * HEAD_DIM + c) * r, 0, orow + c);              \
+      storev16(OV(i * HEAD_DIM + c) * r, 0, orow + c);                          \
   }
   FOR_Q(OSTORE)
 #undef QPTR
@@ -217,6 +223,9 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
 #undef SDECL
 #undef SFMA
 #undef SSTORE
+#undef SMASK
+#undef PV
+#undef OV
 #undef SOFTMAX
 #undef ALOAD
 #undef AFMA

@@ -44,6 +44,43 @@
 #define ACT_GELU 1
 #define ACT_SILU 2
 
+// exp for the kernels' arithmetic (GELU, SiLU, the CPU attention's softmax):
+//   e^x = 2^n e^r,  n = x / ln 2 rounded to the nearest integer (by adding 1.5 * 2^23, after
+//   which n sits in the low mantissa bits: PoCL's rint is some 15 instructions of emulation),
+//   r = x - n ln 2 (ln 2 in two parts, Cody-Waite, so r is exact) in [-ln2/2, ln2/2],
+//   e^r = 1 + r + r^2 P(r), P of degree 5 fitted here by weighted least squares (Lawson) to the
+//   relative error of e^r, 2^n built in the exponent bits.
+// Simulated in float32 against float64 on x in [-87.3, 88]: at most 0.94 ulp. Inputs below
+// -87.34 (ln of the smallest normal float; -inf included, the masked scores) give exactly 0,
+// inputs above 88 saturate at e^88 (SiLU's exp(-x) for x < -88 then still gives ~ -0); NaN is
+// not propagated. About 17 vector instructions per 16 lanes against some 26 for PoCL's
+// vectorised exp with its special cases: in the CPU attention exp was a fifth of the FMA work.
+#define EXP_LOG2E 1.442695041f
+#define EXP_LN2_HI 0.693145751953125f
+#define EXP_LN2_LO 1.428606765330187e-06f
+#define EXP_MIN_X -87.33654f
+#define EXP_MAX_X 88.0f
+#define EXP_ROUND 12582912.0f
+// One body for float and float16 (T, its int type IT, as_IT/as_T reinterpret casts).
+#define EXP_POLY_BODY(T, IT, as_IT, as_T)                         \
+  {                                                               \
+    const T xc = fmin(fmax(x, EXP_MIN_X), EXP_MAX_X);             \
+    const T t = fma(xc, EXP_LOG2E, EXP_ROUND);                    \
+    const T n = t - EXP_ROUND;                                    \
+    const T r = fma(n, -EXP_LN2_LO, fma(n, -EXP_LN2_HI, xc));     \
+    T p = fma(r, 1.979035296e-04f, 1.394464867e-03f);             \
+    p = fma(p, r, 8.333496749e-03f);                              \
+    p = fma(p, r, 4.166629538e-02f);                              \
+    p = fma(p, r, 1.666666567e-01f);                              \
+    p = fma(p, r, 0.5f);                                          \
+    p = fma(p, r * r, r) + 1.0f;                                  \
+    /* 1.5 * 2^23's bits shift out of the 32-bit word */          \
+    const T two_n = as_T((as_IT(t) + 127) << 23);                 \
+    return select(p * two_n, (T)(0.0f), x < EXP_MIN_X);           \
+  }
+inline float exp_poly(float x) EXP_POLY_BODY(float, int, as_int, as_float)
+inline float16 exp16_poly(float16 x) EXP_POLY_BODY(float16, int16, as_int16, as_float16)
+
 // Exact (erf) GELU, as torch.nn.GELU() with approximate='none': 0.5 x (1 + erf(x / sqrt 2)),
 // written through erfc of z = |x| / sqrt 2 >= 0:
 //   x >= 0: x - 0.5 x erfc(z),   x < 0: 0.5 x erfc(z),
@@ -69,18 +106,18 @@
 inline float gelu_erf(float x) {
   const float z = fabs(x) * 0.7071067811865476f;
   const float t = 1.0f / (1.0f + 0.5f * z);
-  const float h = 0.5f * x * (t * exp(GELU_ERFC_POLY(t) - z * z));
+  const float h = 0.5f * x * (t * exp_poly(GELU_ERFC_POLY(t) - z * z));
   return x >= 0.0f ? x - h : h;
 }
 inline float16 gelu_erf16(float16 x) {
   const float16 z = fabs(x) * 0.7071067811865476f;
   const float16 t = 1.0f / (1.0f + 0.5f * z);
-  const float16 h = 0.5f * x * (t * exp(GELU_ERFC_POLY(t) - z * z));
+  const float16 h = 0.5f * x * (t * exp16_poly(GELU_ERFC_POLY(t) - z * z));
   return select(h, x - h, x >= 0.0f);
 }
 
-inline float silu(float x) { return x / (1.0f + exp(-x)); }
-inline float16 silu16(float16 x) { return x / (1.0f + exp(-x)); }
+inline float silu(float x) { return x / (1.0f + exp_poly(-x)); }
+inline float16 silu16(float16 x) { return x / (1.0f + exp16_poly(-x)); }
 
 inline float apply_act(float x, int act) {
   return act == ACT_GELU ? gelu_erf(x) : act == ACT_SILU ? silu(x) : x;

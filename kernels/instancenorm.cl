@@ -13,8 +13,10 @@
 //    passes: first the mean of the block means relative to block 0's mean (differences of
 //    nearby floats are exact), then M2 = sum(M2_b + n_b * (mean_b - mean)^2). This is Chan's
 //    pairwise formula written as one exact sum instead of a chain of roundings.
-//  - instnorm_apply: one work-item per (16-channel chunk, 16 pixels, sample), vectorised over
-//    channels, optionally fused with an activation (ACT, a build option).
+//  - instnorm_apply: one work-item per (16 pixels, sample), all channels, vectorised over them,
+//    optionally fused with an activation (ACT, a build option). One work-item per 16-channel
+//    chunk instead read every third 64-byte line of a 48-channel map per work-group, and the
+//    lines the prefetchers brought along were wasted: a third of the copy bandwidth.
 //
 // Statistics tensor [N, 1, 1, 2C]: mean[0..C) then rstd[0..C) per sample.
 // Partial tensor [N, 1, nblocks, 2C]: block mean[0..C) then block M2[0..C).
@@ -98,26 +100,23 @@ __kernel void instnorm_combine(__global const float* partial, __global float* st
 
 __kernel void instnorm_apply(__global const store_t* x, __global const float* stats,
                              __global store_t* y, int HW, int C) {
-  const int c0 = get_global_id(0) * 16;
-  const int p0 = get_global_id(1) * APPLY_PIXELS;
-  const int n = get_global_id(2);
+  const int p0 = get_global_id(0) * APPLY_PIXELS;
+  const int n = get_global_id(1);
   if (p0 >= HW) return;
   const int cnt = min(APPLY_PIXELS, HW - p0);
   __global const float* st = stats + (size_t)n * 2 * C;
   const size_t base = ((size_t)n * HW + p0) * C;
   __global const store_t* xb = x + base;
   __global store_t* yb = y + base;
-  if (c0 + 16 <= C) {
-    const float16 mean = vload16(0, st + c0), rstd = vload16(0, st + C + c0);
-    for (int p = 0; p < cnt; ++p) {
-      const float16 v = (loadv16(0, xb + (size_t)p * C + c0) - mean) * rstd;
-      storev16(apply_act16(v, ACT), 0, yb + (size_t)p * C + c0);
+  const int cv = C / 16 * 16;
+  // The work-item's pixels are one contiguous run of cnt * C values, read and written in order.
+  for (int p = 0; p < cnt; ++p) {
+    __global const store_t* xr = xb + (size_t)p * C;
+    __global store_t* yr = yb + (size_t)p * C;
+    for (int c = 0; c < cv; c += 16) {
+      const float16 v = (loadv16(0, xr + c) - vload16(0, st + c)) * vload16(0, st + C + c);
+      storev16(apply_act16(v, ACT), 0, yr + c);
     }
-  } else {
-    for (int p = 0; p < cnt; ++p)
-      for (int c = c0; c < C; ++c) {
-        const float v = (load1(xb, (size_t)p * C + c) - st[c]) * st[C + c];
-        store1(yb, (size_t)p * C + c, apply_act(v, ACT));
-      }
+    for (int c = cv; c < C; ++c) store1(yr, c, apply_act((load1(xr, c) - st[c]) * st[C + c], ACT));
   }
 }

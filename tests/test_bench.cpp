@@ -20,7 +20,7 @@ TEST_CASE("bench: waft-bench writes the documented JSON keys") {
   const std::string cmd = std::string(WAFT_BENCH) + " --weights " + T + "/model.pth --config " + T +
                           "/config.yaml --size 40x56 --warmup 0 --repeat 2 --json " +
                           json.string() + " --plot " + png.string() +
-                          " --iters-sweep 1,3 > /dev/null 2>&1";
+                          " --iters-sweep 1,3 --top 5 > /dev/null 2>&1";
   REQUIRE(std::system(cmd.c_str()) == 0);
   std::ifstream in(json);
   const auto j = nlohmann::json::parse(in);
@@ -76,6 +76,30 @@ TEST_CASE("bench: waft-bench writes the documented JSON keys") {
   }
   CHECK(has_gemm);
   CHECK(has_memory);
+  // peak_suspect: some compute-bound family other than Winograd (whose FLOPs are the direct
+  // convolution's) above 1.05x the FMA peak.
+  bool above_peak = false;
+  for (const auto& k : j["kernels"])
+    if (k["bound"] == "compute" && k["family"] != "winograd")
+      above_peak = above_peak || k["gflops"].get<double>() > 1.05 * peak_gflops;
+  CHECK(j["peak_suspect"].get<bool>() == above_peak);
+  // --top 5: the costliest kernel variants, slowest first, each a part of its family's time.
+  REQUIRE(j["top"].is_array());
+  REQUIRE(j["top"].size() == 5);
+  double prev = 1e300;
+  for (const auto& v : j["top"]) {
+    const std::string variant = v["variant"];
+    const std::string family = variant.substr(0, variant.find('/'));
+    double family_ms = -1;
+    for (const auto& k : j["kernels"])
+      if (k["family"] == family) family_ms = k["ms"].get<double>();
+    CHECK(family_ms >= 0);
+    CHECK(v["ms"].get<double>() <= family_ms * (1 + 1e-9));
+    CHECK(v["ms"].get<double>() <= prev);
+    prev = v["ms"].get<double>();
+    CHECK(v["launches"].get<int>() >= 1);
+    CHECK(v["example"].is_string());
+  }
   CHECK(j["device_ms"].get<double>() == doctest::Approx(ms));
   CHECK(j["flops"].get<double>() == doctest::Approx(flops).epsilon(1e-6));
   CHECK(j["pct_peak"].get<double>() ==

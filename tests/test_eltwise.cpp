@@ -1,5 +1,6 @@
 // kernels/eltwise.cl against plain loops.
 #include <cmath>
+#include <iterator>
 
 #include "host/ops/eltwise.hpp"
 #include "tests/harness.hpp"
@@ -14,7 +15,13 @@ TEST_CASE("eltwise: unary GELU/SiLU/affine and add") {
     const TensorId af = ops::unary(g, "affine", x, ops::Act::None, 0.25f, -1.5f);
     const TensorId ad = ops::add(g, "add", x, b);
     for (TensorId t : {ge, si, af, ad}) g.mark_output(t);
-    const auto xv = test::random_vector(s.numel(), 1, -6.f, 6.f);
+    auto xv = test::random_vector(s.numel(), 1, -6.f, 6.f);
+    // The ends of the kernels' exp (kernels/common.cl): exp(-x) underflows to 0 below -87.34
+    // and saturates above 88, where SiLU must still give x and ~0 (the first shapes hold 1
+    // and 525 values).
+    const float ends[] = {-100.f, -88.5f, -87.5f, -30.f, 0.f, 30.f, 87.5f, 88.5f, 100.f};
+    for (size_t i = 0; i < std::size(ends) && i < xv.size(); ++i)
+      xv[xv.size() - 1 - i] = ends[i];  // exact in half too
     const auto bv = test::random_vector(s.numel(), 2);
     test::run_graph(g, {{x, xv}, {b, bv}});
     std::vector<float> rg(xv.size()), rs(xv.size()), ra(xv.size()), rd(xv.size());

@@ -185,3 +185,30 @@ TEST_CASE("gemm: writes into a channel slice and reads a channel slice") {
     test::check_close(g.read(out), ref, 1e-5, 1e-5, "gemm slice " + v.label());
   }
 }
+
+// The tuners' timer (host/ops/op_util.hpp): candidates timed in interleaved rounds. One figure
+// per candidate, each a device time of a real run (finite, positive), the one left behind after
+// two rounds included; a candidate with 1024x the work (16M multiply-adds, where launch costs
+// no longer count) cannot come out faster. Under the simulator (small shapes) 64x, unordered.
+TEST_CASE("gemm: the tuners' interleaved race gives every candidate its fastest run") {
+  std::vector<std::unique_ptr<Graph>> graphs;
+  const int big = test::small_shapes() ? 1024 : 16384;
+  for (const int m : {16, big}) {
+    auto g = std::make_unique<Graph>(test::device(), test::graph_options());
+    const int n = test::small_shapes() ? 16 : 32, k = n;
+    const TensorId x = g->input("x", Shape{1, 1, m, k});
+    const auto lw = ops::upload_linear(*g, "race", test::random_vector(size_t(n) * k, 1),
+                                       test::random_vector(n, 2), n, k);
+    g->mark_output(ops::linear(*g, "race", x, lw));
+    g->compile();
+    g->write(x, test::random_vector(size_t(m) * k, 3));
+    graphs.push_back(std::move(g));
+  }
+  const std::vector<double> ms = ops::tuner_race_ms(graphs, 3, 5, 0);
+  REQUIRE(ms.size() == 2);
+  for (const double v : ms) {
+    CHECK(std::isfinite(v));
+    CHECK(v > 0);
+  }
+  if (!test::small_shapes()) CHECK(ms[0] < ms[1]);
+}

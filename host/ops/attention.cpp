@@ -13,21 +13,22 @@ constexpr size_t kCpuGroup = 8;  // query blocks per work-group (fixed local siz
 constexpr int kTuneTokens = 2040, kTuneDim = 384;
 const char* const kTuneKey = "cpu d=64";
 
-double time_attention(const std::shared_ptr<Device>& dev, int qb, int kv, double give_up_ms) {
-  Graph g(dev);
-  Tuning tu = g.tuning();
+// One ViT-S-sized self-attention with this blocking, compiled, its input written.
+std::unique_ptr<Graph> attention_graph(const std::shared_ptr<Device>& dev, int qb, int kv) {
+  auto g = std::make_unique<Graph>(dev);
+  Tuning tu = g->tuning();
   tu.attention = KernelStyle::CPU;
   tu.attn_cpu_queries = qb;
   tu.attn_cpu_key_vectors = kv;
-  g.set_tuning(tu);
-  const TensorId qkv = g.input("qkv", Shape{1, 1, kTuneTokens, 3 * kTuneDim});
-  const TensorId y = attention(g, "tune", qkv);
-  g.mark_output(y);
-  g.compile();
+  g->set_tuning(tu);
+  const TensorId qkv = g->input("qkv", Shape{1, 1, kTuneTokens, 3 * kTuneDim});
+  const TensorId y = attention(*g, "tune", qkv);
+  g->mark_output(y);
+  g->compile();
   std::vector<float> x(size_t(kTuneTokens) * 3 * kTuneDim);
   for (size_t i = 0; i < x.size(); ++i) x[i] = float(int(i * 7 % 19) - 9) * 0.05f;
-  g.write(qkv, x);
-  return tuner_best_ms(g, 3, 3, 0, give_up_ms);
+  g->write(qkv, x);
+  return g;
 }
 
 std::pair<int, int> tune_attention_cpu(Graph& g) {
@@ -40,37 +41,37 @@ std::pair<int, int> tune_attention_cpu(Graph& g) {
   std::cerr << "waft: tuning attention (" << kTuneTokens << " tokens, 6 heads) on "
             << g.device().info().name << " (once per device; WAFT_TUNE=off skips) ..."
             << std::flush;
-  const double heuristic_ms =
-      time_attention(g.device_ptr(), heuristic.first, heuristic.second, 1e30);
-  std::pair<int, int> best = heuristic;
-  double best_ms = heuristic_ms;
-  for (const auto& c : g.tuning().attn_cpu_candidates()) {
-    if (c == heuristic) continue;
-    const double ms = time_attention(g.device_ptr(), c.first, c.second, 1.5 * best_ms);
-    // 10 %, not kTuneMargin: 4x32 measured 3-5 % faster alone and ran 28 % slower in the
-    // network (DAv2S-4, 544x960, 2026-12-15), where keys and values come cold from memory.
-    if (ms < best_ms && ms < 0.9 * heuristic_ms) {
-      best_ms = ms;
-      best = c;
-    }
-  }
+  std::vector<std::pair<int, int>> blockings{heuristic};
+  for (const auto& c : g.tuning().attn_cpu_candidates())
+    if (c != heuristic) blockings.push_back(c);
+  std::vector<std::unique_ptr<Graph>> graphs;
+  for (const auto& c : blockings)
+    graphs.push_back(attention_graph(g.device_ptr(), c.first, c.second));
+  const std::vector<double> ms = tuner_race_ms(graphs, 3, 3, 0);
+  const double heuristic_ms = ms[0];
+  size_t best = 0;
+  // 10 %, not kTuneMargin: 4x32 measured 3-5 % faster alone and ran 28 % slower in the
+  // network (DAv2S-4, 544x960, 2026-12-15), where keys and values come cold from memory.
+  for (size_t i = 1; i < blockings.size(); ++i)
+    if (ms[i] < ms[best] && ms[i] < 0.9 * heuristic_ms) best = i;
+  const std::pair<int, int> choice = blockings[best];
   const double secs =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::cerr << " " << best.first << "x" << 16 * best.second << " (" << best_ms << " ms; heuristic "
-            << heuristic_ms << " ms; " << secs << " s)\n";
+  std::cerr << " " << choice.first << "x" << 16 * choice.second << " (" << ms[best]
+            << " ms; heuristic " << heuristic_ms << " ms; " << secs << " s)\n";
   db.store(
       "attention", kTuneKey,
-      {{"queries", best.first},
-       {"key_vectors", best.second},
+      {{"queries", choice.first},
+       {"key_vectors", choice.second},
        {"tokens", kTuneTokens},
-       {"ms", best_ms},
+       {"ms", ms[best]},
        {"heuristic", std::to_string(heuristic.first) + "x" + std::to_string(16 * heuristic.second)},
        {"heuristic_ms", heuristic_ms}});
-  return best;
+  return choice;
 }
 
 bool valid_attn(const std::pair<int, int>& c) {
-  return (c.first == 4 || c.first == 8) && (c.second == 1 || c.second == 2);
+  return (c.first == 4 || c.first == 8 || c.first == 12) && (c.second == 1 || c.second == 2);
 }
 
 }  // namespace
@@ -124,7 +125,7 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
   const auto [queries, key_vectors] = attention_cpu_blocking(g);
   require(valid_attn({queries, key_vectors}), "attention", name,
           "CPU blocking " + std::to_string(queries) + "x" + std::to_string(key_vectors) +
-              ": queries must be 4 or 8, key vectors 1 or 2");
+              ": queries must be 4, 8 or 12, key vectors 1 or 2");
   const int Tp = static_cast<int>(round_up(T, 16 * key_vectors));
   const Shape packed{B, heads, Tp, kAttentionHeadDim};
   const TensorId kt = g.tensor(name + ".kt", packed);

@@ -15,21 +15,22 @@ namespace {
 constexpr int kTuneH = 136, kTuneW = 240, kTuneC = 48;
 const char* const kWinogradKey = "3x3 s1 c=48";
 
-double time_conv3x3(const std::shared_ptr<Device>& dev, int m, double give_up_ms) {
-  Graph g(dev);
-  Tuning tu = g.tuning();
+// The tuned 3x3 convolution, direct (m = 0) or Winograd F(m x m, 3x3), compiled, input written.
+std::unique_ptr<Graph> conv3x3_graph(const std::shared_ptr<Device>& dev, int m) {
+  auto g = std::make_unique<Graph>(dev);
+  Tuning tu = g->tuning();
   tu.conv_winograd = m;
-  g.set_tuning(tu);
+  g->set_tuning(tu);
   std::vector<float> w(size_t(kTuneC) * kTuneC * 9), b(kTuneC), x(size_t(kTuneH) * kTuneW * kTuneC);
   for (size_t i = 0; i < w.size(); ++i) w[i] = float(int(i * 7 % 13) - 6) * 0.01f;
   for (size_t i = 0; i < x.size(); ++i) x[i] = float(int(i * 5 % 11) - 5) * 0.1f;
   for (int i = 0; i < kTuneC; ++i) b[i] = 0.01f * i;
-  const TensorId xi = g.input("x", Shape{1, kTuneH, kTuneW, kTuneC});
-  const Conv2dWeights cw = upload_conv2d(g, "tune", w, b, kTuneC, kTuneC, 3);
-  g.mark_output(conv2d(g, "tune", xi, cw, 1, 1));
-  g.compile();
-  g.write(xi, x);
-  return tuner_best_ms(g, 5, 5, 0, give_up_ms);
+  const TensorId xi = g->input("x", Shape{1, kTuneH, kTuneW, kTuneC});
+  const Conv2dWeights cw = upload_conv2d(*g, "tune", w, b, kTuneC, kTuneC, 3);
+  g->mark_output(conv2d(*g, "tune", xi, cw, 1, 1));
+  g->compile();
+  g->write(xi, x);
+  return g;
 }
 
 int tune_winograd(Graph& g) {
@@ -39,17 +40,18 @@ int tune_winograd(Graph& g) {
   const auto start = std::chrono::steady_clock::now();
   std::cerr << "waft: tuning 3x3 convolutions (direct or Winograd) on " << g.device().info().name
             << " (once per device; WAFT_TUNE=off skips) ..." << std::flush;
-  const double direct_ms = time_conv3x3(g.device_ptr(), 0, 1e30);
-  int best = 0;
-  double best_ms = direct_ms;
-  for (int m : {4, 2}) {
-    if (!winograd_supported(g, kTuneC, m)) continue;
-    const double ms = time_conv3x3(g.device_ptr(), m, 1.5 * best_ms);
-    if (ms < best_ms && ms < kTuneMargin * direct_ms) {
-      best_ms = ms;
-      best = m;
-    }
-  }
+  std::vector<int> sizes{0};  // direct first: the heuristic
+  for (int m : {4, 2})
+    if (winograd_supported(g, kTuneC, m)) sizes.push_back(m);
+  std::vector<std::unique_ptr<Graph>> graphs;
+  for (int m : sizes) graphs.push_back(conv3x3_graph(g.device_ptr(), m));
+  const std::vector<double> ms = tuner_race_ms(graphs, 5, 5, 0);
+  const double direct_ms = ms[0];
+  size_t pick = 0;
+  for (size_t i = 1; i < sizes.size(); ++i)
+    if (ms[i] < ms[pick] && ms[i] < kTuneMargin * direct_ms) pick = i;
+  const int best = sizes[pick];
+  const double best_ms = ms[pick];
   const double secs =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   const std::string choice =

@@ -25,27 +25,25 @@ int tune_rows(int n, int k) {
   return long(n) * k <= 16384 ? 32768 : 2040;
 }
 
-// Device time of one GEMM with bias and this tile, the fastest of a few runs (the minimum is
-// the least disturbed by other load).
-double time_gemm_tile(const std::shared_ptr<Device>& dev, int m, int n, int k, const GemmTile& t,
-                      double give_up_ms) {
-  Graph g(dev);
-  Tuning tu = g.tuning();
+// One GEMM with bias and this tile, compiled, its input written: a tuner candidate.
+std::unique_ptr<Graph> gemm_tile_graph(const std::shared_ptr<Device>& dev, int m, int n, int k,
+                                       const GemmTile& t) {
+  auto g = std::make_unique<Graph>(dev);
+  Tuning tu = g->tuning();
   tu.gemm_cpu_rows = t.rows;
   tu.gemm_cpu_col_vectors = t.col_vectors;
-  g.set_tuning(tu);
+  g->set_tuning(tu);
   std::vector<float> w(size_t(n) * k), b(n), x(size_t(m) * k);
   for (size_t i = 0; i < w.size(); ++i) w[i] = float(int(i * 7 % 13) - 6) * 0.01f;
   for (size_t i = 0; i < x.size(); ++i) x[i] = float(int(i * 5 % 11) - 5) * 0.1f;
   for (int i = 0; i < n; ++i) b[i] = 0.01f * i;
-  const TensorId xi = g.input("x", Shape{1, 1, m, k});
-  const LinearWeights lw = upload_linear(g, "tune", w, b, n, k);
-  const TensorId y = linear(g, "tune", xi, lw);
-  g.mark_output(y);
-  g.compile();
-  g.write(xi, x);
-  // At least 3 runs and 30 ms of them (small shapes are noisy), at most 20.
-  return tuner_best_ms(g, 3, 20, 30, give_up_ms);
+  const TensorId xi = g->input("x", Shape{1, 1, m, k});
+  const LinearWeights lw = upload_linear(*g, "tune", w, b, n, k);
+  const TensorId y = linear(*g, "tune", xi, lw);
+  g->mark_output(y);
+  g->compile();
+  g->write(xi, x);
+  return g;
 }
 
 GemmTile tune_gemm_cpu(Graph& g, int n, int k) {
@@ -60,29 +58,29 @@ GemmTile tune_gemm_cpu(Graph& g, int n, int k) {
   const GemmTile heuristic = tu.gemm_cpu_heuristic(n);
   std::cerr << "waft: tuning gemm " << m << "x" << n << "x" << k << " on " << g.device().info().name
             << " (once per device; WAFT_TUNE=off skips) ..." << std::flush;
-  GemmTile best = heuristic;
-  const double heuristic_ms = time_gemm_tile(g.device_ptr(), m, n, k, heuristic, 1e30);
-  double best_ms = heuristic_ms;
-  for (const GemmTile& c : tu.gemm_cpu_candidates()) {
-    if (c == heuristic) continue;
-    const double ms = time_gemm_tile(g.device_ptr(), m, n, k, c, 1.5 * best_ms);
-    if (ms < best_ms && ms < kTuneMargin * heuristic_ms) {
-      best_ms = ms;
-      best = c;
-    }
-  }
+  std::vector<GemmTile> tiles{heuristic};
+  for (const GemmTile& c : tu.gemm_cpu_candidates())
+    if (!(c == heuristic)) tiles.push_back(c);
+  std::vector<std::unique_ptr<Graph>> graphs;
+  for (const GemmTile& t : tiles) graphs.push_back(gemm_tile_graph(g.device_ptr(), m, n, k, t));
+  // At least 3 runs and 30 ms of them each (small shapes are noisy), at most 20.
+  const std::vector<double> ms = tuner_race_ms(graphs, 3, 20, 30);
+  const double heuristic_ms = ms[0];
+  size_t best = 0;
+  for (size_t i = 1; i < tiles.size(); ++i)
+    if (ms[i] < ms[best] && ms[i] < kTuneMargin * heuristic_ms) best = i;
   const double secs =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::cerr << " " << best.str() << " (" << best_ms << " ms; heuristic " << heuristic.str() << " "
-            << heuristic_ms << " ms; " << secs << " s)\n";
+  std::cerr << " " << tiles[best].str() << " (" << ms[best] << " ms; heuristic " << heuristic.str()
+            << " " << heuristic_ms << " ms; " << secs << " s)\n";
   db.store("gemm", key,
-           {{"rows", best.rows},
-            {"col_vectors", best.col_vectors},
+           {{"rows", tiles[best].rows},
+            {"col_vectors", tiles[best].col_vectors},
             {"m", m},
-            {"ms", best_ms},
+            {"ms", ms[best]},
             {"heuristic", heuristic.str()},
             {"heuristic_ms", heuristic_ms}});
-  return best;
+  return tiles[best];
 }
 
 }  // namespace

@@ -7,7 +7,7 @@ constexpr int kChunk = 16;        // channels per work-item (one float16)
 constexpr int kApplyPixels = 16;  // APPLY_PIXELS in kernels/instancenorm.cl
 constexpr size_t kBlocksPerGroup = 4;
 constexpr size_t kCombineGroup = 16;
-constexpr size_t kApplyGroup = 8;
+constexpr size_t kApplyGroup = 16;  // pixel blocks a group of the apply kernel
 
 int hw_of(const Shape& s) {
   return s.h * s.w;
@@ -76,9 +76,12 @@ TensorId instance_norm_apply(Graph& g, const std::string& name, TensorId x, Tens
   node.kernel = "instnorm_apply";
   node.options = "-DACT=" + std::to_string(static_cast<int>(act));
   node.args = {Arg::in(x), Arg::in_f32(stats), Arg::out(y), Arg::integer(HW), Arg::integer(s.c)};
-  node.local = {1, kApplyGroup, 1};
-  node.global = {size_t(ceil_div(s.c, kChunk)), round_up(ceil_div(HW, kApplyPixels), kApplyGroup),
-                 size_t(s.n)};
+  const DeviceInfo& info = g.device().info();
+  size_t group = kApplyGroup;
+  while (group > 1 && (group > info.max_work_group_size || group > info.max_work_item_sizes[0]))
+    group /= 2;
+  node.local = {group, 1};
+  node.global = {round_up(ceil_div(HW, kApplyPixels), group), size_t(s.n)};
   node.flops = (act == Act::None ? 2.0 : 6.0) * s.numel();
   node.fused_ops = act != Act::None;
   node.fused_bytes = node.fused_ops * 2.0 * s.numel() * g.storage_bytes();

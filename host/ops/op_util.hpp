@@ -3,7 +3,9 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <memory>
 #include <string>
+#include <vector>
 
 #include "host/graph.hpp"
 
@@ -33,22 +35,39 @@ inline void require(bool cond, const std::string& op, const std::string& name,
   if (!cond) throw Error(op + " '" + name + "': " + what);
 }
 
-// The tuners' timer: device time of one run of a compiled graph (all its nodes), the fastest of
-// min_runs..max_runs runs (the minimum is the least disturbed by other load), running on until
-// their sum reaches min_total_ms; it stops after 2 runs when even the fastest is above
-// give_up_ms (a candidate clearly slower than the best so far). One untimed run first: PoCL
-// compiles the work-group functions at the first launch.
-inline double tuner_best_ms(Graph& g, int min_runs, int max_runs, double min_total_ms,
-                            double give_up_ms) {
-  g.run();
-  double best = 1e30, total = 0;
-  for (int r = 0; r < max_runs && (r < min_runs || total < min_total_ms); ++r) {
-    g.run();
-    double ms = 0;
-    for (const auto& n : g.node_timings()) ms += n.ms;
-    best = std::min(best, ms);
-    total += ms;
-    if (r >= 1 && best > give_up_ms) break;
+// The tuners' timer: the candidates' compiled graphs (the heuristic's first) timed in
+// interleaved rounds, each round running every candidate still in the race once, so that a
+// burst of other load falls on all of them alike instead of on whichever was being timed (timed
+// one after the other, choices tuned on a loaded machine stuck and cost DAv2S-4 up to 1.5x,
+// bench/RESULTS.md). A candidate's figure is the device time of its fastest run (the minimum
+// is the least disturbed by other load). Rounds go on until every candidate in the race has
+// min_runs runs and min_total_ms of them, at most max_runs; from the second round a candidate
+// whose fastest is above 1.5x the best so far leaves the race (its figure stays). One untimed
+// run of each first: PoCL compiles the work-group functions at the first launch.
+inline std::vector<double> tuner_race_ms(const std::vector<std::unique_ptr<Graph>>& graphs,
+                                         int min_runs, int max_runs, double min_total_ms) {
+  const size_t n = graphs.size();
+  std::vector<double> best(n, 1e30), total(n, 0.0);
+  std::vector<bool> racing(n, true);
+  for (const auto& g : graphs) g->run();
+  for (int r = 0; r < max_runs; ++r) {
+    bool any = false;
+    for (size_t i = 0; i < n; ++i) {
+      if (!racing[i]) continue;
+      graphs[i]->run();
+      double ms = 0;
+      for (const auto& t : graphs[i]->node_timings()) ms += t.ms;
+      best[i] = std::min(best[i], ms);
+      total[i] += ms;
+    }
+    const double leader = *std::min_element(best.begin(), best.end());
+    for (size_t i = 0; i < n; ++i) {
+      if (!racing[i]) continue;
+      if (r >= 1 && best[i] > 1.5 * leader) racing[i] = false;
+      if (r + 1 >= min_runs && total[i] >= min_total_ms) racing[i] = false;
+      any = any || racing[i];
+    }
+    if (!any) break;
   }
   return best;
 }

@@ -60,15 +60,16 @@ inline float hsum16(float16 v) {
   return c.x + c.y;
 }
 
-// attention_cpu: QB queries (4 or 8, a build option) of one head per work-item, keys in blocks
+// attention_cpu: QB queries (4, 8 or 12, a build option) of one head per work-item, keys in blocks
 // of KB = 128 (64 was 3 % slower), each block in two phases, each a register-blocked product like
 // the GEMM micro-kernel (kernels/gemm.cl): QB x (16 * KV) accumulators, KV vector loads and QB
 // broadcasts per step, so that loads do not outnumber FMAs (QB = 4, KV = 1 issued 5 loads per
 // 4 FMAs). QB * KV accumulators + KV operands must fit the vector registers (AVX-512: 32,
 // AVX2: 16 of half the width): the tuner picks among those that do (host/ops/attention.cpp).
-//  A. scores of QB queries x KB keys, 16 * KV keys at a time (q entries broadcast from memory,
-//     16 keys' d-th components one vload16 of kt); scaled, masked, and turned into
-//     probabilities with the block's new running maxima, into the private array p.
+//  A. scores of QB queries x KB keys, 16 * KV keys at a time (entries of the pre-scaled private
+//     queries broadcast, 16 keys' d-th components one vload16 of kt); masked, and turned into
+//     probabilities (exp16_poly, kernels/common.cl) with the block's new running maxima, into
+//     the private array p.
 //  B. o = o * alpha + p @ v, 16 * KV output channels at a time: QB x KV accumulators loaded
 //     from the private array o, KV vload16 of v per key.
 #ifndef QB

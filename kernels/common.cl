@@ -126,6 +126,67 @@ inline float16 apply_act16(float16 x, int act) {
   return act == ACT_GELU ? gelu_erf16(x) : act == ACT_SILU ? silu16(x) : x;
 }
 
+// The convolution and GEMM families' epilogue, chosen at build time by their launchers (-D):
+// HAS_BIAS, HAS_SCALE, HAS_RES (0/1) and ACT (ACT_*). Absent operands are passed as any valid
+// buffer and never read.
+#ifndef HAS_BIAS
+#define HAS_BIAS 0
+#endif
+#ifndef HAS_SCALE
+#define HAS_SCALE 0
+#endif
+#ifndef HAS_RES
+#define HAS_RES 0
+#endif
+#ifndef ACT
+#define ACT ACT_NONE
+#endif
+
+// Finishes 16 output channels [c, c+16) of output row `pix` (a flat pixel index) for the
+// convolution and GEMM families: y = act(v + bias) * scale + residual, at channel offsets y_off
+// / r_off in rows of ldy / ldr values. scale (the GEMM's layer-scale factors, float whatever the
+// storage) is read only with HAS_SCALE: the convolutions pass 0. The vector path when all 16
+// are inside N, a scalar tail otherwise; nothing at or past N is touched.
+inline void store_epilogue16(float16 v, int c, size_t pix, int N, __global const store_t* bias,
+                             __global const float* scale, __global const store_t* R, int r_off,
+                             int ldr, __global store_t* Y, int y_off, int ldy) {
+  if (c >= N) return;
+  __global store_t* y = Y + y_off + pix * ldy + c;
+#if HAS_RES
+  __global const store_t* rr = R + r_off + pix * ldr + c;
+#endif
+  if (c + 16 <= N) {
+#if HAS_BIAS
+    v += loadv16(0, bias + c);
+#endif
+    v = apply_act16(v, ACT);
+#if HAS_SCALE
+    v *= vload16(0, scale + c);
+#endif
+#if HAS_RES
+    v += loadv16(0, rr);
+#endif
+    storev16(v, 0, y);
+  } else {
+    float t[16];
+    vstore16(v, 0, t);
+    for (int j = 0; j < N - c; ++j) {
+      float s = t[j];
+#if HAS_BIAS
+      s += load1(bias, c + j);
+#endif
+      s = apply_act(s, ACT);
+#if HAS_SCALE
+      s *= scale[c + j];
+#endif
+#if HAS_RES
+      s += load1(rr, j);
+#endif
+      store1(y, j, s);
+    }
+  }
+}
+
 // The CPU micro-kernel of the convolution families (conv2d.cl, conv_transpose.cl): per work-item
 // PX pixels x NV float16 vectors of output channels, in named accumulators a<v>_<pixel>.
 // DECL(i) declares pixel i's accumulators, LOADW loads the NV weight vectors at wp, STEP(i)

@@ -24,15 +24,6 @@
 //    input (zero outside the image): a work-group computes TM pixels x TN channels through local
 //    tiles of TK reduction steps; each work-item owns WM x WN results.
 
-#ifndef HAS_BIAS
-#define HAS_BIAS 0
-#endif
-#ifndef HAS_RES
-#define HAS_RES 0
-#endif
-#ifndef ACT
-#define ACT ACT_NONE
-#endif
 #ifndef NV
 #define NV 1
 #endif
@@ -48,41 +39,6 @@
       __global const store_t *bias, __global const store_t *zeros, __global const store_t *R, \
       int r_off, int ldr, __global store_t *Y, int y_off, int ldy
 
-// Finishes 16 channels [c, c+16) of output pixel `pix` (flat n*Ho*Wo index). Vector path when
-// all 16 are inside Cout, scalar tail otherwise.
-inline void store16(float16 v, int c, size_t pix, int Cout, __global const store_t* bias,
-                    __global const store_t* R, int r_off, int ldr, __global store_t* Y, int y_off,
-                    int ldy) {
-  if (c >= Cout) return;
-  __global store_t* y = Y + y_off + pix * ldy + c;
-#if HAS_RES
-  __global const store_t* rr = R + r_off + pix * ldr + c;
-#endif
-  if (c + 16 <= Cout) {
-#if HAS_BIAS
-    v += loadv16(0, bias + c);
-#endif
-    v = apply_act16(v, ACT);
-#if HAS_RES
-    v += loadv16(0, rr);
-#endif
-    storev16(v, 0, y);
-  } else {
-    float t[16];
-    vstore16(v, 0, t);
-    for (int j = 0; j < Cout - c; ++j) {
-      float s = t[j];
-#if HAS_BIAS
-      s += load1(bias, c + j);
-#endif
-      s = apply_act(s, ACT);
-#if HAS_RES
-      s += load1(rr, j);
-#endif
-      store1(y, j, s);
-    }
-  }
-}
 
 // Expands M(i) for the PX pixels of a work-item (2, 3, 4, 6 or 8); IX_LAST is the last one's
 // column.
@@ -105,8 +61,9 @@ inline void store16(float16 v, int c, size_t pix, int Cout, __global const store
 #error "PX must be 2, 3, 4, 6 or 8"
 #endif
 
-// Finishes pixel i's channels through store16 (bias, epilogue, residual, channel offset).
-#define STORE_VEC(acc, off) store16(acc, c0 + off, pix, Cout, bias, R, r_off, ldr, Y, y_off, ldy);
+// Finishes pixel i's channels through store_epilogue16 (bias, epilogue, residual, channel offset).
+#define STORE_VEC(acc, off) \
+  store_epilogue16(acc, c0 + off, pix, Cout, bias, 0, R, r_off, ldr, Y, y_off, ldy);
 #define STORE_PX(i)                                \
   if (ox0 + i < Wo) {                              \
     const size_t pix = (size_t)row * Wo + ox0 + i; \

@@ -16,12 +16,6 @@
 //  - conv_transpose_tiled: for GPUs, the local-memory GEMM tiling of kernels/gemm.cl with the
 //    scattered store.
 
-#ifndef HAS_BIAS
-#define HAS_BIAS 0
-#endif
-#ifndef ACT
-#define ACT ACT_NONE
-#endif
 #ifndef NV
 #define NV 1
 #endif
@@ -43,28 +37,6 @@ inline size_t out_pixel(int p, int a, int b, int H, int W, int K) {
   return ((size_t)(n * H + y) * K + a) * ((size_t)W * K) + (size_t)x * K + b;
 }
 
-// Finishes 16 channels [c, c+16) of one output pixel: vector path when all are inside Cout.
-inline void store16(float16 v, int c, size_t opix, int Cout, __global const store_t* bias,
-                    __global store_t* Y, int y_off, int ldy) {
-  if (c >= Cout) return;
-  __global store_t* y = Y + y_off + opix * ldy + c;
-  if (c + 16 <= Cout) {
-#if HAS_BIAS
-    v += loadv16(0, bias + c);
-#endif
-    storev16(apply_act16(v, ACT), 0, y);
-  } else {
-    float t[16];
-    vstore16(v, 0, t);
-    for (int j = 0; j < Cout - c; ++j) {
-      float s = t[j];
-#if HAS_BIAS
-      s += load1(bias, c + j);
-#endif
-      store1(y, j, apply_act(s, ACT));
-    }
-  }
-}
 
 #if PX == 4
 #define FOR_PX(M) M(0) M(1) M(2) M(3)
@@ -75,7 +47,9 @@ inline void store16(float16 v, int c, size_t opix, int Cout, __global const stor
 #endif
 
 // Finishes pixel i's channels at its scattered output pixel.
-#define STORE_VEC(acc, off) store16(acc, c0 + off, opix, Cout, bias, Y, y_off, ldy);
+// No residual here (HAS_RES = 0): Y stands in for the operand, never read.
+#define STORE_VEC(acc, off) \
+  store_epilogue16(acc, c0 + off, opix, Cout, bias, 0, Y, 0, 0, Y, y_off, ldy);
 #define STORE_PX(i)                                         \
   if (q0 + i < M) {                                         \
     const size_t opix = out_pixel(q0 + i, sa, sb, H, W, K); \

@@ -18,18 +18,6 @@
 //    TK columns of A and TK rows of B; each work-item owns WM x WN results spread with stride
 //    TM/WM, TN/WN so that neighbouring work-items touch neighbouring addresses.
 
-#ifndef HAS_BIAS
-#define HAS_BIAS 0
-#endif
-#ifndef HAS_SCALE
-#define HAS_SCALE 0
-#endif
-#ifndef HAS_RES
-#define HAS_RES 0
-#endif
-#ifndef ACT
-#define ACT ACT_NONE
-#endif
 
 #define GEMM_ARGS                                                                                \
   int M, int N, int K, __global const store_t *A, int a_off, int lda, __global const store_t *B, \
@@ -47,37 +35,6 @@ inline float epilogue1(float v, int j, __global const store_t* bias, __global co
   return v;
 }
 
-// Finishes 16 columns [c0, c0+16) of one row: the vector path when all 16 are inside N, a
-// scalar tail otherwise (only the last block of a row whose N is not a multiple of 16).
-inline void store_vec16(float16 x, int row, int c0, int N, __global const store_t* bias,
-                        __global const float* scale, __global const store_t* R, int r_off, int ldr,
-                        __global store_t* C, int c_off, int ldc) {
-  if (c0 >= N) return;
-  __global store_t* crow = C + c_off + (size_t)row * ldc + c0;
-  if (c0 + 16 <= N) {
-#if HAS_BIAS
-    x += loadv16(0, bias + c0);
-#endif
-    x = apply_act16(x, ACT);
-#if HAS_SCALE
-    x *= vload16(0, scale + c0);
-#endif
-#if HAS_RES
-    x += loadv16(0, R + r_off + (size_t)row * ldr + c0);
-#endif
-    storev16(x, 0, crow);
-  } else {
-    float t[16];
-    vstore16(x, 0, t);
-    for (int j = 0; j < N - c0; ++j) {
-      float v = epilogue1(t[j], c0 + j, bias, scale);
-#if HAS_RES
-      v += load1(R, r_off + (size_t)row * ldr + c0 + j);
-#endif
-      store1(crow, j, v);
-    }
-  }
-}
 
 // CPU micro-tile: RM rows (1..12) x 16*CB columns (CB = 1..4 float16 vectors per row), chosen
 // per device and per GEMM shape (host/tuning.hpp) so that the RM*CB accumulators, CB weight
@@ -248,10 +205,10 @@ __kernel void gemm_cpu(GEMM_ARGS) {
 #undef FMAS
 #define STORE(i)                                                                          \
   if (r0 + i < M) {                                                                       \
-    V0(store_vec16(x##i, r0 + i, c0, N, bias, scale, R, r_off, ldr, C, c_off, ldc);)      \
-    V1(store_vec16(y##i, r0 + i, c0 + 16, N, bias, scale, R, r_off, ldr, C, c_off, ldc);) \
-    V2(store_vec16(z##i, r0 + i, c0 + 32, N, bias, scale, R, r_off, ldr, C, c_off, ldc);) \
-    V3(store_vec16(w##i, r0 + i, c0 + 48, N, bias, scale, R, r_off, ldr, C, c_off, ldc);) \
+    V0(store_epilogue16(x##i, c0, r0 + i, N, bias, scale, R, r_off, ldr, C, c_off, ldc);)      \
+    V1(store_epilogue16(y##i, c0 + 16, r0 + i, N, bias, scale, R, r_off, ldr, C, c_off, ldc);) \
+    V2(store_epilogue16(z##i, c0 + 32, r0 + i, N, bias, scale, R, r_off, ldr, C, c_off, ldc);) \
+    V3(store_epilogue16(w##i, c0 + 48, r0 + i, N, bias, scale, R, r_off, ldr, C, c_off, ldc);) \
   }
   FOR_ROWS(STORE)
 #undef ROWPTR

@@ -24,15 +24,6 @@
 // (ordinary, cached) local buffer and no barriers are needed.
 // The epilogue is chosen at build time: HAS_BIAS, HAS_RES (0/1), ACT (ACT_*).
 
-#ifndef HAS_BIAS
-#define HAS_BIAS 0
-#endif
-#ifndef HAS_RES
-#define HAS_RES 0
-#endif
-#ifndef ACT
-#define ACT ACT_NONE
-#endif
 #ifndef NV
 #define NV 3
 #endif
@@ -176,40 +167,6 @@ inline float16 load_ch(__global const store_t* p, int nc) {
 #define FOR_RM(M_) \
   WIF0(M_(0)) WIF1(M_(1)) WIF2(M_(2)) WIF3(M_(3)) WIF4(M_(4)) WIF5(M_(5)) WIF6(M_(6)) WIF7(M_(7))
 
-// Finishes 16 channels [c, c+16) of output pixel `pix` (flat n*H*W index): bias, activation,
-// residual, channel offset; vector path when all 16 are inside Cout, scalar tail otherwise.
-inline void wino_store16(float16 v, int c, size_t pix, int Cout, __global const store_t* bias,
-                         __global const store_t* R, int r_off, int ldr, __global store_t* Y,
-                         int y_off, int ldy) {
-  __global store_t* y = Y + y_off + pix * ldy + c;
-#if HAS_RES
-  __global const store_t* rr = R + r_off + pix * ldr + c;
-#endif
-  if (c + 16 <= Cout) {
-#if HAS_BIAS
-    v += loadv16(0, bias + c);
-#endif
-    v = apply_act16(v, ACT);
-#if HAS_RES
-    v += loadv16(0, rr);
-#endif
-    storev16(v, 0, y);
-  } else {
-    float t[16];
-    vstore16(v, 0, t);
-    for (int j = 0; j < Cout - c; ++j) {
-      float s = t[j];
-#if HAS_BIAS
-      s += load1(bias, c + j);
-#endif
-      s = apply_act(s, ACT);
-#if HAS_RES
-      s += load1(rr, j);
-#endif
-      store1(y, j, s);
-    }
-  }
-}
 
 // Global size (work-items along a tile row, tile rows, N); local size (1, 1, 1). Each work-item
 // takes `bpw` consecutive runs of RM tiles. scratch: A2*C16*RM + A2*RM*CN floats.
@@ -353,10 +310,10 @@ __kernel void winograd_cpu(int N, int H, int W, int Cin, int Cout, int tiles_x, 
             FOR_M(YD)
 #undef YD
             APPLY(AT1D, LIST_A(m), LIST_M(y))
-#define YST(i)                                                                                  \
-  if (ty * WM + i < H)                                                                          \
-    wino_store16(y##i, c, (size_t)(n * H + ty * WM + i) * W + ox, Cout, bias, R, r_off, ldr, Y, \
-                 y_off, ldy);
+#define YST(i)                                                                            \
+  if (ty * WM + i < H)                                                                    \
+    store_epilogue16(y##i, c, (size_t)(n * H + ty * WM + i) * W + ox, Cout, bias, 0, R, r_off, \
+                     ldr, Y, y_off, ldy);
             FOR_M(YST)
 #undef YST
           }

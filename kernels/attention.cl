@@ -25,25 +25,33 @@
 // 16 * KV; entries past T are zeros):
 //   kt[bh][j / 16][d][j % 16] = k[b, j, h*64 + d]   (16 keys' d-th components contiguous)
 //   vp[bh][j][d]              = v[b, j, h*64 + d]
-// with bh = b * heads + h. One work-item per (16 keys, d, bh).
+// with bh = b * heads + h. One work-item per (16 keys, bh): its 16 key rows (4 KiB) stay in the
+// cache while it gathers the 64 columns, and every write is a whole contiguous vector (one
+// work-item per (16 keys, d) wrote each value row one float at a time: 1.5 ms, twice the copy
+// time, for a 2,040-token ViT-S layer at 544x960).
 __kernel void attention_pack(int T, int Tp, int D, int heads, __global const store_t* qkv,
                              __global store_t* kt, __global store_t* vp) {
   const int j0 = get_global_id(0) * 16;
-  const int d = get_global_id(1);
-  const int bh = get_global_id(2);
+  const int bh = get_global_id(1);
   if (j0 >= Tp) return;
   const int b = bh / heads, h = bh % heads;
   const size_t ld = 3 * (size_t)D;
-  __global const store_t* ksrc = qkv + (size_t)b * T * ld + D + h * HEAD_DIM + d;
+  __global const store_t* ksrc = qkv + (size_t)b * T * ld + D + h * HEAD_DIM;
   __global const store_t* vsrc = ksrc + D;
-  __global store_t* vdst = vp + ((size_t)bh * Tp + j0) * HEAD_DIM + d;
-  float t[16];
+  __global store_t* vdst = vp + ((size_t)bh * Tp + j0) * HEAD_DIM;
   for (int jj = 0; jj < 16; ++jj) {
     const int j = j0 + jj;
-    t[jj] = j < T ? load1(ksrc, j * ld) : 0.0f;
-    store1(vdst, jj * HEAD_DIM, j < T ? load1(vsrc, j * ld) : 0.0f);
+    for (int c = 0; c < HEAD_DIM; c += 16)
+      storev16(j < T ? loadv16(0, vsrc + j * ld + c) : (float16)(0.0f), 0,
+               vdst + jj * HEAD_DIM + c);
   }
-  storev16(vload16(0, t), 0, kt + (((size_t)bh * (Tp / 16) + j0 / 16) * HEAD_DIM + d) * 16);
+  __global store_t* kdst = kt + ((size_t)bh * (Tp / 16) + j0 / 16) * HEAD_DIM * 16;
+  const int nj = min(16, T - j0);  // keys of this block that exist (0 in the padding)
+  for (int d = 0; d < HEAD_DIM; ++d) {
+    float t[16];
+    for (int jj = 0; jj < 16; ++jj) t[jj] = jj < nj ? load1(ksrc, (j0 + jj) * ld + d) : 0.0f;
+    storev16(vload16(0, t), 0, kdst + d * 16);
+  }
 }
 
 inline float hmax16(float16 v) {

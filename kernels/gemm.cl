@@ -138,8 +138,9 @@ inline float epilogue1(float v, int j, __global const store_t* bias, __global co
 #endif
 
 __kernel void gemm_cpu(GEMM_ARGS) {
-  const int c0 = get_global_id(0) * CN;
-  const int r0 = get_global_id(1) * RM;
+  // Row blocks along dimension 0: see the launcher (host/ops/gemm.cpp) for the order.
+  const int r0 = get_global_id(0) * RM;
+  const int c0 = get_global_id(1) * CN;
   if (c0 >= N || r0 >= M) return;
   // Rows past M are clamped to the last row: they compute values that are never stored, which
   // keeps the inner loop free of branches.

@@ -165,8 +165,10 @@ class WaftBuilder {
   }
 
   // resconv: IN -> SiLU -> conv3x3(s) -> IN -> SiLU -> conv3x3 + skip(x) (+ extra).
+  // With `into`, the block's output is written to channels [into_offset, into_offset + cout) of
+  // that tensor (a concatenation), which is returned.
   TensorId resconv(const std::string& p, TensorId x, int cout, int stride,
-                   TensorId extra = kNoTensor) {
+                   TensorId extra = kNoTensor, TensorId into = kNoTensor, int into_offset = 0) {
     const int cin = g_.shape(x).c;
     const TensorId a = ops::instance_norm(g_, p + ".in0", x, kInstanceNormEps, ops::Act::Silu);
     const TensorId b = ops::conv2d(g_, p + ".conv.2", a,
@@ -179,8 +181,10 @@ class WaftBuilder {
     if (extra != kNoTensor) skip = ops::add(g_, p + ".skip_plus", skip, extra);
     ops::ConvEpilogue e;
     e.residual = skip;
-    return ops::conv2d(g_, p + ".conv.5", c, conv_w(p + ".conv.5", cout, cout, 3, true, 1, 1), 1, 1,
-                       e);
+    const auto w5 = conv_w(p + ".conv.5", cout, cout, 3, true, 1, 1);
+    if (into == kNoTensor) return ops::conv2d(g_, p + ".conv.5", c, w5, 1, 1, e);
+    ops::conv2d_into(g_, p + ".conv.5", c, 0, w5, 1, 1, into, into_offset, e);
+    return into;
   }
 
   // A pre-norm ViT block on tokens [N, ., ., dim]; layer-scale when the encoder has it.
@@ -283,9 +287,14 @@ class WaftBuilder {
     const TensorId cat = g_.tensor(p + ".final_in", Shape{is.n, is.h, is.w, 2 * c0 + is.c});
     upsample_feats(p + ".upsample", maps, c0, cat, 0);
     TensorId r = x0;
-    for (int k = 0; k < c_.res_layers; ++k)
-      r = resconv(p + ".res_convs." + std::to_string(k), r, c0, 1);
-    ops::copy_channels(g_, p + ".res_x", r, {}, cat, c0);
+    for (int k = 0; k < c_.res_layers; ++k) {
+      const std::string rk = p + ".res_convs." + std::to_string(k);
+      if (k + 1 < c_.res_layers)
+        r = resconv(rk, r, c0, 1);
+      else
+        resconv(rk, r, c0, 1, kNoTensor, cat, c0);
+    }
+    if (c_.res_layers == 0) ops::copy_channels(g_, p + ".res_x", x0, {}, cat, c0);
     ops::copy_channels(g_, p + ".inp", inp, {}, cat, 2 * c0);
     return mlp(p + ".final_mlp", cat);
   }

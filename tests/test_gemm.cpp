@@ -212,3 +212,13 @@ TEST_CASE("gemm: the tuners' interleaved race gives every candidate its fastest 
   }
   if (!test::small_shapes()) CHECK(ms[0] < ms[1]);
 }
+
+TEST_CASE("gemm: the tuners' pick keeps the heuristic unless a candidate beats it by the margin") {
+  // Figures as tuner_race_ms returns them, the heuristic's first.
+  CHECK(ops::tuner_pick({10.0}, 0.95) == 0);
+  CHECK(ops::tuner_pick({10.0, 9.6}, 0.95) == 0);  // 4 % faster: within the margin, noise
+  CHECK(ops::tuner_pick({10.0, 9.4}, 0.95) == 1);  // 6 % faster
+  CHECK(ops::tuner_pick({10.0, 12.0, 9.0, 9.4}, 0.95) == 2);  // the fastest, not the first
+  CHECK(ops::tuner_pick({10.0, 8.5, 9.4}, 0.9) == 1);
+  CHECK(ops::tuner_pick({10.0, 9.4}, 0.9) == 0);
+}

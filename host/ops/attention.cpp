@@ -49,11 +49,9 @@ std::pair<int, int> tune_attention_cpu(Graph& g) {
     graphs.push_back(attention_graph(g.device_ptr(), c.first, c.second));
   const std::vector<double> ms = tuner_race_ms(graphs, 3, 3, 0);
   const double heuristic_ms = ms[0];
-  size_t best = 0;
   // 10 %, not kTuneMargin: 4x32 measured 3-5 % faster alone and ran 28 % slower in the
   // network (DAv2S-4, 544x960, 2026-12-15), where keys and values come cold from memory.
-  for (size_t i = 1; i < blockings.size(); ++i)
-    if (ms[i] < ms[best] && ms[i] < 0.9 * heuristic_ms) best = i;
+  const size_t best = tuner_pick(ms, 0.9);
   const std::pair<int, int> choice = blockings[best];
   const double secs =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -136,8 +134,8 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
   pack.kernel = "attention_pack";
   pack.args = {Arg::integer(T), Arg::integer(Tp), Arg::integer(D), Arg::integer(heads),
                Arg::in(qkv),    Arg::out(kt),     Arg::out(vp)};
-  pack.local = {1, 16, 1};
-  pack.global = {size_t(Tp / 16), size_t(kAttentionHeadDim), size_t(B) * heads};
+  pack.local = {1, 1};
+  pack.global = {size_t(Tp / 16), size_t(B) * heads};
   g.add_node(std::move(pack));
 
   NodeDesc node;

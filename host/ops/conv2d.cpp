@@ -47,9 +47,7 @@ int tune_winograd(Graph& g) {
   for (int m : sizes) graphs.push_back(conv3x3_graph(g.device_ptr(), m));
   const std::vector<double> ms = tuner_race_ms(graphs, 5, 5, 0);
   const double direct_ms = ms[0];
-  size_t pick = 0;
-  for (size_t i = 1; i < sizes.size(); ++i)
-    if (ms[i] < ms[pick] && ms[i] < kTuneMargin * direct_ms) pick = i;
+  const size_t pick = tuner_pick(ms, kTuneMargin);
   const int best = sizes[pick];
   const double best_ms = ms[pick];
   const double secs =

@@ -66,9 +66,7 @@ GemmTile tune_gemm_cpu(Graph& g, int n, int k) {
   // At least 3 runs and 30 ms of them each (small shapes are noisy), at most 20.
   const std::vector<double> ms = tuner_race_ms(graphs, 3, 20, 30);
   const double heuristic_ms = ms[0];
-  size_t best = 0;
-  for (size_t i = 1; i < tiles.size(); ++i)
-    if (ms[i] < ms[best] && ms[i] < kTuneMargin * heuristic_ms) best = i;
+  const size_t best = tuner_pick(ms, kTuneMargin);
   const double secs =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::cerr << " " << tiles[best].str() << " (" << ms[best] << " ms; heuristic " << heuristic.str()
@@ -229,13 +227,18 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
     node.kernel = "gemm_cpu";
     const int rm = w.tile.rows, cn = 16 * w.tile.col_vectors;
     node.options += " -DRM=" + std::to_string(rm) + " -DCB=" + std::to_string(w.tile.col_vectors);
-    // Fixed local sizes (PoCL compiles one work-group function per local size); about 16
-    // work-items per group, wide along columns when there are enough.
+    // Row blocks along dimension 0, which PoCL runs innermost (in a group and from one group
+    // to the next): consecutive work-items go down the rows of the same few column panels, so
+    // a panel of B (K x CN: 73 KiB at K = 384) is reread from L2, where with column panels
+    // first every band of rows passed all of B (2.4 MiB for the ViT MLPs, more than L2).
+    // DAv2S-4 at 272x480, four interleaved rounds: GEMM 635 -> 581 ms (bench/RESULTS.md).
+    // Fixed local sizes (PoCL compiles one work-group function per local size): 4 panels (or
+    // all, when fewer) x about 32 / that many row blocks, the best of 2x8 to 16x2 measured.
     const size_t cols = size_t(ceil_div(N, cn)), rows = size_t(ceil_div(M, rm));
-    const size_t lx = std::min<size_t>(cols, 4);
-    const size_t ly = std::max<size_t>(1, 16 / lx);
-    node.local = {lx, ly};
-    node.global = {round_up(cols, lx), round_up(rows, ly)};
+    const size_t lc = std::min<size_t>(cols, 4);
+    const size_t lr = 32 / lc;
+    node.local = {lr, lc};
+    node.global = {round_up(rows, lr), round_up(cols, lc)};
   }
   node.flops = 2.0 * M * N * K;
   node.fused_ops = (w.bias != kNoTensor) + (e.act != Act::None) + (e.scale != kNoTensor) +

@@ -76,10 +76,7 @@ TensorId instance_norm_apply(Graph& g, const std::string& name, TensorId x, Tens
   node.kernel = "instnorm_apply";
   node.options = "-DACT=" + std::to_string(static_cast<int>(act));
   node.args = {Arg::in(x), Arg::in_f32(stats), Arg::out(y), Arg::integer(HW), Arg::integer(s.c)};
-  const DeviceInfo& info = g.device().info();
-  size_t group = kApplyGroup;
-  while (group > 1 && (group > info.max_work_group_size || group > info.max_work_item_sizes[0]))
-    group /= 2;
+  const size_t group = group_1d(g, kApplyGroup);
   node.local = {group, 1};
   node.global = {round_up(ceil_div(HW, kApplyPixels), group), size_t(s.n)};
   node.flops = (act == Act::None ? 2.0 : 6.0) * s.numel();

@@ -41,9 +41,11 @@ inline void require(bool cond, const std::string& op, const std::string& name,
 // one after the other, choices tuned on a loaded machine stuck and cost DAv2S-4 up to 1.5x,
 // bench/RESULTS.md). A candidate's figure is the device time of its fastest run (the minimum
 // is the least disturbed by other load). Rounds go on until every candidate in the race has
-// min_runs runs and min_total_ms of them, at most max_runs; from the second round a candidate
-// whose fastest is above 1.5x the best so far leaves the race (its figure stays). One untimed
-// run of each first: PoCL compiles the work-group functions at the first launch.
+// min_runs runs and min_total_ms of them, at most max_runs; a candidate that has its quota
+// stays in the rounds until all have theirs (one that left early would escape the load that
+// falls on the later rounds). From the second round a candidate whose fastest is above 1.5x
+// the best so far leaves the race (its figure stays). One untimed run of each first: PoCL
+// compiles the work-group functions at the first launch.
 inline std::vector<double> tuner_race_ms(const std::vector<std::unique_ptr<Graph>>& graphs,
                                          int min_runs, int max_runs, double min_total_ms) {
   const size_t n = graphs.size();
@@ -51,7 +53,6 @@ inline std::vector<double> tuner_race_ms(const std::vector<std::unique_ptr<Graph
   std::vector<bool> racing(n, true);
   for (const auto& g : graphs) g->run();
   for (int r = 0; r < max_runs; ++r) {
-    bool any = false;
     for (size_t i = 0; i < n; ++i) {
       if (!racing[i]) continue;
       graphs[i]->run();
@@ -61,14 +62,27 @@ inline std::vector<double> tuner_race_ms(const std::vector<std::unique_ptr<Graph
       total[i] += ms;
     }
     const double leader = *std::min_element(best.begin(), best.end());
+    bool all_done = r + 1 >= min_runs;
     for (size_t i = 0; i < n; ++i) {
       if (!racing[i]) continue;
-      if (r >= 1 && best[i] > 1.5 * leader) racing[i] = false;
-      if (r + 1 >= min_runs && total[i] >= min_total_ms) racing[i] = false;
-      any = any || racing[i];
+      if (r >= 1 && best[i] > 1.5 * leader) {
+        racing[i] = false;
+        continue;
+      }
+      all_done = all_done && total[i] >= min_total_ms;
     }
-    if (!any) break;
+    if (all_done) break;
   }
+  return best;
+}
+
+// The tuners' choice from tuner_race_ms's figures (the heuristic's first): the fastest of the
+// candidates that beat the heuristic by the margin (ms < margin * ms[0]), else the heuristic,
+// so that noise alone does not move a choice.
+inline size_t tuner_pick(const std::vector<double>& ms, double margin) {
+  size_t best = 0;
+  for (size_t i = 1; i < ms.size(); ++i)
+    if (ms[i] < ms[best] && ms[i] < margin * ms[0]) best = i;
   return best;
 }
 

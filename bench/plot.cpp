@@ -218,7 +218,10 @@ cv::Mat render_plot(const PlotData& d) {
   if (!d.sweep.empty()) h += 350;
   cv::Mat img(h, kWidth, CV_8UC3, cv::Scalar(255, 255, 255));
   text(img, d.title, kMargin, 32, 0.65, kBlack, 2);
-  text(img, d.subtitle, kMargin, 56, 0.45, kGrey);
+  // The subtitle (device name, ceilings, the inference's share) shrinks to fit the width.
+  const double sub_scale =
+      std::min(0.45, 0.45 * (kWidth - 2 * kMargin) / std::max(1, text_width(d.subtitle, 0.45)));
+  text(img, d.subtitle, kMargin, 56, sub_scale, kGrey);
   int y = 70;
   y = draw_bars(img, y, "Device time per stage", d.stages, false);
   y = draw_bars(img, y, "Device time per kernel family, and its share of the device's ceiling",

@@ -44,7 +44,8 @@
 #define ACT_GELU 1
 #define ACT_SILU 2
 
-// exp for the kernels' arithmetic (GELU, SiLU, the CPU attention's softmax):
+// exp for the kernels' arithmetic (GELU, SiLU, the softmaxes: attention, bins, uncertainty and the
+// convex upsampling's weights):
 //   e^x = 2^n e^r,  n = x / ln 2 rounded to the nearest integer (by adding 1.5 * 2^23, after
 //   which n sits in the low mantissa bits: PoCL's rint is some 15 instructions of emulation),
 //   r = x - n ln 2 (ln 2 in two parts, Cody-Waite, so r is exact) in [-ln2/2, ln2/2],
@@ -80,6 +81,7 @@
   }
 inline float exp_poly(float x) EXP_POLY_BODY(float, int, as_int, as_float)
 inline float16 exp16_poly(float16 x) EXP_POLY_BODY(float16, int16, as_int16, as_float16)
+inline float4 exp4_poly(float4 x) EXP_POLY_BODY(float4, int4, as_int4, as_float4)
 
 // Exact (erf) GELU, as torch.nn.GELU() with approximate='none': 0.5 x (1 + erf(x / sqrt 2)),
 // written through erfc of z = |x| / sqrt 2 >= 0:

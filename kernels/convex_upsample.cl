@@ -33,7 +33,7 @@ __kernel void convex_upsample_cpu(CONVEX_ARGS) {
   LOGIT(1)
   LOGIT(2) LOGIT(3) LOGIT(4) LOGIT(5) LOGIT(6) LOGIT(7) LOGIT(8) const float4 mx =
       fmax(fmax(fmax(fmax(l0, l1), fmax(l2, l3)), fmax(fmax(l4, l5), fmax(l6, l7))), l8);
-#define EXPO(k) float4 w##k = exp(l##k - mx);
+#define EXPO(k) float4 w##k = exp4_poly(l##k - mx);
   EXPO(0)
   EXPO(1)
   EXPO(2) EXPO(3) EXPO(4) EXPO(5) EXPO(6) EXPO(7) EXPO(8) const float4 norm =
@@ -105,7 +105,7 @@ __kernel void convex_upsample_gpu(CONVEX_ARGS) {
   for (int k = 1; k < 9; ++k) m = fmax(m, scale * load1(mp, 4 * k));
   float sum = 0.f, acc = 0.f;
   for (int k = 0; k < 9; ++k) {
-    const float w = exp(scale * load1(mp, 4 * k) - m);
+    const float w = exp_poly(scale * load1(mp, 4 * k) - m);
     sum += w;
     const int sy = yy + k / 3 - 1, sx = xx + k % 3 - 1;
     if (sy >= 0 && sy < H && sx >= 0 && sx < W)

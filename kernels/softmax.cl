@@ -6,9 +6,10 @@
 //  - soft_argmax:   y[p, y_off] = sum_j softmax(...)[j] * j * step (the classification step's
 //    disparity, step = (MAX_DISP/2)/(bins-1)).
 // One work-item per pixel; the range is walked in float16 and float4 chunks with a scalar tail
-// (41 bins = 2 x 16 + 2 x 4 + 1), so that exp runs vectorised on CPU drivers (scalar exp in a
-// per-work-item loop cost ~7 ns each on PoCL). The same kernels serve GPUs: the ranges are
-// short and each pixel's values share cache lines.
+// (41 bins = 2 x 16 + 2 x 4 + 1), so that exp runs vectorised on CPU drivers (PoCL's scalar exp
+// in a per-work-item loop cost ~7 ns each); exp is exp*_poly (kernels/common.cl), without the
+// special cases of PoCL's. The same kernels serve GPUs: the ranges are short and each pixel's
+// values share cache lines.
 
 inline float hmax16(float16 v) {
   float8 a = fmax(v.lo, v.hi);
@@ -49,17 +50,17 @@ inline float range_max(__global const store_t* x, int n) {
     float s = 0.f, tw = 0.f;                                                                       \
     int j = 0;                                                                                     \
     for (; j + 16 <= n; j += 16) {                                                                 \
-      const float16 e = exp(loadv16(0, x + j) - m);                                                \
+      const float16 e = exp16_poly(loadv16(0, x + j) - m);                                         \
       s16 += e;                                                                                    \
       if (WEIGHTED) t16 += e * (iota16 + (float)j);                                                \
     }                                                                                              \
     for (; j + 4 <= n; j += 4) {                                                                   \
-      const float4 e = exp(loadv4(0, x + j) - m);                                                  \
+      const float4 e = exp4_poly(loadv4(0, x + j) - m);                                            \
       s4 += e;                                                                                     \
       if (WEIGHTED) t4 += e * (iota4 + (float)j);                                                  \
     }                                                                                              \
     for (; j < n; ++j) {                                                                           \
-      const float e = exp(load1(x, j) - m);                                                        \
+      const float e = exp_poly(load1(x, j) - m);                                                   \
       s += e;                                                                                      \
       if (WEIGHTED) tw += e * (float)j;                                                            \
     }                                                                                              \
@@ -79,9 +80,9 @@ __kernel void softmax_range(__global const store_t* x, int x_off, int x_ld, int 
   float unused;
   const float inv = 1.f / range_sum_exp(xp, n, m, &unused);
   int j = 0;
-  for (; j + 16 <= n; j += 16) storev16(exp(loadv16(0, xp + j) - m) * inv, 0, yp + j);
-  for (; j + 4 <= n; j += 4) storev4(exp(loadv4(0, xp + j) - m) * inv, 0, yp + j);
-  for (; j < n; ++j) store1(yp, j, exp(load1(xp, j) - m) * inv);
+  for (; j + 16 <= n; j += 16) storev16(exp16_poly(loadv16(0, xp + j) - m) * inv, 0, yp + j);
+  for (; j + 4 <= n; j += 4) storev4(exp4_poly(loadv4(0, xp + j) - m) * inv, 0, yp + j);
+  for (; j < n; ++j) store1(yp, j, exp_poly(load1(xp, j) - m) * inv);
 }
 
 __kernel void softmax_pick(__global const store_t* x, int x_off, int x_ld, int n, int pick,
@@ -92,7 +93,7 @@ __kernel void softmax_pick(__global const store_t* x, int x_off, int x_ld, int n
   const float m = range_max(xp, n);
   float unused;
   const float s = range_sum_exp(xp, n, m, &unused);
-  store1(y, (size_t)p * y_ld + y_off, exp(load1(xp, pick) - m) / s);
+  store1(y, (size_t)p * y_ld + y_off, exp_poly(load1(xp, pick) - m) / s);
 }
 
 __kernel void soft_argmax(__global const store_t* x, int x_off, int x_ld, int n, float step,

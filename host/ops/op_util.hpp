@@ -41,11 +41,11 @@ inline void require(bool cond, const std::string& op, const std::string& name,
 // one after the other, choices tuned on a loaded machine stuck and cost DAv2S-4 up to 1.5x,
 // bench/RESULTS.md). A candidate's figure is the device time of its fastest run (the minimum
 // is the least disturbed by other load). Rounds go on until every candidate in the race has
-// min_runs runs and min_total_ms of them, at most max_runs; a candidate that has its quota
-// stays in the rounds until all have theirs (one that left early would escape the load that
-// falls on the later rounds). From the second round a candidate whose fastest is above 1.5x
-// the best so far leaves the race (its figure stays). One untimed run of each first: PoCL
-// compiles the work-group functions at the first launch.
+// min_runs runs and min_total_ms of them, at most max_runs: a candidate that has its quota
+// stops (keeping it racing until all have theirs would be fairer and nearly doubled the tuning
+// time, 9-13 s -> 21 s at 544x960, 2026-12-15). From the second round a candidate whose
+// fastest is above 1.5x the best so far leaves the race (its figure stays). One untimed run of
+// each first: PoCL compiles the work-group functions at the first launch.
 inline std::vector<double> tuner_race_ms(const std::vector<std::unique_ptr<Graph>>& graphs,
                                          int min_runs, int max_runs, double min_total_ms) {
   const size_t n = graphs.size();
@@ -62,16 +62,14 @@ inline std::vector<double> tuner_race_ms(const std::vector<std::unique_ptr<Graph
       total[i] += ms;
     }
     const double leader = *std::min_element(best.begin(), best.end());
-    bool all_done = r + 1 >= min_runs;
+    bool any = false;
     for (size_t i = 0; i < n; ++i) {
       if (!racing[i]) continue;
-      if (r >= 1 && best[i] > 1.5 * leader) {
-        racing[i] = false;
-        continue;
-      }
-      all_done = all_done && total[i] >= min_total_ms;
+      if (r >= 1 && best[i] > 1.5 * leader) racing[i] = false;
+      if (r + 1 >= min_runs && total[i] >= min_total_ms) racing[i] = false;
+      any = any || racing[i];
     }
-    if (all_done) break;
+    if (!any) break;
   }
   return best;
 }

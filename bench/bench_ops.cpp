@@ -53,7 +53,7 @@ Options:
   --repeat N        timed runs (default 5); the median is reported
   --style cpu|tiled force the kernel style (default: the device's)
   --gemm-tile RxC   CPU GEMM micro-tile, R in 1..12 rows, C in {16, 32, 48, 64} columns
-  --attn-block QxK  CPU attention blocking: Q in {4, 8, 12} queries x K in {16, 32} keys
+  --attn-block QxK  CPU attention blocking: Q in {4, 6, 8, 12} queries x K in {16, 32} keys
   --winograd M      conv3x3: also Winograd F(M x M, 3x3), M = 2 or 4, timed interleaved with
                     the direct kernel (GFLOP/s are direct-equivalent: direct FLOPs / time)
 )";
@@ -501,9 +501,10 @@ int main(int argc, char** argv) {
           throw Error("--gemm-tile: rows 1..12, columns 16, 32, 48 or 64");
       } else if (a == "--attn-block") {
         std::tie(o.attn_queries, o.attn_keys) = two_ints(a, value(), "QxK, e.g. 8x32");
-        if ((o.attn_queries != 4 && o.attn_queries != 8 && o.attn_queries != 12) ||
+        if ((o.attn_queries != 4 && o.attn_queries != 6 && o.attn_queries != 8 &&
+             o.attn_queries != 12) ||
             (o.attn_keys != 16 && o.attn_keys != 32))
-          throw Error("--attn-block: queries 4, 8 or 12, keys 16 or 32");
+          throw Error("--attn-block: queries 4, 6, 8 or 12, keys 16 or 32");
       } else if (a == "--winograd") {
         o.winograd = to_int(value());
         if (o.winograd != 2 && o.winograd != 4) throw Error("--winograd expects 2 or 4");

@@ -38,6 +38,7 @@ DeviceInfo describe(const cl::Platform& p, const cl::Device& d, int index) {
                    : (t & CL_DEVICE_TYPE_CPU) ? DeviceClass::CPU
                                               : DeviceClass::Other;
   i.compute_units = d.getInfo<CL_DEVICE_MAX_COMPUTE_UNITS>();
+  i.global_mem_cache_bytes = d.getInfo<CL_DEVICE_GLOBAL_MEM_CACHE_SIZE>();
   i.global_mem_bytes = d.getInfo<CL_DEVICE_GLOBAL_MEM_SIZE>();
   i.local_mem_bytes = d.getInfo<CL_DEVICE_LOCAL_MEM_SIZE>();
   i.max_alloc_bytes = d.getInfo<CL_DEVICE_MAX_MEM_ALLOC_SIZE>();

@@ -21,6 +21,7 @@ struct DeviceInfo {
   std::string name, vendor, version, driver_version, opencl_c_version, extensions;
   DeviceClass device_class = DeviceClass::Other;
   unsigned compute_units = 0;
+  uint64_t global_mem_cache_bytes = 0;  // CL_DEVICE_GLOBAL_MEM_CACHE_SIZE (a CPU's last level)
   uint64_t global_mem_bytes = 0, local_mem_bytes = 0, max_alloc_bytes = 0;
   size_t max_work_group_size = 0;
   size_t max_work_item_sizes[3] = {0, 0, 0};  // per dimension of a work-group

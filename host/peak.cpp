@@ -20,10 +20,8 @@ namespace waft {
 
 namespace {
 
-constexpr int kChains = 16;  // independent FMA chains per work-item in peak_fma
-
-// CPUs take one float16 per work-item and one work-item per work-group (no work-item loop for
-// PoCL to vectorise across, so each float16 stays one or two vector registers); GPUs take one
+// CPUs take one vector register's floats per work-item and one work-item per work-group (no
+// work-item loop for PoCL to vectorise across, so each vector stays one register); GPUs take one
 // float per work-item and get their lanes from the work-group.
 bool cpu_style(const DeviceInfo& d) {
   return d.device_class == DeviceClass::CPU || !d.local_mem_is_dedicated;
@@ -61,11 +59,23 @@ std::string cache_path(Device& device) {
 }  // namespace
 
 std::string peak_build_options(const DeviceInfo& d) {
-  return cpu_style(d) ? "-DPEAK_T=float16 -DPEAK_LANES=16" : "-DPEAK_T=float -DPEAK_LANES=1";
+  // CPUs: one vector register per chain; 12 chains where there are 16 registers (AVX2).
+  const int lanes = peak_lanes(d);
+  return std::string("-DPEAK_T=float") + (lanes > 1 ? std::to_string(lanes) : "") +
+         " -DPEAK_LANES=" + std::to_string(lanes) +
+         " -DPEAK_CHAINS=" + std::to_string(peak_chains(d));
 }
 
 int peak_lanes(const DeviceInfo& d) {
-  return cpu_style(d) ? 16 : 1;
+  // A CPU's native float vector width: 16 on AVX-512, 8 on AVX2 (narrower CPUs too: a float8
+  // is then two registers, and 8 chains of them still fit 16).
+  if (!cpu_style(d)) return 1;
+  return d.native_float_width >= 16 ? 16 : 8;
+}
+
+int peak_chains(const DeviceInfo& d) {
+  if (!cpu_style(d) || d.native_float_width >= 16) return 16;
+  return d.native_float_width >= 8 ? 12 : 8;
 }
 
 PeakFigures measure_peak(Device& device, const PeakOptions& options) {
@@ -117,7 +127,7 @@ PeakFigures measure_peak(Device& device, const PeakOptions& options) {
     }
     const double scaled = iters * options.fma_target_ms / std::max(ms, 1e-3);
     iters = static_cast<int>(std::clamp(scaled, 16.0, 2.0e9));
-    const double flops = 2.0 * kChains * lanes * double(global) * iters;
+    const double flops = 2.0 * peak_chains(di) * lanes * double(global) * iters;
     std::vector<double> g;
     for (int r = 0; r < repeat; ++r) g.push_back(flops / (run(iters) * 1e6));
     out.gflops = *std::max_element(g.begin(), g.end());

@@ -29,10 +29,12 @@ struct PeakOptions {
   size_t copy_bytes = 0;       // 0: max(256 MiB, 4x the device's global memory cache), capped
 };
 
-// How kernels/peak.cl is built for this device: PEAK_T = float16 on CPUs (PEAK_LANES 16 floats
-// per work-item), float on GPUs. Exposed for the kernel test.
+// How kernels/peak.cl is built for this device: on CPUs PEAK_T is one vector register (float16
+// on AVX-512, float8 on AVX2: PEAK_LANES floats per work-item) and PEAK_CHAINS FMA chains fill
+// the registers (16, 12 on AVX2); on GPUs one float and 16 chains. Exposed for the kernel test.
 std::string peak_build_options(const DeviceInfo& device);
 int peak_lanes(const DeviceInfo& device);
+int peak_chains(const DeviceInfo& device);
 
 // Measures both figures now (a few seconds; the first call on a device also builds peak.cl).
 PeakFigures measure_peak(Device& device, const PeakOptions& options = {});

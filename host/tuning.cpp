@@ -105,7 +105,8 @@ std::pair<int, int> Tuning::attn_cpu_heuristic() const {
 
 std::vector<std::pair<int, int>> Tuning::attn_cpu_candidates() const {
   if (native_float_width >= 16) return {{8, 2}, {12, 2}, {8, 1}, {4, 2}, {4, 1}};
-  return {{4, 1}, {8, 1}, {4, 2}};
+  // 6 x 16: 12 of the 16 ymm registers for accumulators, as the GEMM's 6 x 16.
+  return {{4, 1}, {6, 1}, {8, 1}, {4, 2}};
 }
 
 TuneMode tune_mode() {

@@ -66,10 +66,25 @@ std::string describe_choice(const nlohmann::json& v) {
   return what + buf;
 }
 
+std::string device_hardware(const DeviceInfo& info) {
+  // Not the clock: where Linux has no cpufreq driver, PoCL reports /proc/cpuinfo's current
+  // "cpu MHz", which would change the key, and the tuning with it, from one process to the next.
+  return std::to_string(info.compute_units) + " compute units, " +
+         std::to_string(info.global_mem_cache_bytes / 1024) + " KiB cache";
+}
+
+bool tuning_table_matches(const nlohmann::json& table, const std::string& device_key,
+                          const std::string& hardware) {
+  if (!table.is_object() || table.value("device", std::string()) != device_key) return false;
+  return !table.contains("hardware") || table.value("hardware", std::string()) == hardware;
+}
+
 TuningDb::TuningDb(const DeviceInfo& info, std::string cache_dir)
-    : device_key_(info.name + " | " + info.platform_name + " | " + info.driver_version) {
+    : device_key_(info.name + " | " + info.platform_name + " | " + info.driver_version),
+      hardware_(device_hardware(info)) {
   if (!cache_dir.empty())
-    path_ = cache_dir + "/tuning/" + slug(info.name) + "-" + hex(fnv1a(device_key_)) + ".json";
+    path_ = cache_dir + "/tuning/" + slug(info.name) + "-" +
+            hex(fnv1a(device_key_ + " | " + hardware_)) + ".json";
   // WAFT_TUNE=force: measure everything again (what is measured replaces the stored choices):
   // find() then answers only what this process measured.
   force_ = tune_mode() == TuneMode::Force;
@@ -77,7 +92,7 @@ TuningDb::TuningDb(const DeviceInfo& info, std::string cache_dir)
   for (const auto& t : embedded_tuning_tables()) {
     try {
       const nlohmann::json j = nlohmann::json::parse(t.json);
-      if (j.value("device", std::string()) != device_key_) continue;
+      if (!tuning_table_matches(j, device_key_, hardware_)) continue;
       for (const auto& [k, v] : j.at("entries").items()) embedded_[k] = v.at("value");
     } catch (const std::exception& e) {
       std::cerr << "waft: ignoring embedded tuning table " << t.name << ": " << e.what() << "\n";
@@ -92,7 +107,7 @@ nlohmann::json TuningDb::load_file() const {
   if (!f) return nlohmann::json::object();
   try {
     const nlohmann::json j = nlohmann::json::parse(f);
-    if (j.value("device", std::string()) != device_key_) return nlohmann::json::object();
+    if (!tuning_table_matches(j, device_key_, hardware_)) return nlohmann::json::object();
     return j.at("entries");
   } catch (const std::exception& e) {
     std::cerr << "waft: ignoring unreadable tuning cache " << path_ << " (" << e.what()
@@ -128,7 +143,8 @@ void TuningDb::store(const std::string& family, const std::string& key,
   if (path_.empty()) return;
   try {
     fs::create_directories(fs::path(path_).parent_path());
-    const nlohmann::json doc = {{"device", device_key_}, {"entries", entries_}};
+    const nlohmann::json doc = {
+        {"device", device_key_}, {"hardware", hardware_}, {"entries", entries_}};
     // pid in the temporary's name: processes sharing the cache never write the same file.
     write_atomically(path_, "." + std::to_string(::getpid()), [&](const std::string& tmp) {
       std::ofstream o(tmp);

@@ -1,12 +1,15 @@
 // Measured kernel choices for one device, kept across processes in the manner of CLBlast's
 // tuning database: <cache dir>/tuning/<device>-<hash>.json (the hash covers the device name,
-// platform and driver version). Each entry records the hash of its kernel family's source and
-// is ignored once that source changes, so an edited kernel is measured again.
+// platform, driver version and the hardware figures below). Each entry records the hash of its
+// kernel family's source and is ignored once that source changes, so an edited kernel is
+// measured again.
 //
 // Tables measured on the project's own machines are committed under kernels/tuning/ and
-// embedded into the binary; they are the defaults for devices of the same name and driver
-// version (source hash not required: a table is a starting point, and a new measurement
-// replaces it in the cache).
+// embedded into the binary; they are the defaults for devices of the same name, driver version
+// and, where the table records them, hardware figures (source hash not required: a table is a
+// starting point, and a new measurement replaces it in the cache). The hardware figures are
+// there because a name is not always a CPU: PoCL names a Zen 1 and a Zen 3 virtual machine
+// alike ("pthread-haswell-AMD EPYC"), and their best blockings differ.
 #pragma once
 
 #include <mutex>
@@ -36,13 +39,15 @@ class TuningDb {
   // Every entry valid for the current sources: {"<family> <key>": value}.
   nlohmann::json entries();
   const std::string& path() const { return path_; }
-  // "device name | driver version": the table key, also written into the file.
+  // "device name | platform | driver version": the table key, also written into the file.
   const std::string& device_key() const { return device_key_; }
+  // "2 compute units, 32768 KiB cache": also written into the file.
+  const std::string& hardware() const { return hardware_; }
 
  private:
   nlohmann::json load_file() const;
 
-  std::string device_key_, path_;
+  std::string device_key_, hardware_, path_;
   nlohmann::json entries_ = nlohmann::json::object();   // "<family> <key>" -> {source, value}
   nlohmann::json embedded_ = nlohmann::json::object();  // "<family> <key>" -> value
   std::set<std::string> measured_here_;                 // keys this process measured
@@ -50,6 +55,15 @@ class TuningDb {
   std::mutex mutex_;
   std::recursive_mutex measuring_;
 };
+
+// What the tuning key records of a device beyond its name: its compute units and its global
+// memory cache (a CPU's last-level cache, as the driver reports it).
+std::string device_hardware(const DeviceInfo& info);
+
+// Whether a stored table (its "device" and, when present, "hardware") is for this device. A
+// table without "hardware" (written before it was recorded) matches on the device key alone.
+bool tuning_table_matches(const nlohmann::json& table, const std::string& device_key,
+                          const std::string& hardware);
 
 // One stored choice in words: "6x64 (7.18 ms; heuristic 8x32 7.71 ms)".
 std::string describe_choice(const nlohmann::json& value);

@@ -68,7 +68,7 @@ inline float hsum16(float16 v) {
   return c.x + c.y;
 }
 
-// attention_cpu: QB queries (4, 8 or 12, a build option) of one head per work-item, keys in blocks
+// attention_cpu: QB queries (4, 6, 8 or 12, a build option) of one head per work-item, keys in blocks
 // of KB = 128 (64 was 3 % slower), each block in two phases, each a register-blocked product like
 // the GEMM micro-kernel (kernels/gemm.cl): QB x (16 * KV) accumulators, KV vector loads and QB
 // broadcasts per step, so that loads do not outnumber FMAs (QB = 4, KV = 1 issued 5 loads per
@@ -91,12 +91,14 @@ inline float hsum16(float16 v) {
 
 #if QB == 4
 #define FOR_Q(X) X(0) X(1) X(2) X(3)
+#elif QB == 6
+#define FOR_Q(X) X(0) X(1) X(2) X(3) X(4) X(5)
 #elif QB == 8
 #define FOR_Q(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7)
 #elif QB == 12
 #define FOR_Q(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7) X(8) X(9) X(10) X(11)
 #else
-#error "QB must be 4, 8 or 12"
+#error "QB must be 4, 6, 8 or 12"
 #endif
 #if KV == 1
 #define KV1(x)

@@ -144,6 +144,25 @@ inline float16 apply_act16(float16 x, int act) {
 #define ACT ACT_NONE
 #endif
 
+// Finishes output channel c of output row `pix` (a flat pixel index): the scalar form of
+// store_epilogue16 below, for its tail and for the GPU-style (tiled) kernels, whose work-items
+// own single values.
+inline void store_epilogue1(float v, int c, size_t pix, __global const store_t* bias,
+                            __global const float* scale, __global const store_t* R, int r_off,
+                            int ldr, __global store_t* Y, int y_off, int ldy) {
+#if HAS_BIAS
+  v += load1(bias, c);
+#endif
+  v = apply_act(v, ACT);
+#if HAS_SCALE
+  v *= scale[c];
+#endif
+#if HAS_RES
+  v += load1(R, r_off + pix * ldr + c);
+#endif
+  store1(Y, y_off + pix * ldy + c, v);
+}
+
 // Finishes 16 output channels [c, c+16) of output row `pix` (a flat pixel index) for the
 // convolution and GEMM families: y = act(v + bias) * scale + residual, at channel offsets y_off
 // / r_off in rows of ldy / ldr values. scale (the GEMM's layer-scale factors, float whatever the
@@ -153,11 +172,8 @@ inline void store_epilogue16(float16 v, int c, size_t pix, int N, __global const
                              __global const float* scale, __global const store_t* R, int r_off,
                              int ldr, __global store_t* Y, int y_off, int ldy) {
   if (c >= N) return;
-  __global store_t* y = Y + y_off + pix * ldy + c;
-#if HAS_RES
-  __global const store_t* rr = R + r_off + pix * ldr + c;
-#endif
   if (c + 16 <= N) {
+    __global store_t* y = Y + y_off + pix * ldy + c;
 #if HAS_BIAS
     v += loadv16(0, bias + c);
 #endif
@@ -166,26 +182,14 @@ inline void store_epilogue16(float16 v, int c, size_t pix, int N, __global const
     v *= vload16(0, scale + c);
 #endif
 #if HAS_RES
-    v += loadv16(0, rr);
+    v += loadv16(0, R + r_off + pix * ldr + c);
 #endif
     storev16(v, 0, y);
   } else {
     float t[16];
     vstore16(v, 0, t);
-    for (int j = 0; j < N - c; ++j) {
-      float s = t[j];
-#if HAS_BIAS
-      s += load1(bias, c + j);
-#endif
-      s = apply_act(s, ACT);
-#if HAS_SCALE
-      s *= scale[c + j];
-#endif
-#if HAS_RES
-      s += load1(rr, j);
-#endif
-      store1(y, j, s);
-    }
+    for (int j = 0; j < N - c; ++j)
+      store_epilogue1(t[j], c + j, pix, bias, scale, R, r_off, ldr, Y, y_off, ldy);
   }
 }
 

@@ -39,7 +39,6 @@
       __global const store_t *bias, __global const store_t *zeros, __global const store_t *R, \
       int r_off, int ldr, __global store_t *Y, int y_off, int ldy
 
-
 // Expands M(i) for the PX pixels of a work-item (2, 3, 4, 6 or 8); IX_LAST is the last one's
 // column.
 #if PX == 2
@@ -228,15 +227,7 @@ __kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void conv2d_
     for (int j = 0; j < WN; ++j) {
       const int o = col0 + tx + j * (TN / WN);
       if (o >= Cout) continue;
-      float v = acc[i][j];
-#if HAS_BIAS
-      v += load1(bias, o);
-#endif
-      v = apply_act(v, ACT);
-#if HAS_RES
-      v += load1(R, r_off + (size_t)m * ldr + o);
-#endif
-      store1(Y, y_off + (size_t)m * ldy + o, v);
+      store_epilogue1(acc[i][j], o, m, bias, 0, R, r_off, ldr, Y, y_off, ldy);
     }
   }
 }

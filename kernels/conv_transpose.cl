@@ -37,7 +37,6 @@ inline size_t out_pixel(int p, int a, int b, int H, int W, int K) {
   return ((size_t)(n * H + y) * K + a) * ((size_t)W * K) + (size_t)x * K + b;
 }
 
-
 #if PX == 4
 #define FOR_PX(M) M(0) M(1) M(2) M(3)
 #elif PX == 8
@@ -124,11 +123,8 @@ __kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void conv_tr
     for (int i = 0; i < WM; ++i) {
       const int p = row0 + ty + i * (TM / WM);
       if (p >= M) continue;
-      float v = acc[i][j];
-#if HAS_BIAS
-      v += load1(bias, o);
-#endif
-      store1(Y, y_off + out_pixel(p, sa, sb, H, W, K) * ldy + o, apply_act(v, ACT));
+      store_epilogue1(acc[i][j], o, out_pixel(p, sa, sb, H, W, K), bias, 0, Y, 0, 0, Y, y_off,
+                      ldy);
     }
   }
 }

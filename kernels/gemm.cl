@@ -18,23 +18,10 @@
 //    TK columns of A and TK rows of B; each work-item owns WM x WN results spread with stride
 //    TM/WM, TN/WN so that neighbouring work-items touch neighbouring addresses.
 
-
 #define GEMM_ARGS                                                                                \
   int M, int N, int K, __global const store_t *A, int a_off, int lda, __global const store_t *B, \
       int ldb, __global const store_t *bias, __global const float *scale,                        \
       __global const store_t *R, int r_off, int ldr, __global store_t *C, int c_off, int ldc
-
-inline float epilogue1(float v, int j, __global const store_t* bias, __global const float* scale) {
-#if HAS_BIAS
-  v += load1(bias, j);
-#endif
-  v = apply_act(v, ACT);
-#if HAS_SCALE
-  v *= scale[j];
-#endif
-  return v;
-}
-
 
 // CPU micro-tile: RM rows (1..12) x 16*CB columns (CB = 1..4 float16 vectors per row), chosen
 // per device and per GEMM shape (host/tuning.hpp) so that the RM*CB accumulators, CB weight
@@ -258,11 +245,7 @@ __kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void gemm_ti
     for (int j = 0; j < WN; ++j) {
       const int col = col0 + tx + j * (TN / WN);
       if (col >= N) continue;
-      float v = epilogue1(acc[i][j], col, bias, scale);
-#if HAS_RES
-      v += load1(R, r_off + (size_t)row * ldr + col);
-#endif
-      store1(C, c_off + (size_t)row * ldc + col, v);
+      store_epilogue1(acc[i][j], col, row, bias, scale, R, r_off, ldr, C, c_off, ldc);
     }
   }
 }

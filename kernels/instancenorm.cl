@@ -23,7 +23,6 @@
 // Both are float whatever the storage: half would round a mean to 11 bits (a channel around 3.0
 // with a spread of 0.0045 would lose a fifth of it) and a block's M2 overflows half above 65504.
 
-
 // Pixels per work-item of the apply kernel (a launcher constant too).
 #define APPLY_PIXELS 16
 

@@ -1,50 +1,54 @@
 // Device ceilings for the roofline (host/peak.cpp): FP32 FMA throughput and copy bandwidth.
 // Nothing here is used by the network; waft-bench divides each kernel family's speed by these.
 
-// PEAK_T is the per-work-item vector type: float16 on CPUs (one 512-bit register on AVX-512,
-// two 256-bit ones on AVX2), plain float on GPUs, where the lanes come from the work-items.
+// PEAK_T is the per-work-item vector type, PEAK_LANES its width and PEAK_CHAINS the number of
+// independent FMA chains (host/peak.cpp picks them from the device): on a CPU one vector
+// register per chain (float16 on AVX-512, float8 on AVX2), plain float on GPUs, where the lanes
+// come from the work-items. Chains in named variables (an array of vectors is spilled to the
+// stack by PoCL), enough to cover the FMA latency (4 cycles on 2 pipes: 8 in flight) while the
+// chains and the 2 operands stay within the vector registers: 16 of 32 zmm, 12 of 16 ymm (16
+// float16 chains on AVX2 were 32 ymm, spilled: 64 GFLOP/s where the native loop made 177).
+// x = x * a + b with a slightly below 1 keeps every value finite whatever the iteration count;
+// a and b are arguments so the compiler cannot fold the chain. The sum is stored so that no
+// chain is dead.
 #ifndef PEAK_T
 #define PEAK_T float16
 #define PEAK_LANES 16
 #endif
+#ifndef PEAK_CHAINS
+#define PEAK_CHAINS 16
+#endif
+#if PEAK_CHAINS == 16
+#define FOR_CHAIN(X) \
+  X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7) X(8) X(9) X(10) X(11) X(12) X(13) X(14) X(15)
+#elif PEAK_CHAINS == 12
+#define FOR_CHAIN(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7) X(8) X(9) X(10) X(11)
+#elif PEAK_CHAINS == 8
+#define FOR_CHAIN(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7)
+#else
+#error "PEAK_CHAINS must be 8, 12 or 16"
+#endif
 
-// 16 independent FMA chains per work-item, in named variables (an array of vectors is spilled
-// to the stack by PoCL): enough to cover the FMA latency (4 cycles) on 2 pipes (8 in flight)
-// with room to spare, while 16 accumulators + 2 operands stay within 32 vector registers.
-// x = x * a + b with a slightly below 1 keeps every value finite whatever the iteration count;
-// a and b are arguments so the compiler cannot fold the chain. The sum is stored so that no
-// chain is dead.
 __kernel void peak_fma(int iters, float a, float b, __global float* out) {
   const PEAK_T va = (PEAK_T)(a), vb = (PEAK_T)(b);
   const PEAK_T s = (PEAK_T)((float)get_global_id(0) * 1e-6f);
-  PEAK_T x0 = s + 0.01f, x1 = s + 0.02f, x2 = s + 0.03f, x3 = s + 0.04f;
-  PEAK_T x4 = s + 0.05f, x5 = s + 0.06f, x6 = s + 0.07f, x7 = s + 0.08f;
-  PEAK_T x8 = s + 0.09f, x9 = s + 0.10f, x10 = s + 0.11f, x11 = s + 0.12f;
-  PEAK_T x12 = s + 0.13f, x13 = s + 0.14f, x14 = s + 0.15f, x15 = s + 0.16f;
+#define CHAIN_INIT(c) PEAK_T x##c = s + 0.01f * (c + 1);
+  FOR_CHAIN(CHAIN_INIT)
   for (int i = 0; i < iters; ++i) {
-    x0 = fma(x0, va, vb);
-    x1 = fma(x1, va, vb);
-    x2 = fma(x2, va, vb);
-    x3 = fma(x3, va, vb);
-    x4 = fma(x4, va, vb);
-    x5 = fma(x5, va, vb);
-    x6 = fma(x6, va, vb);
-    x7 = fma(x7, va, vb);
-    x8 = fma(x8, va, vb);
-    x9 = fma(x9, va, vb);
-    x10 = fma(x10, va, vb);
-    x11 = fma(x11, va, vb);
-    x12 = fma(x12, va, vb);
-    x13 = fma(x13, va, vb);
-    x14 = fma(x14, va, vb);
-    x15 = fma(x15, va, vb);
+#define CHAIN_STEP(c) x##c = fma(x##c, va, vb);
+    FOR_CHAIN(CHAIN_STEP)
   }
-  const PEAK_T t = ((x0 + x1) + (x2 + x3)) + ((x4 + x5) + (x6 + x7)) + ((x8 + x9) + (x10 + x11)) +
-                   ((x12 + x13) + (x14 + x15));
+  PEAK_T t = (PEAK_T)(0.0f);
+#define CHAIN_SUM(c) t += x##c;
+  FOR_CHAIN(CHAIN_SUM)
 #if PEAK_LANES == 1
   out[get_global_id(0)] = t;
-#else
+#elif PEAK_LANES == 8
+  vstore8(t, get_global_id(0), out);
+#elif PEAK_LANES == 16
   vstore16(t, get_global_id(0), out);
+#else
+#error "PEAK_LANES must be 1, 8 or 16"
 #endif
 }
 

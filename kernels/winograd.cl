@@ -167,7 +167,6 @@ inline float16 load_ch(__global const store_t* p, int nc) {
 #define FOR_RM(M_) \
   WIF0(M_(0)) WIF1(M_(1)) WIF2(M_(2)) WIF3(M_(3)) WIF4(M_(4)) WIF5(M_(5)) WIF6(M_(6)) WIF7(M_(7))
 
-
 // Global size (work-items along a tile row, tile rows, N); local size (1, 1, 1). Each work-item
 // takes `bpw` consecutive runs of RM tiles. scratch: A2*C16*RM + A2*RM*CN floats.
 __kernel void winograd_cpu(int N, int H, int W, int Cin, int Cout, int tiles_x, int bpw,

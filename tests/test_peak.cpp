@@ -44,18 +44,19 @@ TEST_CASE("peak: the FMA chains and the copy compute what they claim") {
   const auto sv = test::random_vector(4 * 16 * 64, 3);
   test::run_graph(g, {{src, sv}});
 
-  // Each lane: 16 chains x_c <- fma(x_c, a, b) from x_c = s + 0.01 (c + 1), s = item * 1e-6,
-  // summed pairwise as the kernel does. std::fma rounds once, as OpenCL's fma must.
+  // Each lane: `chains` chains x_c <- fma(x_c, a, b) from x_c = s + 0.01 (c + 1), s = item *
+  // 1e-6, summed in order as the kernel does. std::fma rounds once, as OpenCL's fma must.
+  const int chains = peak_chains(dev->info());
+  REQUIRE((chains == 8 || chains == 12 || chains == 16));
   std::vector<float> want(size_t(items) * lanes);
   for (int w = 0; w < items; ++w) {
     const float s = float(w) * 1e-6f;
-    float x[16];
-    for (int c = 0; c < 16; ++c) x[c] = s + 0.01f * float(c + 1);
+    std::vector<float> x(chains);
+    for (int c = 0; c < chains; ++c) x[c] = s + 0.01f * float(c + 1);
     for (int i = 0; i < iters; ++i)
       for (float& v : x) v = std::fma(v, a, b);
-    float q[8];
-    for (int c = 0; c < 8; ++c) q[c] = x[2 * c] + x[2 * c + 1];
-    const float t = ((q[0] + q[1]) + (q[2] + q[3])) + ((q[4] + q[5]) + (q[6] + q[7]));
+    float t = 0;
+    for (float v : x) t += v;
     for (int l = 0; l < lanes; ++l) want[size_t(w) * lanes + l] = t;
   }
   // The decimal constants (0.01f * (c + 1) here, literals there) may round differently by an ulp.

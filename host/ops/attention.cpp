@@ -69,7 +69,8 @@ std::pair<int, int> tune_attention_cpu(Graph& g) {
 }
 
 bool valid_attn(const std::pair<int, int>& c) {
-  return (c.first == 4 || c.first == 8 || c.first == 12) && (c.second == 1 || c.second == 2);
+  return (c.first == 4 || c.first == 6 || c.first == 8 || c.first == 12) &&
+         (c.second == 1 || c.second == 2);
 }
 
 }  // namespace
@@ -123,7 +124,7 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
   const auto [queries, key_vectors] = attention_cpu_blocking(g);
   require(valid_attn({queries, key_vectors}), "attention", name,
           "CPU blocking " + std::to_string(queries) + "x" + std::to_string(key_vectors) +
-              ": queries must be 4, 8 or 12, key vectors 1 or 2");
+              ": queries must be 4, 6, 8 or 12, key vectors 1 or 2");
   const int Tp = static_cast<int>(round_up(T, 16 * key_vectors));
   const Shape packed{B, heads, Tp, kAttentionHeadDim};
   const TensorId kt = g.tensor(name + ".kt", packed);

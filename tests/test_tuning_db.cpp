@@ -1,0 +1,70 @@
+// The tuning database (host/tuning_db.cpp): which stored tables count for a device, and that a
+// cache written on one machine is not read as another's when the two carry the same device
+// name (PoCL names a Zen 1 and a Zen 3 virtual machine alike).
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "host/device.hpp"
+#include "host/tuning.hpp"
+#include "host/tuning_db.hpp"
+#include "tests/harness.hpp"
+
+using namespace waft;
+namespace fs = std::filesystem;
+
+namespace {
+
+DeviceInfo fake_device(uint64_t cache_bytes) {
+  DeviceInfo d;
+  d.name = "pthread-haswell-AMD EPYC";
+  d.platform_name = "Portable Computing Language";
+  d.driver_version = "3.1+debian";
+  d.compute_units = 2;
+  d.global_mem_cache_bytes = cache_bytes;
+  return d;
+}
+
+}  // namespace
+
+TEST_CASE("tuning db: a table counts for the device it names, with its hardware where recorded") {
+  const DeviceInfo zen3 = fake_device(32u << 20);
+  const std::string key = "pthread-haswell-AMD EPYC | Portable Computing Language | 3.1+debian";
+  const std::string hw = device_hardware(zen3);
+  CHECK(hw == "2 compute units, 32768 KiB cache");
+  CHECK(tuning_table_matches({{"device", key}, {"hardware", hw}}, key, hw));
+  // Written before the hardware was recorded: the device key alone decides.
+  CHECK(tuning_table_matches({{"device", key}}, key, hw));
+  CHECK_FALSE(tuning_table_matches(
+      {{"device", key}, {"hardware", device_hardware(fake_device(8u << 20))}}, key, hw));
+  CHECK_FALSE(tuning_table_matches({{"device", key + "x"}, {"hardware", hw}}, key, hw));
+  CHECK_FALSE(tuning_table_matches(nlohmann::json::array(), key, hw));
+}
+
+TEST_CASE("tuning db: choices stored on one machine are not found on another of the same name") {
+  const fs::path dir = fs::temp_directory_path() / ("waft-tuning-db-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  const nlohmann::json value = {{"rows", 6}, {"col_vectors", 1}};
+  {
+    TuningDb zen3(fake_device(32u << 20), dir.string());
+    zen3.store("gemm", "n=1152 k=384", value);
+    REQUIRE(fs::exists(zen3.path()));
+    std::ifstream f(zen3.path());
+    const nlohmann::json doc = nlohmann::json::parse(f);
+    CHECK(doc.at("hardware") == zen3.hardware());
+    CHECK(doc.at("device") == zen3.device_key());
+  }
+  TuningDb again(fake_device(32u << 20), dir.string());
+  const auto found = again.find("gemm", "n=1152 k=384");
+  if (tune_mode() == TuneMode::Force) {
+    CHECK_FALSE(found.has_value());  // WAFT_TUNE=force: only what this object measured counts
+  } else {
+    REQUIRE(found.has_value());
+    CHECK(*found == value);
+  }
+  TuningDb zen1(fake_device(8u << 20), dir.string());
+  CHECK(zen1.path() != again.path());
+  CHECK_FALSE(zen1.find("gemm", "n=1152 k=384").has_value());
+  fs::remove_all(dir);
+}

@@ -13,8 +13,9 @@
 #   4. tiny-s parity on the device: the official-format fixture end to end against the official
 #      float64 outputs (test_model, float and half storage), each compared tensor's largest error
 #      recorded;
-#   5. waft-bench --arch dav2s-4 --size 544x960 in f32 and in f16 (--precision; skipped, and said
-#      so in the JSON, with a waft-bench from before it had the option).
+#   5. waft-bench --arch dav2s-4 --size 544x960 (tiny-s with --oclgrind) in f32 and in f16
+#      (--precision; skipped, and said so in the JSON, with a waft-bench from before it had the
+#      option).
 # Everything lands in $OUT (default: a new temporary folder): summary.json (device, each step's
 # status, seconds and log file, the parity errors, the bench figures), devices.txt, the logs,
 # bench_f32.json (and bench_f16.json).
@@ -26,9 +27,11 @@
 #                    engine's default: the first GPU, else the first CPU)
 #     --any-device   run on whatever device there is (PoCL here), for testing this script
 #     --oclgrind     run every step under the Oclgrind GPU simulator, small shapes
-#                    (WAFT_TEST_SMALL=1) and a 32x48 bench: slow (the kernel tests alone took
-#                    8 minutes on 2 busy cores, the tiny-s forward about as long as in
-#                    scripts/test_oclgrind.sh), for checking this script, not for figures
+#                    (WAFT_TEST_SMALL=1), and the bench on the committed tiny-s fixture at 32x48
+#                    instead of DAv2S-4: for checking this script, not for figures. About an
+#                    hour on 2 cores of a Zen 3 (2026-12-17: kernel tests 113 s, in half 168 s,
+#                    tiny-s parity 1563 s); DAv2S-4 at 32x48 had not finished one inference
+#                    after 25 minutes
 #     --size HxW     the bench size (default 544x960; 32x48 with --oclgrind)
 set -uo pipefail
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
@@ -83,8 +86,11 @@ if [ "$OCLGRIND" = 1 ]; then
   export WAFT_TEST_SMALL=1
   SIZE="${SIZE:-32x48}"
   REPEAT=(--warmup 0 --repeat 1)
+  BENCH_MODEL=(--weights "$ROOT/tests/data/official-tiny-s/model.pth"
+               --config "$ROOT/tests/data/official-tiny-s/config.yaml")
 else
   REPEAT=(--warmup 1 --repeat 3)
+  BENCH_MODEL=(--arch dav2s-4)
 fi
 SIZE="${SIZE:-544x960}"
 # The limits below add up to 9.5 minutes on a GPU. Elsewhere they are stretched: x5 on a CPU
@@ -128,10 +134,10 @@ export WAFT_ERROR_REPORT="$OUT/parity_errors.tsv"
 step tiny_s_parity 90 tiny_s_parity.txt "${WRAP[@]}" "$BUILD/waft-tests" \
   --test-case="model: official tiny-s*"
 unset WAFT_ERROR_REPORT
-step bench_f32 90 bench_f32.txt "${WRAP[@]}" "$BUILD/waft-bench" --arch dav2s-4 --size "$SIZE" \
+step bench_f32 90 bench_f32.txt "${WRAP[@]}" "$BUILD/waft-bench" "${BENCH_MODEL[@]}" --size "$SIZE" \
   "${REPEAT[@]}" --json "$OUT/bench_f32.json"
 if "$BUILD/waft-bench" --help 2>&1 | grep -q -- '--precision'; then
-  step bench_f16 90 bench_f16.txt "${WRAP[@]}" "$BUILD/waft-bench" --arch dav2s-4 --size "$SIZE" \
+  step bench_f16 90 bench_f16.txt "${WRAP[@]}" "$BUILD/waft-bench" "${BENCH_MODEL[@]}" --size "$SIZE" \
     "${REPEAT[@]}" --precision f16 --json "$OUT/bench_f16.json"
 else
   echo "== bench_f16: skipped (this waft-bench has no --precision option yet)"

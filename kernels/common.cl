@@ -14,18 +14,38 @@
 #define store_t half
 #define load1(p, i) vload_half((i), (p))
 #define store1(p, i, v) vstore_half((v), (i), (p))
-// vload_half<n> / vstore_half<n> need only 2-byte alignment (OpenCL 1.2, 6.12.7); PoCL 3.1 turns
-// a vstore_half<n> of a *constant* vector into an aligned vector move, which faults at the odd
-// offsets of channel slices (tests/test_image.cpp, 41 channels): kernels store constants with
-// store1 (kernels/image.cl's zero padding).
-#define loadv2(o, p) vload_half2((o), (p))
-#define loadv4(o, p) vload_half4((o), (p))
-#define loadv8(o, p) vload_half8((o), (p))
-#define loadv16(o, p) vload_half16((o), (p))
-#define storev2(v, o, p) vstore_half2((v), (o), (p))
-#define storev4(v, o, p) vstore_half4((v), (o), (p))
-#define storev8(v, o, p) vstore_half8((v), (o), (p))
-#define storev16(v, o, p) vstore_half16((v), (o), (p))
+// vload_half<n> / vstore_half<n> need only 2-byte alignment (OpenCL 1.2, 6.12.7), but PoCL 3.1
+// turns some of them into aligned vector moves, which fault at the odd offsets of channel slices:
+// a vstore_half<n> of a constant vector (tests/test_image.cpp, 41 channels), and on its haswell
+// (AVX2) target the vload_half4 of a 41-bin softmax (vmovdqa at a 2-byte-aligned address:
+// model: official tiny-s with half storage, on a Zen 3). So the global side goes through
+// vload<n> / vstore<n> of the half bits as ushort, which every driver does unaligned (the float
+// kernels rely on it), and the conversion through a private vector of at least 16 bytes, whose
+// alignment the type guarantees. Constants are still stored with store1 (kernels/image.cl).
+#define WAFT_HALF_LOAD(n, tmp_n, sel)                                         \
+  inline float##n waft_loadh##n(size_t o, const __global half* p) {           \
+    ushort##tmp_n b = (ushort##tmp_n)(0);                                    \
+    b sel = vload##n(o, (const __global ushort*)p);                         \
+    return vload_half##n(0, (const __private half*)&b);                      \
+  }                                                                          \
+  inline void waft_storeh##n(float##n v, size_t o, __global half* p) {       \
+    ushort##tmp_n b;                                                         \
+    vstore_half##n(v, 0, (__private half*)&b);                               \
+    vstore##n(b sel, o, (__global ushort*)p);                                \
+  }
+WAFT_HALF_LOAD(2, 8, .s01)
+WAFT_HALF_LOAD(4, 8, .lo)
+WAFT_HALF_LOAD(8, 8, )
+WAFT_HALF_LOAD(16, 16, )
+#undef WAFT_HALF_LOAD
+#define loadv2(o, p) waft_loadh2((o), (p))
+#define loadv4(o, p) waft_loadh4((o), (p))
+#define loadv8(o, p) waft_loadh8((o), (p))
+#define loadv16(o, p) waft_loadh16((o), (p))
+#define storev2(v, o, p) waft_storeh2((v), (o), (p))
+#define storev4(v, o, p) waft_storeh4((v), (o), (p))
+#define storev8(v, o, p) waft_storeh8((v), (o), (p))
+#define storev16(v, o, p) waft_storeh16((v), (o), (p))
 #else
 #define store_t float
 #define load1(p, i) ((p)[i])

@@ -501,10 +501,11 @@ int main(int argc, char** argv) {
           throw Error("--gemm-tile: rows 1..12, columns 16, 32, 48 or 64");
       } else if (a == "--attn-block") {
         std::tie(o.attn_queries, o.attn_keys) = two_ints(a, value(), "QxK, e.g. 8x32");
-        if ((o.attn_queries != 4 && o.attn_queries != 6 && o.attn_queries != 8 &&
-             o.attn_queries != 12) ||
-            (o.attn_keys != 16 && o.attn_keys != 32))
-          throw Error("--attn-block: queries 4, 6, 8 or 12, keys 16 or 32");
+        if (o.attn_keys % 16 != 0 ||
+            !ops::valid_attention_cpu_blocking(o.attn_queries, o.attn_keys / 16))
+          throw Error(
+              std::string("--attn-block QxK: K counts keys, 16 a vector; the CPU kernel takes ") +
+              ops::kAttentionCpuBlockingRule);
       } else if (a == "--winograd") {
         o.winograd = to_int(value());
         if (o.winograd != 2 && o.winograd != 4) throw Error("--winograd expects 2 or 4");

@@ -19,23 +19,42 @@ for a in "$@"; do
     *) echo "usage: scripts/test.sh [--quick]" >&2; exit 2 ;;
   esac
 done
-if [ "${WAFT_SKIP_SETUP:-0}" != "1" ]; then scripts/setup.sh; fi
-scripts/build.sh
+# Each step's time is printed as it ends and all of them again at the end (also after a failure),
+# so a slow step is found from the log alone.
+STAGE_TIMES=() T_ALL=$SECONDS
+stage() {  # stage NAME COMMAND...
+  local name="$1" t0=$SECONDS
+  shift
+  echo "== test.sh: $name"
+  "$@"
+  STAGE_TIMES+=("$(printf '%6d s  %s' $((SECONDS - t0)) "$name")")
+  echo "== test.sh: $name: $((SECONDS - t0)) s"
+}
+print_times() {
+  local rc=$?
+  echo "== test.sh: step times (exit $rc, $((SECONDS - T_ALL)) s in all)"
+  if [ ${#STAGE_TIMES[@]} -gt 0 ]; then printf '%s\n' "${STAGE_TIMES[@]}"; fi
+}
+trap print_times EXIT
+if [ "${WAFT_SKIP_SETUP:-0}" != "1" ]; then stage setup scripts/setup.sh; fi
+stage build scripts/build.sh
 export WAFT_CACHE_DIR="$PWD/build/cache/waft" POCL_CACHE_DIR="$PWD/build/cache/pocl"
 mkdir -p "$WAFT_CACHE_DIR" "$POCL_CACHE_DIR"
 ./build/waft-stereo devices
-(cd build && ctest --output-on-failure -j2)
+stage "suite (ctest)" bash -c 'cd build && ctest --output-on-failure -j2'
 # The suite above runs the tuned kernel choices (measured on first use into build/cache/waft,
 # every candidate covered by the kernel tests); the kernel families and the whole network again
 # with the built-in heuristics, as WAFT_TUNE=off gives them.
-WAFT_TUNE=off ./build/waft-tests --test-case='gemm*,attention*,conv2d*,winograd*,*model*,*inference*'
+stage "heuristic choices (WAFT_TUNE=off)" env WAFT_TUNE=off ./build/waft-tests \
+  --test-case='gemm*,attention*,conv2d*,winograd*,*model*,*inference*'
 # Every kernel family again with half storage (--precision f16: vload_half/vstore_half, float
 # arithmetic), against the same plain-loop references (tests/harness.hpp states the allowance);
 # the whole network in half is in the suite above (tests/test_model.cpp, test_api, test_cli).
-WAFT_TEST_STORAGE=f16 ./build/waft-tests --test-case='gemm*,conv2d*,conv_transpose*,attention*,winograd*,layernorm*,instancenorm*,resize*,warp*,softmax*,convex_upsample*,channels*,image*,layout*,tiling*,eltwise*'
+stage "kernels in half storage" env WAFT_TEST_STORAGE=f16 ./build/waft-tests \
+  --test-case='gemm*,conv2d*,conv_transpose*,attention*,winograd*,layernorm*,instancenorm*,resize*,warp*,softmax*,convex_upsample*,channels*,image*,layout*,tiling*,eltwise*'
 if [ "$QUICK" = "1" ]; then exit 0; fi
-scripts/test_python.sh  # the Python package: wheel, fresh venv, pytest with the Dask test
+stage "python package" scripts/test_python.sh  # wheel, fresh venv, pytest with the Dask test
 unset WAFT_CACHE_DIR POCL_CACHE_DIR
-scripts/test_sanitized.sh
-scripts/test_oclgrind.sh
-scripts/test_fuzz.sh
+stage sanitizers scripts/test_sanitized.sh
+stage "gpu simulator (oclgrind)" scripts/test_oclgrind.sh
+stage fuzzers scripts/test_fuzz.sh

@@ -110,6 +110,7 @@ TEST_CASE("attention: CPU-style variant, every blocking the tuner may pick") {
   for (const auto& [qb, kv] : blockings) {
     CAPTURE(qb);
     CAPTURE(kv);
+    CHECK(ops::valid_attention_cpu_blocking(qb, kv));
     for (const Case& c : kCases) run_case(c, KernelStyle::CPU, qb, kv);
     run_case({1, 1025, 64, 1}, KernelStyle::CPU, qb, kv);
   }
@@ -126,4 +127,14 @@ TEST_CASE("attention: shape errors are reported") {
   Graph g(test::device(), test::graph_options());
   const TensorId qkv = g.input("qkv", Shape{1, 1, 4, 3 * 48});
   CHECK_THROWS_WITH_AS(ops::attention(g, "attn", qkv), doctest::Contains("multiple of 64"), Error);
+  // A CPU blocking the kernel is not built for is refused with the rule, before any build.
+  Graph g2(test::device(), test::graph_options());
+  Tuning t = g2.tuning();
+  t.attention = KernelStyle::CPU;
+  t.attn_cpu_queries = 5;
+  t.attn_cpu_key_vectors = 1;
+  g2.set_tuning(t);
+  const TensorId qkv2 = g2.input("qkv", Shape{1, 1, 4, 3 * 64});
+  CHECK_THROWS_WITH_AS(ops::attention(g2, "attn", qkv2),
+                       doctest::Contains(ops::kAttentionCpuBlockingRule), Error);
 }

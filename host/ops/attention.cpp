@@ -68,12 +68,12 @@ std::pair<int, int> tune_attention_cpu(Graph& g) {
   return choice;
 }
 
-bool valid_attn(const std::pair<int, int>& c) {
-  return (c.first == 4 || c.first == 6 || c.first == 8 || c.first == 12) &&
-         (c.second == 1 || c.second == 2);
-}
-
 }  // namespace
+
+bool valid_attention_cpu_blocking(int queries, int key_vectors) {
+  return (queries == 4 || queries == 6 || queries == 8 || queries == 12) &&
+         (key_vectors == 1 || key_vectors == 2);
+}
 
 std::pair<int, int> attention_cpu_blocking(Graph& g) {
   const Tuning& tu = g.tuning();
@@ -82,7 +82,7 @@ std::pair<int, int> attention_cpu_blocking(Graph& g) {
   if (tune_mode() != TuneMode::Off) {
     if (auto v = g.device().tuning_db().find("attention", kTuneKey)) {
       const std::pair<int, int> c{v->value("queries", 0), v->value("key_vectors", 0)};
-      if (valid_attn(c)) return c;
+      if (valid_attention_cpu_blocking(c.first, c.second)) return c;
     }
     return tune_attention_cpu(g);
   }
@@ -122,9 +122,9 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
   // over k and v, 2*T*D values), so that the attention proper streams them sequentially. Keys
   // are padded with zeros to a multiple of the kernel's key step.
   const auto [queries, key_vectors] = attention_cpu_blocking(g);
-  require(valid_attn({queries, key_vectors}), "attention", name,
-          "CPU blocking " + std::to_string(queries) + "x" + std::to_string(key_vectors) +
-              ": queries must be 4, 6, 8 or 12, key vectors 1 or 2");
+  require(valid_attention_cpu_blocking(queries, key_vectors), "attention", name,
+          "CPU blocking " + std::to_string(queries) + "x" + std::to_string(key_vectors) + ": " +
+              kAttentionCpuBlockingRule);
   const int Tp = static_cast<int>(round_up(T, 16 * key_vectors));
   const Shape packed{B, heads, Tp, kAttentionHeadDim};
   const TensorId kt = g.tensor(name + ".kt", packed);

@@ -19,4 +19,10 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv);
 // among Tuning::attn_cpu_candidates() and stored, else the heuristic.
 std::pair<int, int> attention_cpu_blocking(Graph& g);
 
+// Whether the CPU variant is built for this blocking: queries per work-item 4, 6, 8 or 12 and 1
+// or 2 vectors of 16 keys per step (the set kernels/attention.cl checks with #error), and the
+// rule in words for error messages.
+bool valid_attention_cpu_blocking(int queries, int key_vectors);
+constexpr const char* kAttentionCpuBlockingRule = "queries 4, 6, 8 or 12, key vectors 1 or 2";
+
 }  // namespace waft::ops

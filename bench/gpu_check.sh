@@ -95,9 +95,10 @@ fi
 SIZE="${SIZE:-544x960}"
 # The limits below add up to 9.5 minutes on a GPU. Elsewhere they are stretched: x5 on a CPU
 # device (PoCL compiles each kernel variant in about a second, the bench runs at CPU speed),
-# x30 under Oclgrind.
+# x60 under Oclgrind, where they only stop a run that hangs: the tiny-s parity step took 1563 s
+# alone on 2 cores of a Zen 3 and went past 2700 s (x30) with benchmarks beside it.
 SLOW=1
-if [ "$OCLGRIND" = 1 ]; then SLOW=30; elif [ "$nvidia" = 0 ]; then SLOW=5; fi
+if [ "$OCLGRIND" = 1 ]; then SLOW=60; elif [ "$nvidia" = 0 ]; then SLOW=5; fi
 echo "gpu_check: build $BUILD, results in $OUT, device '${WAFT_DEVICE:-default}'" \
      "${WRAP:+(under Oclgrind)}, NVIDIA ICD: $nvidia"
 

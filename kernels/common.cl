@@ -104,39 +104,43 @@ inline float16 exp16_poly(float16 x) EXP_POLY_BODY(float16, int16, as_int16, as_
 inline float4 exp4_poly(float4 x) EXP_POLY_BODY(float4, int4, as_int4, as_float4)
 
 // Exact (erf) GELU, as torch.nn.GELU() with approximate='none': 0.5 x (1 + erf(x / sqrt 2)),
-// written through erfc of z = |x| / sqrt 2 >= 0:
-//   x >= 0: x - 0.5 x erfc(z),   x < 0: 0.5 x erfc(z),
-//   erfc(z) = t exp(P(t) - z^2),  t = 1 / (1 + z / 2),
-// with P of degree 10 fitted here by least squares in float64 to log(erfc(z) / t) + z^2 on
-// z in [0, 6] (erfc's relative error below 4e-9 before float32 rounding). Checked in float32
-// against a 30-digit reference on x in [-12, 12]: absolute error at most 2.4e-7 (1 ulp near the
-// largest values), and no cancellation for negative x, where 1 + erf(x) loses digits. About 30
-// vector instructions per 16 lanes against some 150 for PoCL's vectorised erf, which made the
-// GELU epilogue cost as much as a small GEMM.
-#define GELU_ERFC_POLY(t)                                                                      \
-  (-1.265664329e+00f +                                                                         \
-   (t) * (1.003609554e+00f +                                                                   \
-          (t) * (3.370001799e-01f +                                                            \
-                 (t) * (3.170270979e-01f +                                                     \
-                        (t) * (-1.013908095e+00f +                                             \
-                               (t) * (2.331222580e+00f +                                       \
-                                      (t) * (-4.536512005e+00f +                               \
-                                             (t) * (5.213136229e+00f +                         \
-                                                    (t) * (-3.406649662e+00f +                 \
-                                                           (t) * (1.199482758e+00f +           \
-                                                                  (t) * -1.787443100e-01f))))))))))
-inline float gelu_erf(float x) {
-  const float z = fabs(x) * 0.7071067811865476f;
-  const float t = 1.0f / (1.0f + 0.5f * z);
-  const float h = 0.5f * x * (t * exp_poly(GELU_ERFC_POLY(t) - z * z));
-  return x >= 0.0f ? x - h : h;
-}
-inline float16 gelu_erf16(float16 x) {
-  const float16 z = fabs(x) * 0.7071067811865476f;
-  const float16 t = 1.0f / (1.0f + 0.5f * z);
-  const float16 h = 0.5f * x * (t * exp16_poly(GELU_ERFC_POLY(t) - z * z));
-  return select(h, x - h, x >= 0.0f);
-}
+// with erf(y) = y P(y^2) / Q(y^2) for y clamped to [-4, 4] (erfc(4) = 1.5e-8), P of degree 6 and
+// Q of degree 5, fitted here in float64 by iteratively reweighted least squares on y^2 times the
+// error of erf (the GELU's absolute error grows with |x| times erf's), relative error of the
+// rational 4.5e-8 before float32 rounding; below x = -5.6 (GELU > -6e-8 there) the result is 0,
+// where the rounding of 1 + erf would otherwise be multiplied by x. Checked in float32 (these
+// fma steps, a correctly rounded division) against double, every 2e-4 on x in [-12, 12]:
+// absolute error at most 8.4e-7 (x = 5.1; at most 1.9 ulp for x > 0). For negative x the error
+// is absolute, as in PyTorch's own float32 x / 2 (1 + erf(x / sqrt 2)), where 1 + erf cancels:
+// at most 7.9e-7, near x = -5.3, on values below 3e-7 there. End to end the official fixtures'
+// errors did not move (median ratio 1.00 over 146 compared tensors, 0.34x to 2.3x).
+// About 16 vector instructions and one division per lane vector. The form through erfc and the
+// exp polynomial before it (no cancellation, 2.4e-7; 40 instructions and a division) made the
+// GELU epilogue a fifth of the ViT MLP's first GEMM (2040 x 1536 x 384: 21-24 ms against 19-22
+// without GELU, Zen 3, 2026-12-17; now 19-22), and PoCL's vectorised erf cost some 150.
+// One body for float and float16 (T); the Horner steps are explicit fma, so that every driver
+// rounds them alike.
+#define GELU_ERF_BODY(T)                                                          \
+  {                                                                               \
+    const T y = clamp(x * 0.7071067811865476f, -4.0f, 4.0f);                      \
+    const T s = y * y;                                                            \
+    T p = fma(s, (T)(-1.332572274748145e-08f), (T)(4.72673218609998e-06f));      \
+    p = fma(p, s, (T)(0.0003796770761255175f));                                   \
+    p = fma(p, s, (T)(0.0037923743948340416f));                                   \
+    p = fma(p, s, (T)(0.05415494740009308f));                                     \
+    p = fma(p, s, (T)(0.18373578786849976f));                                     \
+    p = fma(p, s, (T)(1.128379225730896f));                                       \
+    T q = fma(s, (T)(6.34812968201004e-05f), (T)(0.0012957523576915264f));        \
+    q = fma(q, s, (T)(0.015350403264164925f));                                    \
+    q = fma(q, s, (T)(0.11338043212890625f));                                     \
+    q = fma(q, s, (T)(0.49616527557373047f));                                     \
+    q = fma(q, s, (T)(1.0f));                                                     \
+    const T hx = 0.5f * x;                                                        \
+    return select(fma(hx, y * p / q, hx), (T)(0.0f), x < -5.6f);                  \
+  }
+// (select takes the scalar comparison's 1 / 0, and the vector comparison's -1 / 0 lanes.)
+inline float gelu_erf(float x) GELU_ERF_BODY(float)
+inline float16 gelu_erf16(float16 x) GELU_ERF_BODY(float16)
 
 inline float silu(float x) { return x / (1.0f + exp_poly(-x)); }
 inline float16 silu16(float16 x) { return x / (1.0f + exp16_poly(-x)); }

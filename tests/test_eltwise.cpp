@@ -33,7 +33,9 @@ TEST_CASE("eltwise: unary GELU/SiLU/affine and add") {
       rd[i] = float(v + bv[i]);
     }
     const std::string tag = " " + s.str();
-    test::check_close(g.read(ge), rg, 1e-6, 1e-5, "gelu" + tag);
+    // GELU's float32 error is absolute, up to 8.4e-7 near |x| = 5 (kernels/common.cl), and
+    // OpenCL lets a division be off by 2.5 ulp where it adds up to 5e-7 more.
+    test::check_close(g.read(ge), rg, 1.5e-6, 1e-5, "gelu" + tag);
     test::check_close(g.read(si), rs, 1e-6, 1e-5, "silu" + tag);
     test::check_close(g.read(af), ra, 1e-6, 1e-6, "affine" + tag);
     test::check_close(g.read(ad), rd, 0, 0, "add" + tag);

@@ -105,9 +105,9 @@ inline float4 exp4_poly(float4 x) EXP_POLY_BODY(float4, int4, as_int4, as_float4
 
 // Exact (erf) GELU, as torch.nn.GELU() with approximate='none': 0.5 x (1 + erf(x / sqrt 2)),
 // with erf(y) = y P(y^2) / Q(y^2) for y clamped to [-4, 4] (erfc(4) = 1.5e-8), P of degree 6 and
-// Q of degree 5, fitted here in float64 by iteratively reweighted least squares on y^2 times the
-// error of erf (the GELU's absolute error grows with |x| times erf's), relative error of the
-// rational 4.5e-8 before float32 rounding; below x = -5.6 (GELU > -6e-8 there) the result is 0,
+// Q of degree 5, fitted in float64 by iteratively reweighted least squares on y^2 times the
+// error of erf (the GELU's absolute error grows with |x| times erf's; tools/fit_gelu_erf.py fits
+// and checks it), relative error of the rational 2.0e-8 before float32 rounding; below x = -5.6 (GELU > -6e-8 there) the result is 0,
 // where the rounding of 1 + erf would otherwise be multiplied by x. Checked in float32 (these
 // fma steps, a correctly rounded division) against double, every 2e-4 on x in [-12, 12]:
 // absolute error at most 8.4e-7 (x = 5.1; at most 1.9 ulp for x > 0). For negative x the error

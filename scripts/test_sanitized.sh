@@ -26,5 +26,21 @@ cd build-asan
 # test_install builds the examples against the installed (instrumented) library: with the same
 # flags, so that they load the sanitizer runtime first.
 export CFLAGS="$SAN" CXXFLAGS="$SAN" LDFLAGS="$SAN"
+# LeakSanitizer's stop-the-world tracer sometimes crashes at a process's exit on a loaded machine,
+# after the test's own checks passed ("Tracer caught signal 11", then "LeakSanitizer has
+# encountered a fatal error": google/sanitizers#1353; seen once here, 2026-12-17, in a
+# waft-stereo run of test_cli with an Oclgrind run beside the suite). That is no finding: when
+# the log shows it, the failed tests run once more, and they must pass then. Any failure
+# without it, or again in the rerun, fails the run.
+status=0
 # shellcheck disable=SC2086
-ctest --output-on-failure -j2 ${CTEST_ARGS:-}
+ctest --output-on-failure -j2 ${CTEST_ARGS:-} || status=$?
+if [ $status != 0 ] && grep -q "Tracer caught signal" Testing/Temporary/LastTest.log 2> /dev/null; then
+  echo "test_sanitized: LeakSanitizer's tracer crashed at an exit (above); running the failed" \
+       "tests once more:"
+  sed 's/^[0-9]*://' Testing/Temporary/LastTestsFailed.log | tr '\n' ' '
+  echo
+  status=0
+  ctest --output-on-failure --rerun-failed || status=$?
+fi
+exit $status

@@ -8,6 +8,16 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+# ccache, when installed (scripts/setup.sh installs it), for every compile of this project: the
+# test command compiles the engine's objects twice with the same flags (build/ and the Python
+# wheel's build-py/), and a rebuild after switching branches recompiles nothing it has seen.
+option(WAFT_CCACHE "Compile through ccache when it is installed" ON)
+if(WAFT_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  find_program(WAFT_CCACHE_PROGRAM ccache)
+  if(WAFT_CCACHE_PROGRAM)
+    set(CMAKE_CXX_COMPILER_LAUNCHER "${WAFT_CCACHE_PROGRAM}")
+  endif()
+endif()
 
 option(WAFT_BUILD_TESTS "Build the doctest suite" ON)
 option(WAFT_BUILD_BENCH "Build the benchmarks" ON)

@@ -55,6 +55,7 @@ stage "kernels in half storage" env WAFT_TEST_STORAGE=f16 ./build/waft-tests \
 if [ "$QUICK" = "1" ]; then exit 0; fi
 stage "python package" scripts/test_python.sh  # wheel, fresh venv, pytest with the Dask test
 unset WAFT_CACHE_DIR POCL_CACHE_DIR
-stage sanitizers scripts/test_sanitized.sh
+# PoCL's compiled kernels from the suite above: the sanitizer suite builds the same ones.
+stage sanitizers env POCL_CACHE_DIR="$PWD/build/cache/pocl" scripts/test_sanitized.sh
 stage "gpu simulator (oclgrind)" scripts/test_oclgrind.sh
 stage fuzzers scripts/test_fuzz.sh

@@ -47,11 +47,32 @@ stage "suite (ctest)" bash -c 'cd build && ctest --output-on-failure -j2'
 # with the built-in heuristics, as WAFT_TUNE=off gives them.
 stage "heuristic choices (WAFT_TUNE=off)" env WAFT_TUNE=off ./build/waft-tests \
   --test-case='gemm*,attention*,conv2d*,winograd*,*model*,*inference*'
+# Runs ./build/waft-tests once per test-case filter, all at once, each one's output printed
+# whole when it ends; fails when any does. For passes whose time is PoCL compiling kernels,
+# which it does on one thread: two processes keep both cores busy.
+tests_side_by_side() {  # tests_side_by_side FILTER...
+  local dir pids=() rc=0 i
+  dir="$(mktemp -d)"
+  for i in $(seq $#); do
+    ./build/waft-tests --test-case="${!i}" > "$dir/$i.log" 2>&1 &
+    pids+=($!)
+  done
+  for i in $(seq $#); do
+    wait "${pids[$((i - 1))]}" || rc=1
+    echo "-- waft-tests --test-case='${!i}':"
+    cat "$dir/$i.log"
+  done
+  rm -rf "$dir"
+  return $rc
+}
 # Every kernel family again with half storage (--precision f16: vload_half/vstore_half, float
 # arithmetic), against the same plain-loop references (tests/harness.hpp states the allowance);
 # the whole network in half is in the suite above (tests/test_model.cpp, test_api, test_cli).
-stage "kernels in half storage" env WAFT_TEST_STORAGE=f16 ./build/waft-tests \
-  --test-case='gemm*,conv2d*,conv_transpose*,attention*,winograd*,layernorm*,instancenorm*,resize*,warp*,softmax*,convex_upsample*,channels*,image*,layout*,tiling*,eltwise*'
+# The GEMM's tests (about half of the compile time) beside all the others.
+export WAFT_TEST_STORAGE=f16
+stage "kernels in half storage" tests_side_by_side 'gemm*' \
+  'conv2d*,conv_transpose*,attention*,winograd*,layernorm*,instancenorm*,resize*,warp*,softmax*,convex_upsample*,channels*,image*,layout*,tiling*,eltwise*'
+unset WAFT_TEST_STORAGE
 if [ "$QUICK" = "1" ]; then exit 0; fi
 stage "python package" scripts/test_python.sh  # wheel, fresh venv, pytest with the Dask test
 unset WAFT_CACHE_DIR POCL_CACHE_DIR

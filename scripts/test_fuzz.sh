@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Short fuzz runs for CI: builds the libFuzzer targets (fuzz/, clang, ASan + UBSan) into
 # build-fuzz/ and runs each target for FUZZ_SECONDS (default 60) on a temporary copy of its
-# committed corpus (fuzz/corpus/<target>, left unchanged). Fails when any target finds a crash,
-# a leak, a timeout or an out-of-memory; the reproducer is kept in build-fuzz/findings/.
+# committed corpus (fuzz/corpus/<target>, left unchanged), as many at once as there are cores.
+# Fails when any target finds a crash, a leak, a timeout or an out-of-memory; the reproducer is
+# kept in build-fuzz/findings/.
 #   scripts/test_fuzz.sh                 every target, 60 s each
 #   FUZZ_SECONDS=600 scripts/test_fuzz.sh image yaml
 set -euo pipefail
@@ -16,8 +17,11 @@ cmake --build build-fuzz -j"$(nproc)"
 WORK="$(mktemp -d "${TMPDIR:-/tmp}/waft-fuzz.XXXXXX")"
 trap 'rm -rf "$WORK"' EXIT
 mkdir -p build-fuzz/findings
-status=0
-for t in "${TARGETS[@]}"; do
+# libFuzzer runs on one thread: the targets run side by side, one per core (FUZZ_JOBS), each
+# for the whole FUZZ_SECONDS; each one's lines are printed when its batch ends.
+JOBS="${FUZZ_JOBS:-$(nproc)}"
+fuzz_one() {  # fuzz_one TARGET: its report on stdout, non-zero on a finding
+  local t="$1" limits
   mkdir -p "$WORK/$t"
   cp -r "fuzz/corpus/$t/." "$WORK/$t/"
   echo "== fuzz_$t: ${SECONDS_EACH} s on $(find "$WORK/$t" -type f | wc -l) corpus files"
@@ -28,14 +32,34 @@ for t in "${TARGETS[@]}"; do
   # load_rgb can refuse more than 64 Mpixel.
   limits=(-rss_limit_mb=2048)
   if [ "$t" = image ]; then limits=(-rss_limit_mb=6144 -malloc_limit_mb=9000); fi
+  local rc=0
   if ! (cd "$WORK" && "$ROOT/build-fuzz/fuzz_$t" "$WORK/$t" -max_total_time="$SECONDS_EACH" \
       -timeout=10 "${limits[@]}" -print_final_stats=1 -artifact_prefix="$WORK/$t-" \
       >"$WORK/$t.log" 2>&1); then
-    status=1
+    rc=1
     echo "fuzz_$t FAILED:"
     grep -E "ERROR|SUMMARY|Test unit written" "$WORK/$t.log" || tail -40 "$WORK/$t.log"
     cp "$WORK/$t"-* build-fuzz/findings/ 2>/dev/null || true
   fi
   grep -E "^stat::number_of_executed_units|^#[0-9]+ *DONE" "$WORK/$t.log" || true
+  return $rc
+}
+status=0
+batch=()
+finish_batch() {
+  local t
+  for t in "${batch[@]}"; do
+    wait "${pid[$t]}" || status=1
+    cat "$WORK/$t.report"
+  done
+  batch=()
+}
+declare -A pid
+for t in "${TARGETS[@]}"; do
+  fuzz_one "$t" > "$WORK/$t.report" 2>&1 &
+  pid[$t]=$!
+  batch+=("$t")
+  if [ ${#batch[@]} -ge "$JOBS" ]; then finish_batch; fi
 done
+finish_batch
 exit $status

@@ -124,14 +124,24 @@ start=$SECONDS
 # sed, not head: head exits after two lines and oclgrind, still writing, dies of SIGPIPE, which
 # pipefail makes this stage's exit status (141; seen once in .ci/run).
 oclgrind --version | sed -n 1,2p
+# A simulated run keeps about one core busy (Oclgrind's worker thread; the engine's host thread
+# waits), so the network run (4.) goes in the background beside the three kernel runs, which
+# take about as long together: the stage takes the longer of the two, not their sum. Its lines
+# are printed when both are done.
+(
+  run model_tiny_s_32x48 --check-api -- "model: official tiny-s (committed)*"
+  exit $failed
+) > "$LOGS/model_tiny_s_32x48.summary" 2>&1 &
+model_pid=$!
 run kernels_races --data-races --check-api -- "$KERNELS"
 run kernels_small_gpu --check-api --local-mem-size 16384 --max-wgsize 256 -- "$KERNELS"
 # Half storage (vload_half/vstore_half at every width and offset, 2-byte accesses) under the
 # bounds and API checks; the race detector's verdicts do not depend on the element type (the
 # same indices, barriers and work-group shapes), so it is not run twice.
-export WAFT_TEST_STORAGE=f16
-run kernels_f16 --check-api -- "$KERNELS"
-unset WAFT_TEST_STORAGE
-run model_tiny_s_32x48 --check-api -- "model: official tiny-s (committed)*"
+WAFT_TEST_STORAGE=f16 run kernels_f16 --check-api -- "$KERNELS"
+model_rc=0
+wait $model_pid || model_rc=$?
+cat "$LOGS/model_tiny_s_32x48.summary"
+if [ $model_rc != 0 ]; then failed=1; fi
 echo "test_oclgrind: $((SECONDS - start)) s in all; logs in $LOGS"
 exit $failed

@@ -19,6 +19,13 @@ export POCL_CACHE_DIR="${POCL_CACHE_DIR:-$PWD/build-py/cache/pocl}"
 export CMAKE_BUILD_PARALLEL_LEVEL="${CMAKE_BUILD_PARALLEL_LEVEL:-$(nproc)}"
 export PIP_DISABLE_PIP_VERSION_CHECK=1 PYTHONDONTWRITEBYTECODE=1
 mkdir -p "$WAFT_CACHE_DIR" "$POCL_CACHE_DIR"
+# The compiler of build/ when there is one: scikit-build-core otherwise sets CXX to Python's
+# ("g++") where CMake chose "c++", and ccache, which keys on the compiler's name, would compile
+# the engine's objects again instead of taking those of scripts/build.sh.
+if [ -z "${CXX:-}" ] && [ -f build/CMakeCache.txt ]; then
+  cxx="$(sed -n 's/^CMAKE_CXX_COMPILER:FILEPATH=//p' build/CMakeCache.txt)"
+  if [ -n "$cxx" ]; then export CXX="$cxx"; fi
+fi
 
 if [ ! -x build-py/venv-build/bin/python ]; then "$PY" -m venv build-py/venv-build; fi
 build-py/venv-build/bin/python -m pip install -q "scikit-build-core>=0.10" "nanobind>=2.0"

@@ -5,7 +5,8 @@
 // qkv is the fused projection [B, T, 3D] (channels-last rows): channels [0, D) are q,
 // [D, 2D) k, [2D, 3D) v, each holding heads = D / 64 contiguous 64-wide chunks. The output
 // [B, T, D] is head-major (head h at channels h*64..h*64+63), ready for the proj GEMM.
-// The 1/8 scale is a power of two, so scaling q or the scores rounds identically.
+// The 1/8 scale is a power of two, so scaling q or the scores rounds identically (the tiled
+// variant); the CPU variant scales q by log2(e) / 8 for its base-2 softmax.
 //
 // Two variants of the same contract:
 //  - attention_pack + attention_cpu: for CPU drivers (PoCL). attention_pack copies each head's
@@ -20,6 +21,8 @@
 
 #define HEAD_DIM 64
 #define SCALE 0.125f
+// attention_cpu's scores are in base 2 (softmax_exp2_16): 1/8 * log2(e).
+#define SCALE_LOG2E 0.18033688011112042f
 
 // Per-head copies that attention_cpu streams sequentially (Tp = T rounded up to a multiple of
 // 16 * KV; entries past T are zeros):
@@ -61,6 +64,29 @@ inline float hmax16(float16 v) {
   return fmax(c.x, c.y);
 }
 
+// 2^x for attention_cpu's softmax, x = score - running maximum <= 0 (-inf for masked keys), in
+// base 2: the kernel folds log2(e) into the queries' scale, so that no ln 2 range reduction is
+// needed (about 13 vector instructions per 16 lanes against 18 for exp16_poly, whose place
+// this takes). x = n + f with n = round(x), |f| <= 1/2; 2^f by the degree-6 polynomial of
+// Cephes' exp2f (S. Moshier); 2^n in the exponent bits. At most 0.94 ulp in a float32
+// simulation over [-126, 0] (tools/check_softmax_exp2.py). Clamped at -126: masked keys get
+// 2^-126 instead of 0, which changes nothing: the running sum holds the maximum's 2^0 = 1, to
+// which 2^-126 rounds away, and masked keys' values are the zero padding of vp.
+#define SOFTMAX_EXP2_BODY(T, IT, as_IT, as_T)                          \
+  {                                                                    \
+    const T xc = fmax(x, -126.0f);                                     \
+    const T t = xc + EXP_ROUND;                                        \
+    const T f = xc - (t - EXP_ROUND);                                  \
+    T p = fma(f, 1.535336188319500e-4f, 1.339887440266574e-3f);        \
+    p = fma(p, f, 9.618437357674640e-3f);                              \
+    p = fma(p, f, 5.550332471162809e-2f);                              \
+    p = fma(p, f, 2.402264791363012e-1f);                              \
+    p = fma(p, f, 6.931472028550421e-1f);                              \
+    p = fma(p, f, 1.0f);                                               \
+    return p * as_T((as_IT(t) + 127) << 23);                           \
+  }
+inline float16 softmax_exp2_16(float16 x) SOFTMAX_EXP2_BODY(float16, int16, as_int16, as_float16)
+
 inline float hsum16(float16 v) {
   const float8 a = v.lo + v.hi;
   const float4 b = a.lo + a.hi;
@@ -76,7 +102,7 @@ inline float hsum16(float16 v) {
 // AVX2: 16 of half the width): the tuner picks among those that do (host/ops/attention.cpp).
 //  A. scores of QB queries x KB keys, 16 * KV keys at a time (entries of the pre-scaled private
 //     queries broadcast, 16 keys' d-th components one vload16 of kt); masked, and turned into
-//     probabilities (exp16_poly, kernels/common.cl) with the block's new running maxima, into
+//     probabilities (in base 2, softmax_exp2_16 above) with the block's new running maxima, into
 //     the private array p.
 //  B. o = o * alpha + p @ v, 16 * KV output channels at a time: QB x KV accumulators loaded
 //     from the private array o, KV vload16 of v per key.
@@ -131,12 +157,13 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
 #define PV(off) (*(float16*)(p + (off)))
 #define OV(off) (*(float16*)(o + (off)))
   const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  // Queries converted (from half storage) and scaled by 1/8 once, into private floats: the
-  // scale is a power of two, so q/8 . k rounds as (q . k)/8, and the score loop has no multiply.
+  // Queries converted (from half storage) and scaled once, into private floats, so that the
+  // score loop has no multiply: by log2(e) / 8, scores in base 2 for softmax_exp2_16 (the
+  // product rounds once more than q/8 alone: 6e-8 of a score, 2^-24 relative).
   float qf[QB * HEAD_DIM] __attribute__((aligned(64)));
 #define QCONV(i)                         \
   for (int d = 0; d < HEAD_DIM; d += 16) \
-    *(float16*)(qf + i * HEAD_DIM + d) = loadv16(0, q##i + d) * SCALE;
+    *(float16*)(qf + i * HEAD_DIM + d) = loadv16(0, q##i + d) * SCALE_LOG2E;
   FOR_Q(QCONV)
 #undef QCONV
 #define QELEM(i, d) qf[i * HEAD_DIM + (d)]
@@ -184,10 +211,10 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
 #define SOFTMAX(i)                                             \
   {                                                            \
     const float mn = fmax(m##i, hmax16(bm##i));                \
-    alpha##i = exp(m##i - mn);                                 \
+    alpha##i = exp2(m##i - mn);                                \
     float16 sum = (float16)(0.0f);                             \
     for (int jb = 0; jb < nkp; jb += 16) {                     \
-      const float16 e = exp16_poly(PV(i * KB + jb) - mn);      \
+      const float16 e = softmax_exp2_16(PV(i * KB + jb) - mn); \
       sum += e;                                                \
       PV(i * KB + jb) = e;                                     \
     }                                                          \

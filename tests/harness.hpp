@@ -45,6 +45,16 @@ DType storage();
 GraphOptions graph_options();
 constexpr double kHalfStorageTol = 1.0 / 1024;
 
+// The whole network in half storage against float64 (tests/test_model.cpp, test_api, test_cli):
+// the bar is the official code's own run with every tensor stored in half and every op in
+// float32 (f16_half_emulated in the fixture's lowp.json), the same numerics as ours with the
+// rounding at other places. The mean absolute error may be kHalfMeanFactor times its, the largest
+// kHalfMaxFactor times. The largest error of a half-storage run is one draw of a chaotic
+// quantity: runs of this engine whose float32 arithmetic differs by a rounding here and there (a
+// tuner's choice of blocking, the attention's base-2 exponential) put it anywhere from 0.5 to 2.2
+// times the official run's on the tiny-s inputs (2026-12-17), where the means stay within 1.5.
+constexpr double kHalfMeanFactor = 2, kHalfMaxFactor = 3;
+
 // n values uniform in [lo, hi), deterministic in seed (rounded to half under f16 storage).
 std::vector<float> random_vector(size_t n, unsigned seed, float lo = -1.f, float hi = 1.f);
 // Rounds test inputs made some other way to what the storage holds (nothing under f32).

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "host/npy.hpp"
+#include "tests/harness.hpp"
 #include "waft/stereo.h"
 #include "waft/stereo.hpp"
 
@@ -262,9 +263,11 @@ TEST_CASE(
   const Image r = load_image(kRoot + "/" + input + "/right.png");
   const Result res = engine.run(l, r);
   const waft::NpyArray ref = waft::read_npy(kRoot + "/" + input + "/disp_pred_f64.npy");
-  // Twice the official half run's distance from float64 (tests/test_model.cpp).
+  // The official half run's largest distance from float64, times the allowance of
+  // tests/harness.hpp.
   const double bar =
-      2 * lowp["cases"][input]["f16_half_emulated"]["disp_pred"]["max_abs"].get<double>();
+      waft::test::kHalfMaxFactor *
+      lowp["cases"][input]["f16_half_emulated"]["disp_pred"]["max_abs"].get<double>();
   const double err = max_diff(res.disparity, ref.data);
   MESSAGE("api f16 " << input << ": max error " << err << " px (bar " << bar << ")");
   CHECK(err <= bar);

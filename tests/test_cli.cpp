@@ -358,7 +358,7 @@ TEST_CASE(
       lowp["cases"][input]["f16_half_emulated"]["disp_pred"]["max_abs"].get<double>();
   MESSAGE("cli --precision f16 " << input << ": max error " << mx << " px (official half run "
                                  << bar << ")");
-  CHECK(mx <= 2 * bar);
+  CHECK(mx <= test::kHalfMaxFactor * bar);  // the allowance of tests/harness.hpp
   CHECK(mx > 0);  // half storage does change the result: the flag reached the engine
   const Result bad = sh("run --weights " + T + "/model.pth --left " + dir + "/left.png --right " +
                         dir + "/right.png --out " + (d / "bad.pfm").string() + " --precision f8");

@@ -128,11 +128,10 @@ void check_fixture(const std::string& root) {
 
 // Half storage (--precision f16) against the same float64 references. The bar is the official
 // code's own run with every tensor stored in half and every op computed in float32 (mode
-// f16_half_emulated of bench/official_lowp.py, recorded per input in `lowp`): the same numerics
-// as ours with rounding at other places, so the disparities (final and per iteration) may be at
-// most kHalfFactor times as far from float64 as it, in largest and in mean absolute error. (The
-// official bf16 autocast, what its demo runs on a GPU, lands 4-7 times farther still.)
-constexpr double kHalfFactor = 2;
+// f16_half_emulated of bench/official_lowp.py, recorded per input in `lowp`): the disparities
+// (final and per iteration) may be test::kHalfMeanFactor times as far from float64 as it in mean
+// absolute error, test::kHalfMaxFactor in largest (tests/harness.hpp says why). (The official
+// bf16 autocast, what its demo runs on a GPU, lands 4-7 times farther still.)
 
 void check_fixture_half(const std::string& root, const std::string& lowp_path) {
   std::ifstream lj(lowp_path);
@@ -167,8 +166,8 @@ void check_fixture_half(const std::string& root, const std::string& lowp_path) {
       const double bar_mean = bar.at(n).at("mean_abs").get<double>();
       MESSAGE(input << " " << n << " f16 storage: max abs err " << max_abs << " (official half "
                     << bar_max << "), mean " << mean_abs << " (official half " << bar_mean << ")");
-      CHECK(max_abs <= kHalfFactor * bar_max);
-      CHECK(mean_abs <= kHalfFactor * bar_mean);
+      CHECK(max_abs <= test::kHalfMaxFactor * bar_max);
+      CHECK(mean_abs <= test::kHalfMeanFactor * bar_mean);
     };
     compare("disp_pred", out.disparity);
     for (size_t t = 0; t < out.iter_disparity.size(); ++t)

@@ -1,0 +1,58 @@
+#!/usr/bin/env python3
+"""Checks the CPU attention's base-2 softmax exponential (kernels/attention.cl,
+SOFTMAX_EXP2_BODY) in float32 against double.
+
+    2^x,  x = score - running maximum <= 0 (-inf for masked keys), clamped at -126;
+    x = n + f, n = round(x) by adding and subtracting 1.5 * 2^23, |f| <= 1/2;
+    2^f by the degree-6 polynomial of Cephes' exp2f (S. Moshier), as fma Horner steps;
+    2^n through the exponent bits.
+
+The fma steps are emulated in float64 and rounded to float32 (one rounding each, as fma). Prints
+the largest error in units in the last place over [-126, 0] (a uniform grid and random points
+near 0, where the softmax's probabilities that matter lie) and the special values.
+
+    /usr/bin/python3 tools/check_softmax_exp2.py      (Debian's python3-numpy; seconds)
+"""
+import numpy as np
+
+F32 = np.float32
+# The kernel's coefficients, highest degree first (2^f = 1 + f (c0 f^5 + ... + c5)).
+COEFFS = [1.535336188319500e-4, 1.339887440266574e-3, 9.618437357674640e-3,
+          5.550332471162809e-2, 2.402264791363012e-1, 6.931472028550421e-1]
+ROUND = F32(12582912.0)  # 1.5 * 2^23
+
+
+def fma(a, b, c):
+    return (a.astype(np.float64) * b.astype(np.float64) + np.float64(c)).astype(F32)
+
+
+def softmax_exp2(x):
+    xc = np.maximum(x, F32(-126.0))
+    t = (xc + ROUND).astype(F32)
+    f = (xc - (t - ROUND).astype(F32)).astype(F32)
+    p = np.full_like(f, F32(COEFFS[0]))
+    for c in COEFFS[1:]:
+        p = fma(p, f, F32(c))
+    p = fma(p, f, F32(1.0))
+    two_n = ((t.view(np.int32) + 127) << 23).view(F32)
+    return (p * two_n).astype(F32)
+
+
+def main():
+    rng = np.random.default_rng(0)
+    x = np.concatenate([np.linspace(-126, 0, 4_000_001, dtype=F32),
+                        (-20 * rng.random(4_000_000)).astype(F32)])
+    got = softmax_exp2(x).astype(np.float64)
+    want = np.exp2(x.astype(np.float64))
+    ulp = np.spacing(want.astype(F32)).astype(np.float64)
+    err = np.abs(got - want) / ulp
+    i = int(err.argmax())
+    print(f"largest error {err[i]:.3f} ulp at x = {x[i]!r}; largest relative error "
+          f"{(np.abs(got - want) / want).max():.3g}")
+    special = np.array([-np.inf, -200, -127, -126, -0.5, 0.0], dtype=F32)
+    for s, v in zip(special, softmax_exp2(special)):
+        print(f"  2^{s!r} -> {v!r}")
+
+
+if __name__ == "__main__":
+    main()

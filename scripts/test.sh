@@ -8,7 +8,7 @@
 # libFuzzer target on its committed corpus (scripts/test_fuzz.sh, build-fuzz/). After the normal
 # suite (and in the full run only), the Python package: scripts/test_python.sh (build-py/).
 # Kernel choices are tuned on first use (host/tuning_db.hpp); the heuristic path is run too.
-#   scripts/test.sh            everything (about 40 minutes on a 2-core machine with PoCL)
+#   scripts/test.sh            everything (41 minutes on a 2-core Zen 3 with PoCL, README)
 #   scripts/test.sh --quick    the normal build and suite only
 set -euo pipefail
 cd "$(dirname "$0")/.."

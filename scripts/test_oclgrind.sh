@@ -23,6 +23,8 @@
 # 401 s (581 s in all); while other builds ran (load average about 10) 481 s, 401 s and 1613 s.
 # No Oclgrind report; tiny-s 32x48 disparity within 4.3e-5 px of the official float64. With the
 # half-storage run (3.), in .ci/run on a fresh clone: 117, 79, 80 and 430 s (706 s in all).
+# 2026-12-17, 2 cores of a Zen 3, .ci/run on a fresh clone: one after the other 199, 157, 157 and
+# 763 s (1276 s); with the network run beside the others 284, 199 and 215 s beside 917 s (917 s).
 #
 # Oclgrind 21.10 bug, worked around in tests/test_main.cpp: an OpenCL call made after exit() has
 # begun (from a static destructor or an atexit handler) writes into freed memory. Its runtime

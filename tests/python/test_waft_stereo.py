@@ -60,8 +60,9 @@ def test_safetensors_match_official_float64(model, tmp_path):
 
 
 def test_half_storage_within_the_official_half_run(model):
-    # The bar of tests/test_model.cpp: twice the official forward's distance from float64 when
-    # it stores every tensor in half (tests/data/official-tiny-s/lowp.json).
+    # The bar of tests/test_model.cpp: three times the official forward's largest distance from
+    # float64 when it stores every tensor in half (tests/data/official-tiny-s/lowp.json;
+    # kHalfMaxFactor in tests/harness.hpp says why three).
     import json
 
     lowp = json.loads((TINY / "lowp.json").read_text())
@@ -73,7 +74,7 @@ def test_half_storage_within_the_official_half_run(model):
         bar = lowp["cases"][name]["f16_half_emulated"]["disp_pred"]["max_abs"]
         print(f"python f16 {name}: max |disparity - official float64| = {err:.3g} px "
               f"(official half run {bar:.3g})")
-        assert 0 < err <= 2 * bar
+        assert 0 < err <= 3 * bar
     with pytest.raises(ValueError, match="expected f32 or f16"):
         ws.Engine(model, precision="int8")
 

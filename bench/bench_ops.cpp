@@ -17,9 +17,17 @@
 #include "host/device.hpp"
 #include "host/graph.hpp"
 #include "host/ops/attention.hpp"
+#include "host/ops/channels.hpp"
 #include "host/ops/conv2d.hpp"
+#include "host/ops/convex_upsample.hpp"
 #include "host/ops/eltwise.hpp"
 #include "host/ops/gemm.hpp"
+#include "host/ops/image.hpp"
+#include "host/ops/instancenorm.hpp"
+#include "host/ops/layout.hpp"
+#include "host/ops/resize.hpp"
+#include "host/ops/softmax.hpp"
+#include "host/ops/warp.hpp"
 #include "host/peak.hpp"
 #if defined(__x86_64__) || defined(__i386__)
 #include <immintrin.h>
@@ -45,6 +53,11 @@ Usage:
   waft-bench-ops peak [options]              FP32 FMA throughput and copy bandwidth of the device
                                              (kernels/peak.cl), beside a native FMA loop and
                                              memcpy on the host's cores; stores them in the cache
+  waft-bench-ops memory [H W C]              the memory-bound kernels on a network map (default
+                                             136 x 240 x 48: half resolution at 272x480) beside
+                                             a plain copy of the same map, in interleaved rounds:
+                                             GB/s and the share of the copy's and of the device's
+                                             copy bandwidth (waft-bench's bytes: tensor arguments)
   waft-bench-ops demo [TOKENS WIDTH]         a ViT MLP block (default 2040 x 384) with constant
                                              weights: memory plan, timings, closed-form check
 
@@ -429,6 +442,126 @@ int bench_peak(const std::shared_ptr<Device>& dev, int repeat) {
   return 0;
 }
 
+// The memory-bound kernels on one network map, each in its own graph, timed in interleaved
+// rounds beside a plain channel copy of the same map (the machine's load changes from second to
+// second; ratios within a round do not). Bytes as waft-bench counts them: the tensor arguments
+// of every node of the graph (inputs once, outputs once).
+int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int repeat) {
+  if (H < 8 || W < 8 || C < 1) throw Error("memory: H and W at least 8, C at least 1");
+  struct Case {
+    std::string what;
+    std::unique_ptr<Graph> g;
+    std::vector<double> ms;
+    double bytes = 0;
+  };
+  std::vector<Case> cases;
+  auto fill = [](Graph& g, TensorId t, float lo, float hi, unsigned seed) {
+    std::vector<float> v(g.shape(t).numel());
+    for (size_t i = 0; i < v.size(); ++i)
+      v[i] = lo + (hi - lo) * float((i * 7919 + seed * 104729) % 1000) * 1e-3f;
+    g.write(t, v);
+  };
+  auto add_case = [&](const std::string& what, const std::function<void(Graph&)>& build) {
+    Case c{what, std::make_unique<Graph>(dev), {}, 0};
+    build(*c.g);
+    c.g->compile();
+    for (size_t i = 0; i < c.g->nodes().size(); ++i) c.bytes += c.g->node_bytes(i);
+    cases.push_back(std::move(c));
+  };
+  const std::string map = std::to_string(H) + "x" + std::to_string(W);
+  const std::string full = std::to_string(2 * H) + "x" + std::to_string(2 * W);
+  add_case("copy " + map + "x" + std::to_string(C) + " (reference)", [&](Graph& g) {
+    const TensorId x = g.input("x", Shape{1, H, W, C});
+    const TensorId y = g.tensor("y", Shape{1, H, W, C});
+    ops::copy_channels(g, "copy", x, {}, y, 0);
+    g.mark_output(y);
+    fill(g, x, -1, 1, 1);
+  });
+  add_case("instance_norm + SiLU " + map + "x" + std::to_string(C), [&](Graph& g) {
+    const TensorId x = g.input("x", Shape{1, H, W, C});
+    g.mark_output(ops::instance_norm(g, "in", x, 1e-5f, ops::Act::Silu));
+    fill(g, x, -2, 3, 2);
+  });
+  add_case("instance_norm " + map + "x" + std::to_string(C), [&](Graph& g) {
+    const TensorId x = g.input("x", Shape{1, H, W, C});
+    g.mark_output(ops::instance_norm(g, "in", x, 1e-5f, ops::Act::None));
+    fill(g, x, -2, 3, 2);
+  });
+  add_case("add " + map + "x" + std::to_string(C), [&](Graph& g) {
+    const TensorId a = g.input("a", Shape{1, H, W, C}), b = g.input("b", Shape{1, H, W, C});
+    g.mark_output(ops::add(g, "add", a, b));
+    fill(g, a, -1, 1, 3);
+    fill(g, b, -1, 1, 4);
+  });
+  add_case("SiLU " + map + "x" + std::to_string(C), [&](Graph& g) {
+    const TensorId x = g.input("x", Shape{1, H, W, C});
+    g.mark_output(ops::silu(g, "silu", x));
+    fill(g, x, -4, 4, 5);
+  });
+  add_case("bilinear x2 -> " + map + "x" + std::to_string(C), [&](Graph& g) {
+    const TensorId x = g.input("x", Shape{1, H / 2, W / 2, C});
+    g.mark_output(ops::resize_bilinear(g, "up", x, H, W));
+    fill(g, x, -1, 1, 6);
+  });
+  add_case("copy3d 2 x " + map + "x" + std::to_string(C) + " -> side by side", [&](Graph& g) {
+    const TensorId x = g.input("x", Shape{2, H, W, C});
+    const TensorId y = g.tensor("y", Shape{1, H, W, 2 * C});
+    ops::copy3d(g, "pair", x, {0, H * W * C, C}, y, {0, C, 2 * C}, 2, H * W, C);
+    g.mark_output(y);
+    fill(g, x, -1, 1, 7);
+  });
+  add_case("disp_warp " + map + "x" + std::to_string(C), [&](Graph& g) {
+    const TensorId f = g.input("f", Shape{1, H, W, C}), d = g.input("d", Shape{1, H, W, 1});
+    g.mark_output(ops::disp_warp(g, "warp", f, d));
+    fill(g, f, -1, 1, 8);
+    fill(g, d, 0, 40, 9);
+  });
+  for (int cc : {1, 41})
+    add_case("convex_upsample " + map + "x" + std::to_string(cc) + " -> " + full, [&](Graph& g) {
+      const TensorId x = g.input("x", Shape{1, H, W, cc}), m = g.input("m", Shape{1, H, W, 36});
+      g.mark_output(ops::convex_upsample(g, "up", x, m, {0.25f, 1.f}));
+      fill(g, x, -1, 1, 10);
+      fill(g, m, -8, 8, 11);
+    });
+  add_case("crop " + full + "x1 by 8 px", [&](Graph& g) {
+    const TensorId x = g.input("x", Shape{1, 2 * H, 2 * W, 1});
+    g.mark_output(ops::crop(g, "crop", x, 4, 4, 2 * H - 8, 2 * W - 8));
+    fill(g, x, -1, 1, 12);
+  });
+  add_case("softmax_pick 2 of " + full + "x4", [&](Graph& g) {
+    const TensorId x = g.input("x", Shape{1, 2 * H, 2 * W, 4});
+    g.mark_output(ops::softmax_pick(g, "pick", x, {0, 2}, 0));
+    fill(g, x, -4, 4, 13);
+  });
+  add_case("soft_argmax " + map + "x41", [&](Graph& g) {
+    const TensorId x = g.input("x", Shape{1, H, W, 41});
+    g.mark_output(ops::soft_argmax(g, "argmax", x, 1.f));
+    fill(g, x, -4, 4, 14);
+  });
+  for (auto& c : cases) c.g->run();  // builds and warms every program first
+  for (int r = 0; r < repeat; ++r)
+    for (auto& c : cases) {
+      c.g->run();
+      double t = 0;
+      for (const auto& n : c.g->node_timings()) t += n.ms;
+      c.ms.push_back(t);
+    }
+  const PeakFigures peak = device_peak(*dev);
+  const double copy_gbps = cases[0].bytes / median(cases[0].ms) * 1e-6;
+  std::printf("median of %d interleaved rounds; device copy bandwidth %.1f GB/s (%s)\n", repeat,
+              peak.gbps, peak.from_cache ? "cached" : "measured now");
+  std::printf("%-48s %9s %9s %8s %8s\n", "kernel(s)", "ms", "GB/s", "of copy", "of peak");
+  for (const auto& c : cases) {
+    const double ms = median(c.ms), gbps = c.bytes / ms * 1e-6;
+    std::printf("%-48s %9.3f %9.1f %7.0f%% %7.0f%%\n", c.what.c_str(), ms, gbps,
+                100 * gbps / copy_gbps, peak.gbps > 0 ? 100 * gbps / peak.gbps : 0.0);
+    if (std::getenv("WAFT_BENCH_NODES") && c.g->nodes().size() > 1)  // the last round's nodes
+      for (const auto& n : c.g->node_timings())
+        std::printf("    %-44s %9.3f\n", n.name.c_str(), n.ms);
+  }
+  return 0;
+}
+
 // x + fc2(GELU(fc1(x))) with constant weights: a graph smoke check with a closed-form answer.
 int bench_demo(const std::shared_ptr<Device>& dev, int tokens, int width, int repeat) {
   Graph g(dev);
@@ -530,6 +663,10 @@ int main(int argc, char** argv) {
       bench_conv3x3(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), to_int(pos[4]), o);
     } else if (pos[0] == "peak" && pos.size() == 1) {
       return bench_peak(dev, o.repeat);
+    } else if (pos[0] == "memory" && (pos.size() == 1 || pos.size() == 4)) {
+      return bench_memory(dev, pos.size() == 4 ? to_int(pos[1]) : 136,
+                          pos.size() == 4 ? to_int(pos[2]) : 240,
+                          pos.size() == 4 ? to_int(pos[3]) : 48, std::max(o.repeat, 9));
     } else if (pos[0] == "demo" && (pos.size() == 1 || pos.size() == 3)) {
       return bench_demo(dev, pos.size() == 3 ? to_int(pos[1]) : 2040,
                         pos.size() == 3 ? to_int(pos[2]) : 384, o.repeat);

@@ -62,6 +62,11 @@ std::string device_build_options(const DeviceInfo& d) {
   return pocl && d.native_float_width < 16 ? "-w" : "";
 }
 
+std::string wide_loads_option(const DeviceInfo& d) {
+  const bool pocl = d.platform_name.find("Portable Computing Language") != std::string::npos;
+  return pocl && d.device_class == DeviceClass::CPU ? " -DWAFT_WIDE_LOADS" : "";
+}
+
 std::string ProgramCache::default_dir() {
   if (const char* d = std::getenv("WAFT_CACHE_DIR"); d && *d)
     return std::string(d) == "off" ? std::string() : std::string(d);

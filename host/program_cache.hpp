@@ -58,5 +58,10 @@ std::string hex(uint64_t v);
 std::string base_build_options();
 // Options for one device (driver quirks), added after the base ones.
 std::string device_build_options(const DeviceInfo& d);
+// " -DWAFT_WIDE_LOADS" on PoCL's CPU devices, "" elsewhere: global vector accesses as unaligned
+// vector moves (kernels/common.cl). Opted into per family, where it was measured: the
+// InstanceNorm kernels' element-wise arithmetic (its apply + SiLU 1.43-2.66 -> 1.03-1.49 ms
+// on a 136x240x48 map, Zen 3); the CPU GEMM ran 5-15 % slower with it (2040x1536x384).
+std::string wide_loads_option(const DeviceInfo& d);
 
 }  // namespace waft

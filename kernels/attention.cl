@@ -66,26 +66,12 @@ inline float hmax16(float16 v) {
 
 // 2^x for attention_cpu's softmax, x = score - running maximum <= 0 (-inf for masked keys), in
 // base 2: the kernel folds log2(e) into the queries' scale, so that no ln 2 range reduction is
-// needed (about 13 vector instructions per 16 lanes against 18 for exp16_poly, whose place
-// this takes). x = n + f with n = round(x), |f| <= 1/2; 2^f by the degree-6 polynomial of
-// Cephes' exp2f (S. Moshier); 2^n in the exponent bits. At most 0.94 ulp in a float32
-// simulation over [-126, 0] (tools/check_softmax_exp2.py). Clamped at -126: masked keys get
-// 2^-126 instead of 0, which changes nothing: the running sum holds the maximum's 2^0 = 1, to
-// which 2^-126 rounds away, and masked keys' values are the zero padding of vp.
-#define SOFTMAX_EXP2_BODY(T, IT, as_IT, as_T)                          \
-  {                                                                    \
-    const T xc = fmax(x, -126.0f);                                     \
-    const T t = xc + EXP_ROUND;                                        \
-    const T f = xc - (t - EXP_ROUND);                                  \
-    T p = fma(f, 1.535336188319500e-4f, 1.339887440266574e-3f);        \
-    p = fma(p, f, 9.618437357674640e-3f);                              \
-    p = fma(p, f, 5.550332471162809e-2f);                              \
-    p = fma(p, f, 2.402264791363012e-1f);                              \
-    p = fma(p, f, 6.931472028550421e-1f);                              \
-    p = fma(p, f, 1.0f);                                               \
-    return p * as_T((as_IT(t) + 127) << 23);                           \
-  }
-inline float16 softmax_exp2_16(float16 x) SOFTMAX_EXP2_BODY(float16, int16, as_int16, as_float16)
+// needed (EXP2_POLY_BODY, kernels/common.cl; 13 vector instructions per 16 lanes against 18 for
+// exp16_poly). Clamped at -126 only: masked keys get 2^-126 instead of 0, which changes
+// nothing: the running sum holds the maximum's 2^0 = 1, to which 2^-126 rounds away, and masked
+// keys' values are the zero padding of vp.
+inline float16 softmax_exp2_16(float16 x)
+    EXP2_POLY_BODY(float16, int16, as_int16, as_float16, fmax(x, -126.0f))
 
 inline float hsum16(float16 v) {
   const float8 a = v.lo + v.hi;

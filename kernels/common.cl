@@ -46,6 +46,28 @@ WAFT_HALF_LOAD(16, 16, )
 #define storev4(v, o, p) waft_storeh4((v), (o), (p))
 #define storev8(v, o, p) waft_storeh8((v), (o), (p))
 #define storev16(v, o, p) waft_storeh16((v), (o), (p))
+#elif defined(WAFT_WIDE_LOADS)
+// PoCL (the host sets WAFT_WIDE_LOADS for its CPU devices, in the families where it was
+// measured to help: host/program_cache.hpp) builds vload<n> from scalar loads,
+// and where the values feed element-wise arithmetic LLVM merged them only into 8-byte pieces:
+// an add of two float16 was 16 vmovsd, 8 two-lane vaddps and the shuffles to join them (perf,
+// Zen 3). The same accesses as dereferences of vector types whose alignment the typedef lowers
+// to a float's are single unaligned vector moves, and as valid at any float address as vload.
+#define store_t float
+typedef float2 waft_float2u __attribute__((aligned(4)));
+typedef float4 waft_float4u __attribute__((aligned(4)));
+typedef float8 waft_float8u __attribute__((aligned(4)));
+typedef float16 waft_float16u __attribute__((aligned(4)));
+#define load1(p, i) ((p)[i])
+#define store1(p, i, v) ((p)[i] = (v))
+#define loadv2(o, p) (*(const __global waft_float2u*)((p) + 2 * (size_t)(o)))
+#define loadv4(o, p) (*(const __global waft_float4u*)((p) + 4 * (size_t)(o)))
+#define loadv8(o, p) (*(const __global waft_float8u*)((p) + 8 * (size_t)(o)))
+#define loadv16(o, p) (*(const __global waft_float16u*)((p) + 16 * (size_t)(o)))
+#define storev2(v, o, p) (*(__global waft_float2u*)((p) + 2 * (size_t)(o)) = (v))
+#define storev4(v, o, p) (*(__global waft_float4u*)((p) + 4 * (size_t)(o)) = (v))
+#define storev8(v, o, p) (*(__global waft_float8u*)((p) + 8 * (size_t)(o)) = (v))
+#define storev16(v, o, p) (*(__global waft_float16u*)((p) + 16 * (size_t)(o)) = (v))
 #else
 #define store_t float
 #define load1(p, i) ((p)[i])
@@ -142,8 +164,38 @@ inline float4 exp4_poly(float4 x) EXP_POLY_BODY(float4, int4, as_int4, as_float4
 inline float gelu_erf(float x) GELU_ERF_BODY(float)
 inline float16 gelu_erf16(float16 x) GELU_ERF_BODY(float16)
 
-inline float silu(float x) { return x / (1.0f + exp_poly(-x)); }
-inline float16 silu16(float16 x) { return x / (1.0f + exp16_poly(-x)); }
+// 2^x by the degree-6 polynomial of Cephes' exp2f (S. Moshier): x clamped (CLAMPED, an
+// expression of x), x = n + f with n = round(x) (by adding 1.5 * 2^23), |f| <= 1/2, 2^n in the
+// exponent bits. At most 0.94 ulp over [-126, 0] (tools/check_softmax_exp2.py); no ln 2 range
+// reduction, so about 13 vector instructions per 16 lanes against 18 for EXP_POLY_BODY.
+// Callers that hold x in base 2 use it: the CPU attention's softmax (log2(e) folded into the
+// queries' scale, x <= 0, clamped at -126 only) and SiLU (below, clamped to [-126, 126]).
+#define EXP2_POLY_BODY(T, IT, as_IT, as_T, CLAMPED)                   \
+  {                                                                  \
+    const T xc = CLAMPED;                                            \
+    const T t = xc + EXP_ROUND;                                      \
+    const T f = xc - (t - EXP_ROUND);                                \
+    T p = fma(f, 1.535336188319500e-4f, 1.339887440266574e-3f);      \
+    p = fma(p, f, 9.618437357674640e-3f);                            \
+    p = fma(p, f, 5.550332471162809e-2f);                            \
+    p = fma(p, f, 2.402264791363012e-1f);                            \
+    p = fma(p, f, 6.931472028550421e-1f);                            \
+    p = fma(p, f, 1.0f);                                             \
+    return p * as_T((as_IT(t) + 127) << 23);                         \
+  }
+inline float exp2_poly(float x) EXP2_POLY_BODY(float, int, as_int, as_float, clamp(x, -126.0f, 126.0f))
+inline float16 exp2_16_poly(float16 x)
+    EXP2_POLY_BODY(float16, int16, as_int16, as_float16, clamp(x, -126.0f, 126.0f))
+
+// SiLU x / (1 + e^-x) with e^-x = 2^(-x log2(e)): 4 fewer FMA-pipe instructions per vector than
+// through exp_poly, the cost of the InstanceNorm + SiLU apply (an FMA-bound kernel: 1.20 ms
+// against 0.63 ms without the SiLU for a 136x240x48 map on a Zen 3). The product x log2(e)
+// rounds once, 2^-24 relative, so e^-x is off by |x| 2^-24 relatively: 1e-6 at |x| = 17, where
+// SiLU's sigmoid is 4e-8 or 1 - 4e-8, and below 1 ulp of the result for smaller |x|
+// (tools/check_silu_exp2.py). Beyond the clamp at |x| log2(e) = 126 (|x| = 87.3) the result is
+// x (x > 0) or x 2^-126 (x < 0), as the float32 formula's x and -0.
+inline float silu(float x) { return x / (1.0f + exp2_poly(x * -EXP_LOG2E)); }
+inline float16 silu16(float16 x) { return x / (1.0f + exp2_16_poly(x * -EXP_LOG2E)); }
 
 inline float apply_act(float x, int act) {
   return act == ACT_GELU ? gelu_erf(x) : act == ACT_SILU ? silu(x) : x;

@@ -7,7 +7,7 @@
 //    difference and a division by std.
 //  - window_*: out[n, oy, ox, c] = in[n, oy + dy, ox + dx, c] where that lies inside the input,
 //    else 0: a crop (dy, dx = top, left >= 0) or a zero-pad (dy, dx = -top, -left), or both.
-//    window_cpu: a work-item per output pixel, vectorised over channels; window_gpu: a
+//    window_cpu: a work-item per run of 16 output pixels of a row (below); window_gpu: a
 //    work-item per element, channel fastest.
 
 __kernel void normalize_pad(__global const store_t* rgb, int N, int H, int W, __global store_t* y,
@@ -33,25 +33,42 @@ __kernel void normalize_pad(__global const store_t* rgb, int N, int H, int W, __
   __global const store_t *x, int H, int W, int C, __global store_t *y, int N, int Ho, int Wo, \
       int dy, int dx
 
-__kernel void window_cpu(WINDOW_ARGS) {
-  const int p = get_global_id(0);
-  if (p >= N * Ho * Wo) return;
-  const int ox = p % Wo, t = p / Wo, oy = t % Ho, n = t / Ho;
-  const int iy = oy + dy, ix = ox + dx;
-  __global store_t* d = y + (size_t)p * C;
-  int c = 0;
-  if (iy < 0 || iy >= H || ix < 0 || ix >= W) {
+// window_cpu: a work-item per run of WINDOW_RUN output pixels of one row, (run, oy, n). The
+// run's pixels [a, b) read the input, the others are zeros; the input part is one contiguous
+// span of (b - a) * C values, copied in float16 / float4 / scalar pieces whatever C is (a
+// work-item per pixel spent its time in the index divisions: a 1-channel crop of 272x480 ran
+// at 2.9 GB/s on a Zen 3, waft-bench-ops memory).
+#define WINDOW_RUN 16
+
+inline void window_zero(__global store_t* d, int n) {
+  int i = 0;
 #ifndef WAFT_HALF  // half: constants are stored with store1 (kernels/common.cl says why)
-    for (; c + 16 <= C; c += 16) vstore16((float16)0.f, 0, d + c);
-    for (; c + 4 <= C; c += 4) vstore4((float4)0.f, 0, d + c);
+  for (; i + 16 <= n; i += 16) vstore16((float16)0.f, 0, d + i);
+  for (; i + 4 <= n; i += 4) vstore4((float4)0.f, 0, d + i);
 #endif
-    for (; c < C; ++c) store1(d, c, 0.f);
-    return;
+  for (; i < n; ++i) store1(d, i, 0.f);
+}
+
+__kernel void window_cpu(WINDOW_ARGS) {
+  const int ox0 = get_global_id(0) * WINDOW_RUN, oy = get_global_id(1), n = get_global_id(2);
+  if (ox0 >= Wo || oy >= Ho || n >= N) return;
+  const int cnt = min(WINDOW_RUN, Wo - ox0);
+  const int iy = oy + dy, ix0 = ox0 + dx;
+  const bool row_inside = iy >= 0 && iy < H;
+  const int a = row_inside ? clamp(-ix0, 0, cnt) : cnt;     // first pixel with ix >= 0
+  const int b = row_inside ? clamp(W - ix0, a, cnt) : cnt;  // first pixel with ix >= W
+  __global store_t* d = y + (((size_t)n * Ho + oy) * Wo + ox0) * C;
+  window_zero(d, a * C);
+  if (b > a) {
+    __global const store_t* s = x + (((size_t)n * H + iy) * W + ix0 + a) * C;
+    __global store_t* e = d + a * C;
+    const int len = (b - a) * C;
+    int i = 0;
+    for (; i + 16 <= len; i += 16) storev16(loadv16(0, s + i), 0, e + i);
+    for (; i + 4 <= len; i += 4) storev4(loadv4(0, s + i), 0, e + i);
+    for (; i < len; ++i) store1(e, i, load1(s, i));
   }
-  __global const store_t* s = x + (((size_t)n * H + iy) * W + ix) * C;
-  for (; c + 16 <= C; c += 16) storev16(loadv16(0, s + c), 0, d + c);
-  for (; c + 4 <= C; c += 4) storev4(loadv4(0, s + c), 0, d + c);
-  for (; c < C; ++c) store1(d, c, load1(s, c));
+  window_zero(d + b * C, (cnt - b) * C);
 }
 
 __kernel void window_gpu(WINDOW_ARGS) {

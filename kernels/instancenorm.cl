@@ -3,8 +3,11 @@
 //   y = act((x - mean) / sqrt(var + eps)),
 // in three steps so that large maps reduce in parallel and a later consumer can read the
 // statistics:
-//  - instnorm_partial: one work-item per (16-channel chunk, block of pixels, sample) computes the
-//    block's mean and M2 = sum((x - mean)^2) in two passes over the block (which stays in cache).
+//  - instnorm_partial: one work-item per (block of pixels, sample) computes the block's mean and
+//    M2 = sum((x - mean)^2) of every channel, 16 at a time, in two passes over the block, which
+//    stays in the core's cache (one work-item per 16-channel chunk read every third 64-byte line
+//    of a 48-channel map and left the others to another core: 0.65 ms for a 136x240x48 map
+//    against 0.58 for its copy, Zen 3).
 //    The second pass also sums d = x - m, the part of the mean that m's rounding lost
 //    (corrected two-pass), so mean and M2 stay accurate when the spread is tiny against the
 //    mean (channels around 3.0 with a variance of 2e-5 occur in the network).
@@ -28,18 +31,35 @@
 
 __kernel void instnorm_partial(__global const store_t* x, __global float* out, int HW, int C,
                                int block, int final_stats, float eps) {
-  const int c0 = get_global_id(0) * 16;
-  const int b = get_global_id(1);
-  const int n = get_global_id(2);
+  const int b = get_global_id(0);
+  const int n = get_global_id(1);
   const int p0 = b * block;
   if (p0 >= HW) return;
   const int cnt = min(block, HW - p0);
   const int nblocks = (HW + block - 1) / block;
   __global const store_t* xb = x + ((size_t)n * HW + p0) * C;
   __global float* o = out + ((size_t)n * nblocks + b) * 2 * C;
-  if (c0 + 16 <= C) {
-    float16 s = (float16)(0.0f);
-    for (int p = 0; p < cnt; ++p) s += loadv16(0, xb + (size_t)p * C + c0);
+  const int cv = C / 16 * 16;
+  // First pass over memory pixel by pixel, all of a pixel's channels at once (up to 64), so
+  // that the block streams in address order: chunk by chunk, each load waited on memory (82 %
+  // of the kernel's samples on the first pass's add, perf, Zen 3).
+  float16 sum0 = (float16)(0.0f), sum1 = sum0, sum2 = sum0, sum3 = sum0;
+  const int streamed = cv <= 64 ? cv : 0;
+  if (streamed > 0) {
+    for (int p = 0; p < cnt; ++p) {
+      __global const store_t* xp = xb + (size_t)p * C;
+      sum0 += loadv16(0, xp);
+      if (streamed > 16) sum1 += loadv16(0, xp + 16);
+      if (streamed > 32) sum2 += loadv16(0, xp + 32);
+      if (streamed > 48) sum3 += loadv16(0, xp + 48);
+    }
+  }
+  for (int c0 = 0; c0 < cv; c0 += 16) {
+    float16 s = c0 == 0 ? sum0 : c0 == 16 ? sum1 : c0 == 32 ? sum2 : sum3;
+    if (streamed == 0) {
+      s = (float16)(0.0f);
+      for (int p = 0; p < cnt; ++p) s += loadv16(0, xb + (size_t)p * C + c0);
+    }
     const float16 m = s / (float)cnt;
     float16 s1 = (float16)(0.0f), s2 = (float16)(0.0f);
     for (int p = 0; p < cnt; ++p) {
@@ -52,21 +72,20 @@ __kernel void instnorm_partial(__global const store_t* x, __global float* out, i
     const float16 mean = m + s1 / (float)cnt;
     vstore16(mean, 0, o + c0);
     vstore16(final_stats ? 1.0f / sqrt(m2 / (float)cnt + eps) : m2, 0, o + C + c0);
-  } else {
-    for (int c = c0; c < C; ++c) {
-      float s = 0.0f;
-      for (int p = 0; p < cnt; ++p) s += load1(xb, (size_t)p * C + c);
-      const float m = s / cnt;
-      float s1 = 0.0f, s2 = 0.0f;
-      for (int p = 0; p < cnt; ++p) {
-        const float d = load1(xb, (size_t)p * C + c) - m;
-        s1 += d;
-        s2 = fma(d, d, s2);
-      }
-      const float m2 = fmax(s2 - s1 * (s1 / cnt), 0.0f);
-      o[c] = m + s1 / cnt;
-      o[C + c] = final_stats ? 1.0f / sqrt(m2 / cnt + eps) : m2;
+  }
+  for (int c = cv; c < C; ++c) {
+    float s = 0.0f;
+    for (int p = 0; p < cnt; ++p) s += load1(xb, (size_t)p * C + c);
+    const float m = s / cnt;
+    float s1 = 0.0f, s2 = 0.0f;
+    for (int p = 0; p < cnt; ++p) {
+      const float d = load1(xb, (size_t)p * C + c) - m;
+      s1 += d;
+      s2 = fma(d, d, s2);
     }
+    const float m2 = fmax(s2 - s1 * (s1 / cnt), 0.0f);
+    o[c] = m + s1 / cnt;
+    o[C + c] = final_stats ? 1.0f / sqrt(m2 / cnt + eps) : m2;
   }
 }
 

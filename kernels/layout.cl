@@ -2,8 +2,30 @@
 // left and right tokens side by side on channels) and the assembly of the ViT input.
 
 // dst[dst_off + n*dst_sn + t*dst_st + c] = src[src_off + n*src_sn + t*src_st + c]
-// for n < N, t < T, c < C. Work-items: (c, t, n).
-__kernel void copy3d(__global const store_t* src, int src_off, int src_sn, int src_st,
+// for n < N, t < T, c < C, in two variants:
+//  - copy3d_gpu: a work-item per element, (c, t, n), consecutive channels coalesced;
+//  - copy3d_cpu: a work-item per COPY3D_TOKENS tokens of one n, each token's C channels in
+//    float16 / float4 / scalar pieces. The per-element form ran at 6.3 GB/s on a Zen 3 for two
+//    136x240x48 maps laid side by side (waft-bench-ops memory): PoCL did not vectorise it.
+#define COPY3D_TOKENS 16
+
+__kernel void copy3d_cpu(__global const store_t* src, int src_off, int src_sn, int src_st,
+                         __global store_t* dst, int dst_off, int dst_sn, int dst_st, int N, int T,
+                         int C) {
+  const int t0 = get_global_id(0) * COPY3D_TOKENS, n = get_global_id(1);
+  if (t0 >= T || n >= N) return;
+  const int t1 = min(t0 + COPY3D_TOKENS, T);
+  for (int t = t0; t < t1; ++t) {
+    __global const store_t* s = src + src_off + n * src_sn + t * src_st;
+    __global store_t* d = dst + dst_off + n * dst_sn + t * dst_st;
+    int c = 0;
+    for (; c + 16 <= C; c += 16) storev16(loadv16(0, s + c), 0, d + c);
+    for (; c + 4 <= C; c += 4) storev4(loadv4(0, s + c), 0, d + c);
+    for (; c < C; ++c) store1(d, c, load1(s, c));
+  }
+}
+
+__kernel void copy3d_gpu(__global const store_t* src, int src_off, int src_sn, int src_st,
                      __global store_t* dst, int dst_off, int dst_sn, int dst_st, int N, int T,
                      int C) {
   const int c = get_global_id(0), t = get_global_id(1), n = get_global_id(2);

@@ -96,6 +96,61 @@ __kernel void softmax_pick(__global const store_t* x, int x_off, int x_ld, int n
   store1(y, (size_t)p * y_ld + y_off, exp_poly(load1(xp, pick) - m) / s);
 }
 
+// softmax_pick_cpu: the same contract as softmax_pick for CPU drivers, 16 pixels a work-item
+// vectorised across the pixels (channel j of the 16 pixels gathered into one float16), for the
+// short ranges it serves (the uncertainty: 2 channels). Per pixel, a 2-channel range was all
+// scalar tails and reductions of empty vectors: 1.1 GB/s on a Zen 3 (waft-bench-ops memory).
+// The last, partial block takes softmax_pick's per-pixel path.
+#define PICK_PIXELS 16
+inline float16 gather16(__global const store_t* x, size_t ld) {
+  return (float16)(load1(x, 0), load1(x, ld), load1(x, 2 * ld), load1(x, 3 * ld), load1(x, 4 * ld),
+                   load1(x, 5 * ld), load1(x, 6 * ld), load1(x, 7 * ld), load1(x, 8 * ld),
+                   load1(x, 9 * ld), load1(x, 10 * ld), load1(x, 11 * ld), load1(x, 12 * ld),
+                   load1(x, 13 * ld), load1(x, 14 * ld), load1(x, 15 * ld));
+}
+
+__kernel void softmax_pick_cpu(__global const store_t* x, int x_off, int x_ld, int n, int pick,
+                               __global store_t* y, int y_off, int y_ld, int pixels) {
+  const int p0 = get_global_id(0) * PICK_PIXELS;
+  if (p0 >= pixels) return;
+  __global const store_t* xp = x + (size_t)p0 * x_ld + x_off;
+  if (p0 + PICK_PIXELS > pixels) {
+    for (int p = p0; p < pixels; ++p, xp += x_ld) {
+      const float m = range_max(xp, n);
+      float unused;
+      const float s = range_sum_exp(xp, n, m, &unused);
+      store1(y, (size_t)p * y_ld + y_off, exp_poly(load1(xp, pick) - m) / s);
+    }
+    return;
+  }
+  float16 m = gather16(xp, x_ld);
+  for (int j = 1; j < n; ++j) m = fmax(m, gather16(xp + j, x_ld));
+  float16 s = (float16)(0.0f), picked = (float16)(0.0f);
+  for (int j = 0; j < n; ++j) {
+    const float16 e = exp16_poly(gather16(xp + j, x_ld) - m);
+    s += e;
+    if (j == pick) picked = e;
+  }
+  const float16 r = picked / s;
+  __global store_t* yp = y + (size_t)p0 * y_ld + y_off;
+  store1(yp, 0, r.s0);
+  store1(yp, y_ld, r.s1);
+  store1(yp, 2 * y_ld, r.s2);
+  store1(yp, 3 * y_ld, r.s3);
+  store1(yp, 4 * y_ld, r.s4);
+  store1(yp, 5 * y_ld, r.s5);
+  store1(yp, 6 * y_ld, r.s6);
+  store1(yp, 7 * y_ld, r.s7);
+  store1(yp, 8 * y_ld, r.s8);
+  store1(yp, 9 * y_ld, r.s9);
+  store1(yp, 10 * y_ld, r.sa);
+  store1(yp, 11 * y_ld, r.sb);
+  store1(yp, 12 * y_ld, r.sc);
+  store1(yp, 13 * y_ld, r.sd);
+  store1(yp, 14 * y_ld, r.se);
+  store1(yp, 15 * y_ld, r.sf);
+}
+
 __kernel void soft_argmax(__global const store_t* x, int x_off, int x_ld, int n, float step,
                           __global store_t* y, int y_off, int y_ld, int pixels) {
   const int p = get_global_id(0);

@@ -149,7 +149,7 @@ TEST_CASE("device limits: parameters the device under test cannot take are refus
     NodeDesc n;
     n.name = "too_wide";
     n.family = "eltwise";
-    n.kernel = "add";
+    n.kernel = "add_gpu";
     n.args = {Arg::in(x), Arg::in(x), Arg::out(x), Arg::integer(4)};
     n.local = {info.max_work_group_size * 2};
     n.global = n.local;

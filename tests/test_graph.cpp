@@ -126,7 +126,7 @@ TEST_CASE("program cache: a second cache on the same folder builds nothing") {
     const cl::Program& p = cache.get("eltwise", "-DWAFT_CACHE_TEST=1");
     CHECK(cache.stats().builds == 0);
     CHECK(cache.stats().disk_hits == 1);
-    cl::Kernel k(p, "add");  // the loaded binary is usable
+    cl::Kernel k(p, "add_cpu");  // the loaded binary is usable
     MESSAGE("program cache folder " << dir.string() << ": second cache loaded from disk");
   }
   fs::remove_all(dir);

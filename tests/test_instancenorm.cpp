@@ -99,7 +99,8 @@ TEST_CASE("instancenorm: shapes, tiny variances, SiLU on and off") {
     run_case(Shape{2, 13, 17, 48}, silu, seed++);  // one block, 3 chunks
     run_case(Shape{1, 1, 1, 3}, silu, seed++);     // H*W = 1: variance 0, output 0
     run_case(Shape{2, 23, 29, 41}, silu, seed++);  // 3 blocks, last one short, channel tail
-    run_case(Shape{1, 64, 96, 96}, silu, seed++);  // 24 blocks
+    run_case(Shape{1, 64, 96, 96}, silu, seed++);  // 24 blocks; 6 chunks, one at a time
+    run_case(Shape{1, 20, 30, 64}, silu, seed++);  // 3 blocks; 4 chunks, the most streamed
   }
   run_case(Shape{1, 16, 16, 5}, false, seed++);    // exactly one block, channels < 16
   run_case(Shape{1, 272, 480, 48}, true, seed++);  // the network's largest map: 510 blocks

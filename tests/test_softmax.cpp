@@ -82,31 +82,38 @@ TEST_CASE("softmax: in place") {
 TEST_CASE("softmax: soft-argmax over 41 bins and the uncertainty pick") {
   const int bins = 41;
   const float step = ops::soft_argmax_step(800.0 / 2, bins);  // MAX_DISP/2 at half resolution
-  for (const Logits& lg : kRanges)
-    for (Shape s : {Shape{1, 1, 1, bins}, Shape{2, 9, 7, bins}, Shape{1, 17, 31, bins}}) {
-      Graph g(test::device(), test::graph_options());
-      const TensorId x = g.input("x", s);
-      const TensorId d = ops::soft_argmax(g, "disp", x, step);
-      // The uncertainty: softmax over channels [0, 2) of a 4-channel info tensor, channel 0,
-      // here taken from channels [5, 9) of the logits tensor as if it were the info tensor.
-      const TensorId u = ops::softmax_pick(g, "unc", x, {5, 2}, 0);
-      const TensorId u1 = ops::softmax_pick(g, "unc1", x, {5, 4}, 3);
-      for (TensorId t : {d, u, u1}) g.mark_output(t);
-      const auto xv = test::random_vector(s.numel(), 64, lg.lo, lg.hi);
-      test::run_graph(g, {{x, xv}});
-      std::vector<float> rd(s.pixels()), ru(s.pixels()), ru1(s.pixels());
-      for (size_t p = 0; p < s.pixels(); ++p) {
-        const auto e = softmax_ref(xv, p, s.c, 0, s.c);
-        double acc = 0;
-        for (int j = 0; j < bins; ++j) acc += e[j] * j * double(step);
-        rd[p] = float(acc);
-        ru[p] = float(softmax_ref(xv, p, s.c, 5, 2)[0]);
-        ru1[p] = float(softmax_ref(xv, p, s.c, 5, 4)[3]);
+  // Both variants of softmax_pick: 1, 126 and 527 pixels, the CPU one's blocks of 16 whole and
+  // cut.
+  for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
+    for (const Logits& lg : kRanges)
+      for (Shape s : {Shape{1, 1, 1, bins}, Shape{2, 9, 7, bins}, Shape{1, 17, 31, bins}}) {
+        Graph g(test::device(), test::graph_options());
+        Tuning tu = g.tuning();
+        tu.conv = st;
+        g.set_tuning(tu);
+        const TensorId x = g.input("x", s);
+        const TensorId d = ops::soft_argmax(g, "disp", x, step);
+        // The uncertainty: softmax over channels [0, 2) of a 4-channel info tensor, channel 0,
+        // here taken from channels [5, 9) of the logits tensor as if it were the info tensor.
+        const TensorId u = ops::softmax_pick(g, "unc", x, {5, 2}, 0);
+        const TensorId u1 = ops::softmax_pick(g, "unc1", x, {5, 4}, 3);
+        for (TensorId t : {d, u, u1}) g.mark_output(t);
+        const auto xv = test::random_vector(s.numel(), 64, lg.lo, lg.hi);
+        test::run_graph(g, {{x, xv}});
+        std::vector<float> rd(s.pixels()), ru(s.pixels()), ru1(s.pixels());
+        for (size_t p = 0; p < s.pixels(); ++p) {
+          const auto e = softmax_ref(xv, p, s.c, 0, s.c);
+          double acc = 0;
+          for (int j = 0; j < bins; ++j) acc += e[j] * j * double(step);
+          rd[p] = float(acc);
+          ru[p] = float(softmax_ref(xv, p, s.c, 5, 2)[0]);
+          ru1[p] = float(softmax_ref(xv, p, s.c, 5, 4)[3]);
+        }
+        const std::string tag =
+            std::string(" ") + style_name(st) + " " + s.str() + " logits " + lg.what;
+        // d in [0, 400]: a few float roundings of the 41-term sums.
+        test::check_close(g.read(d), rd, 2e-5, 2e-6, "soft-argmax" + tag);
+        test::check_close(g.read(u), ru, 1e-6, 1e-5, "softmax pick 0 of [5,7)" + tag);
+        test::check_close(g.read(u1), ru1, 1e-6, 1e-5, "softmax pick 3 of [5,9)" + tag);
       }
-      const std::string tag = " " + s.str() + " logits " + lg.what;
-      // d in [0, 400]: a few float roundings of the 41-term sums.
-      test::check_close(g.read(d), rd, 2e-5, 2e-6, "soft-argmax" + tag);
-      test::check_close(g.read(u), ru, 1e-6, 1e-5, "softmax pick 0 of [5,7)" + tag);
-      test::check_close(g.read(u1), ru1, 1e-6, 1e-5, "softmax pick 3 of [5,9)" + tag);
-    }
 }

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""Checks the CPU attention's base-2 softmax exponential (kernels/attention.cl,
-SOFTMAX_EXP2_BODY) in float32 against double.
+"""Checks the base-2 exponential of the CPU attention's softmax (kernels/common.cl,
+EXP2_POLY_BODY, as kernels/attention.cl clamps it) in float32 against double.
 
     2^x,  x = score - running maximum <= 0 (-inf for masked keys), clamped at -126;
     x = n + f, n = round(x) by adding and subtracting 1.5 * 2^23, |f| <= 1/2;
@@ -26,8 +26,8 @@ def fma(a, b, c):
     return (a.astype(np.float64) * b.astype(np.float64) + np.float64(c)).astype(F32)
 
 
-def softmax_exp2(x):
-    xc = np.maximum(x, F32(-126.0))
+def exp2_poly(xc):
+    """EXP2_POLY_BODY after its clamp: 2^xc in float32 steps."""
     t = (xc + ROUND).astype(F32)
     f = (xc - (t - ROUND).astype(F32)).astype(F32)
     p = np.full_like(f, F32(COEFFS[0]))
@@ -36,6 +36,10 @@ def softmax_exp2(x):
     p = fma(p, f, F32(1.0))
     two_n = ((t.view(np.int32) + 127) << 23).view(F32)
     return (p * two_n).astype(F32)
+
+
+def softmax_exp2(x):
+    return exp2_poly(np.maximum(x, F32(-126.0)))
 
 
 def main():

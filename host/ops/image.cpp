@@ -8,7 +8,9 @@ namespace waft::ops {
 
 namespace {
 
-constexpr size_t kGroup = 64;  // fixed: PoCL compiles one work-group function per local size
+constexpr size_t kGroup = 64;       // fixed: PoCL compiles one work-group function per local size
+constexpr int kWindowRun = 16;      // WINDOW_RUN in kernels/image.cl
+constexpr size_t kWindowGroup = 8;  // runs of a row per work-group
 
 // out = the (dy, dx)-shifted window of x, zero outside x (a crop, a pad, or both).
 TensorId window(Graph& g, const std::string& name, const char* op, TensorId x, int ho, int wo,
@@ -26,8 +28,14 @@ TensorId window(Graph& g, const std::string& name, const char* op, TensorId x, i
   node.args = {Arg::in(x),       Arg::integer(xs.h), Arg::integer(xs.w), Arg::integer(xs.c),
                Arg::out(y),      Arg::integer(os.n), Arg::integer(ho),   Arg::integer(wo),
                Arg::integer(dy), Arg::integer(dx)};
-  node.global = {round_up(cpu ? os.pixels() : os.numel(), kGroup)};
-  node.local = {kGroup};
+  if (cpu) {  // a work-item per run of kWindowRun pixels of a row
+    node.global = {round_up(size_t(ceil_div(wo, kWindowRun)), kWindowGroup), size_t(ho),
+                   size_t(os.n)};
+    node.local = {kWindowGroup, 1, 1};
+  } else {
+    node.global = {round_up(os.numel(), kGroup)};
+    node.local = {kGroup};
+  }
   g.add_node(std::move(node));
   return y;
 }

@@ -1,9 +1,10 @@
 #include "host/ops/instancenorm.hpp"
 
+#include "host/program_cache.hpp"
+
 namespace waft::ops {
 
 namespace {
-constexpr int kChunk = 16;        // channels per work-item (one float16)
 constexpr int kApplyPixels = 16;  // APPLY_PIXELS in kernels/instancenorm.cl
 constexpr size_t kBlocksPerGroup = 4;
 constexpr size_t kCombineGroup = 16;
@@ -19,7 +20,6 @@ TensorId instance_norm_stats(Graph& g, const std::string& name, TensorId x, floa
   require(eps > 0, "instance_norm", name, "eps must be positive");
   const int HW = hw_of(s), C = s.c;
   const int nblocks = ceil_div(HW, kInstanceNormBlock);
-  const size_t chunks = size_t(ceil_div(C, kChunk));
   // Float whatever the storage (kernels/instancenorm.cl says why).
   const TensorId stats = g.tensor(name + ".stats", Shape{s.n, 1, 1, 2 * C}, DType::F32);
   // A map that fits one block writes the final statistics from the first kernel.
@@ -31,6 +31,7 @@ TensorId instance_norm_stats(Graph& g, const std::string& name, TensorId x, floa
   part.name = name + (single ? ".stats" : ".partial");
   part.family = "instancenorm";
   part.kernel = "instnorm_partial";
+  part.options = wide_loads_option(g.device().info());
   part.args = {Arg::in(x),
                Arg::out_f32(partial),
                Arg::integer(HW),
@@ -38,8 +39,8 @@ TensorId instance_norm_stats(Graph& g, const std::string& name, TensorId x, floa
                Arg::integer(kInstanceNormBlock),
                Arg::integer(single),
                Arg::real(eps)};
-  part.local = {1, kBlocksPerGroup, 1};
-  part.global = {chunks, round_up(nblocks, kBlocksPerGroup), size_t(s.n)};
+  part.local = {kBlocksPerGroup, 1};
+  part.global = {round_up(nblocks, kBlocksPerGroup), size_t(s.n)};
   part.flops = 5.0 * s.numel();
   g.add_node(std::move(part));
 
@@ -74,7 +75,8 @@ TensorId instance_norm_apply(Graph& g, const std::string& name, TensorId x, Tens
   node.name = name;
   node.family = "instancenorm";
   node.kernel = "instnorm_apply";
-  node.options = "-DACT=" + std::to_string(static_cast<int>(act));
+  node.options =
+      "-DACT=" + std::to_string(static_cast<int>(act)) + wide_loads_option(g.device().info());
   node.args = {Arg::in(x), Arg::in_f32(stats), Arg::out(y), Arg::integer(HW), Arg::integer(s.c)};
   const size_t group = group_1d(g, kApplyGroup);
   node.local = {group, 1};

@@ -5,6 +5,7 @@ namespace waft::ops {
 namespace {
 
 constexpr size_t kLocalC = 16;
+constexpr int kCpuTokens = 16;  // COPY3D_TOKENS in kernels/layout.cl
 
 // Highest element a strided walk touches, plus one.
 size_t extent(const Strided3d& s, int N, int T, int C) {
@@ -23,7 +24,9 @@ void copy3d(Graph& g, const std::string& name, TensorId src, const Strided3d& s,
   NodeDesc node;
   node.name = name;
   node.family = "layout";
-  node.kernel = "copy3d";
+  // The variant follows Tuning::conv (kernels/layout.cl).
+  const bool cpu = g.tuning().conv == KernelStyle::CPU;
+  node.kernel = cpu ? "copy3d_cpu" : "copy3d_gpu";
   node.args = {Arg::in(src),
                Arg::integer(s.offset),
                Arg::integer(s.batch_stride),
@@ -35,8 +38,13 @@ void copy3d(Graph& g, const std::string& name, TensorId src, const Strided3d& s,
                Arg::integer(N),
                Arg::integer(T),
                Arg::integer(C)};
-  node.global = {round_up(C, kLocalC), size_t(T), size_t(N)};
-  node.local = {kLocalC, 1, 1};
+  if (cpu) {
+    node.global = {round_up(size_t(ceil_div(T, kCpuTokens)), kLocalC), size_t(N)};
+    node.local = {kLocalC, 1};
+  } else {
+    node.global = {round_up(C, kLocalC), size_t(T), size_t(N)};
+    node.local = {kLocalC, 1, 1};
+  }
   g.add_node(std::move(node));
 }
 

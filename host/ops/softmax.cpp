@@ -6,7 +6,8 @@ namespace waft::ops {
 
 namespace {
 
-constexpr size_t kGroup = 64;  // fixed: PoCL compiles one work-group function per local size
+constexpr size_t kGroup = 64;    // fixed: PoCL compiles one work-group function per local size
+constexpr int kPickPixels = 16;  // PICK_PIXELS in kernels/softmax.cl
 
 // The common part of the three kernels: validated shapes and the node skeleton.
 NodeDesc reduction_node(Graph& g, const std::string& name, const char* op, const char* kernel,
@@ -70,6 +71,10 @@ TensorId softmax_pick(Graph& g, const std::string& name, TensorId x, ChannelRang
           "picked channel " + std::to_string(pick) + " outside the " + std::to_string(count) +
               "-channel range");
   const Shape xs = g.shape(x);
+  if (g.tuning().conv == KernelStyle::CPU) {  // 16 pixels a work-item (kernels/softmax.cl)
+    node.kernel = "softmax_pick_cpu";
+    node.global = {round_up(size_t(ceil_div(int(xs.pixels()), kPickPixels)), kGroup)};
+  }
   node.args = {Arg::in(x),          Arg::integer(r.offset), Arg::integer(xs.c),
                Arg::integer(count), Arg::integer(pick),     Arg::out(y),
                Arg::integer(0),     Arg::integer(1),        Arg::integer(int(xs.pixels()))};

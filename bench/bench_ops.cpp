@@ -24,6 +24,7 @@
 #include "host/ops/gemm.hpp"
 #include "host/ops/image.hpp"
 #include "host/ops/instancenorm.hpp"
+#include "host/ops/layernorm.hpp"
 #include "host/ops/layout.hpp"
 #include "host/ops/resize.hpp"
 #include "host/ops/softmax.hpp"
@@ -498,6 +499,13 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
     g.mark_output(ops::silu(g, "silu", x));
     fill(g, x, -4, 4, 5);
   });
+  add_case("layer_norm 2040 tokens x 384", [&](Graph& g) {
+    const TensorId x = g.input("x", Shape{1, 1, 2040, 384});
+    std::vector<float> gamma(384), beta(384);
+    for (int c = 0; c < 384; ++c) gamma[c] = 1.f + 0.01f * c, beta[c] = 0.1f - 0.001f * c;
+    g.mark_output(ops::layer_norm(g, "ln", x, ops::upload_layer_norm(g, "w", gamma, beta), 1e-6f));
+    fill(g, x, -2, 3, 15);
+  });
   add_case("bilinear x2 -> " + map + "x" + std::to_string(C), [&](Graph& g) {
     const TensorId x = g.input("x", Shape{1, H / 2, W / 2, C});
     g.mark_output(ops::resize_bilinear(g, "up", x, H, W));
@@ -514,7 +522,12 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
     const TensorId f = g.input("f", Shape{1, H, W, C}), d = g.input("d", Shape{1, H, W, 1});
     g.mark_output(ops::disp_warp(g, "warp", f, d));
     fill(g, f, -1, 1, 8);
-    fill(g, d, 0, 40, 9);
+    // A smooth disparity, as a real one: 5 to 35 px across the width, 1 px of wobble.
+    std::vector<float> dv(size_t(H) * W);
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x)
+        dv[size_t(y) * W + x] = 5.f + 30.f * x / W + std::sin(0.1f * (x + y));
+    g.write(d, dv);
   });
   for (int cc : {1, 41})
     add_case("convex_upsample " + map + "x" + std::to_string(cc) + " -> " + full, [&](Graph& g) {

@@ -59,9 +59,11 @@ std::string base_build_options();
 // Options for one device (driver quirks), added after the base ones.
 std::string device_build_options(const DeviceInfo& d);
 // " -DWAFT_WIDE_LOADS" on PoCL's CPU devices, "" elsewhere: global vector accesses as unaligned
-// vector moves (kernels/common.cl). Opted into per family, where it was measured: the
-// InstanceNorm kernels' element-wise arithmetic (its apply + SiLU 1.43-2.66 -> 1.03-1.49 ms
-// on a 136x240x48 map, Zen 3); the CPU GEMM ran 5-15 % slower with it (2040x1536x384).
+// vector moves (kernels/common.cl). Opted into per family, where it was measured to help (Zen
+// 3, interleaved rounds of waft-bench-ops memory): InstanceNorm (its apply + SiLU on a
+// 136x240x48 map 1.43-2.66 -> 1.03-1.49 ms) and LayerNorm (2040 x 384: 76-89 % -> 84-132 % of a
+// copy of the same map). The CPU GEMM ran 5-15 % slower with it (2040x1536x384); the
+// convolutions, Winograd, the add, the SiLU and the layout copies did not move.
 std::string wide_loads_option(const DeviceInfo& d);
 
 }  // namespace waft

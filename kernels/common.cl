@@ -48,7 +48,7 @@ WAFT_HALF_LOAD(16, 16, )
 #define storev16(v, o, p) waft_storeh16((v), (o), (p))
 #elif defined(WAFT_WIDE_LOADS)
 // PoCL (the host sets WAFT_WIDE_LOADS for its CPU devices, in the families where it was
-// measured to help: host/program_cache.hpp) builds vload<n> from scalar loads,
+// measured to help: host/program_cache.hpp, wide_loads_option) builds vload<n> from scalar loads,
 // and where the values feed element-wise arithmetic LLVM merged them only into 8-byte pieces:
 // an add of two float16 was 16 vmovsd, 8 two-lane vaddps and the shuffles to join them (perf,
 // Zen 3). The same accesses as dereferences of vector types whose alignment the typedef lowers

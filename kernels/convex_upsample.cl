@@ -8,7 +8,7 @@
 // [m_off, m_off + 36) of a tensor with m_ld channels, both at H x W; output at channel offset
 // y_off of a [N, 2H, 2W, y_ld] tensor.
 //  - convex_upsample_cpu: a work-item per low-resolution pixel. The 36 weights are computed once
-//    (max-subtracted softmaxes, four at a time in float4), then each channel chunk (float16,
+//    (max-subtracted softmaxes, the four sub-pixels' side by side in float16), then each channel chunk (float16,
 //    float4, scalar) of the nine neighbours is loaded once and blended into the four outputs.
 //  - convex_upsample_gpu: a work-item per output element, channel fastest; each recomputes its
 //    sub-pixel's nine-way softmax (the mask values are shared by neighbouring work-items and hit
@@ -25,19 +25,24 @@ __kernel void convex_upsample_cpu(CONVEX_ARGS) {
   const int xx = p % W, t = p / W, yy = t % H, n = t / H;
   __global const store_t* mp = mask + (size_t)p * m_ld + m_off;
 
-  // Mask channel 4k + s holds neighbour k, sub-pixel s = 2a + b, so one float4 per neighbour
-  // carries the four sub-pixels and the nine-way softmaxes run as float4 operations (named
-  // variables, no arrays of vectors).
-#define LOGIT(k) const float4 l##k = scale * loadv4(k, mp);
-  LOGIT(0)
-  LOGIT(1)
-  LOGIT(2) LOGIT(3) LOGIT(4) LOGIT(5) LOGIT(6) LOGIT(7) LOGIT(8) const float4 mx =
-      fmax(fmax(fmax(fmax(l0, l1), fmax(l2, l3)), fmax(fmax(l4, l5), fmax(l6, l7))), l8);
-#define EXPO(k) float4 w##k = exp4_poly(l##k - mx);
-  EXPO(0)
-  EXPO(1)
-  EXPO(2) EXPO(3) EXPO(4) EXPO(5) EXPO(6) EXPO(7) EXPO(8) const float4 norm =
-      mult / ((((w0 + w1) + (w2 + w3)) + ((w4 + w5) + (w6 + w7))) + w8);
+  // Mask channel 4k + s holds neighbour k, sub-pixel s = 2a + b: the 36 logits are two float16
+  // (neighbours 0-3 and 4-7, four sub-pixels each) and a float4 (neighbour 8), and the four
+  // nine-way softmaxes run on those: the sub-pixels' maxima by folding the halves, 2 x 16 + 4
+  // exponentials where nine float4 ones (a third of the lanes of an AVX2 register pair each)
+  // made the 1-channel disparity upsampling run at 14 % of the copy bandwidth (Zen 3).
+  const float16 la = scale * loadv16(0, mp), lb = scale * loadv16(0, mp + 16);
+  const float4 lc = scale * loadv4(0, mp + 32);
+  const float8 ma8 = fmax(la.lo, la.hi), mb8 = fmax(lb.lo, lb.hi);
+  const float4 mx = fmax(fmax(fmax(ma8.lo, ma8.hi), fmax(mb8.lo, mb8.hi)), lc);
+  const float16 mx16 = (float16)(mx, mx, mx, mx);
+  const float16 ea = exp16_poly(la - mx16), eb = exp16_poly(lb - mx16);
+  const float4 ec = exp4_poly(lc - mx);
+  // The sum in the same order as before: ((w0 + w1) + (w2 + w3)) + ((w4 + w5) + (w6 + w7)) + w8.
+  const float4 norm = mult / ((((ea.s0123 + ea.s4567) + (ea.s89ab + ea.scdef)) +
+                               ((eb.s0123 + eb.s4567) + (eb.s89ab + eb.scdef))) +
+                              ec);
+  float4 w0 = ea.s0123, w1 = ea.s4567, w2 = ea.s89ab, w3 = ea.scdef;
+  float4 w4 = eb.s0123, w5 = eb.s4567, w6 = eb.s89ab, w7 = eb.scdef, w8 = ec;
 
   // Neighbours outside the map: weight 0 after the normalisation (the padded zeros keep their
   // share of the denominator) and a clamped, valid address.

@@ -31,11 +31,12 @@ inline void src_align_corners(int d, int in, int out, int* i0, float* l) {
   *l = (float)(num - q * (out - 1)) / (float)(out - 1);
 }
 
+// bilinear_cpu's work-items are (ox, oy, n), without a flat index's integer divisions.
 __kernel void bilinear_cpu(__global const store_t* x, int N, int Hi, int Wi, int C,
                            __global store_t* y, int Ho, int Wo, int y_off, int y_ld) {
-  const int p = get_global_id(0);
-  if (p >= N * Ho * Wo) return;
-  const int ox = p % Wo, t = p / Wo, oy = t % Ho, n = t / Ho;
+  const int ox = get_global_id(0), oy = get_global_id(1), n = get_global_id(2);
+  if (ox >= Wo || oy >= Ho || n >= N) return;
+  const int p = (n * Ho + oy) * Wo + ox;
   int y0, x0;
   float ly, lx;
   src_align_corners(oy, Hi, Ho, &y0, &ly);

@@ -7,7 +7,7 @@
 // address with weight 0 (no branches in the channel loop); x_s is clamped to [-2, W + 1] first,
 // which changes nothing (every tap is outside either way) but keeps the integer conversion
 // defined for huge or non-finite disparities.
-//  - warp_cpu: a work-item per pixel, vectorised over channels;
+//  - warp_cpu: a work-item per pixel, (column, row, image), vectorised over channels;
 //  - warp_gpu: a work-item per element, channel fastest.
 // The output is written at channel offset y_off of a tensor with y_ld channels (the network
 // concatenates [fmap1, warped, net, disp]); the disparity is channel d_off of a tensor with d_ld
@@ -17,10 +17,10 @@
   __global const store_t *f, int N, int H, int W, int C, __global const store_t *disp, int d_off, \
       int d_ld, float sx, float sy, __global store_t *y, int y_off, int y_ld
 
-// The four taps of pixel p: offsets (in pixels, inside image n) and weights, zero when outside.
-inline void warp_taps(int p, int H, int W, __global const store_t* disp, int d_off, int d_ld,
-                      float sx, float sy, int4* idx, float4* wt) {
-  const int j = p % W, i = (p / W) % H;
+// The four taps of pixel p = (n, i, j): offsets (in pixels, inside image n) and weights, zero
+// when outside.
+inline void warp_taps(int p, int i, int j, int H, int W, __global const store_t* disp, int d_off,
+                      int d_ld, float sx, float sy, int4* idx, float4* wt) {
   const float xs =
       clamp(((float)j - load1(disp, (size_t)p * d_ld + d_off)) * sx - 0.5f, -2.f, (float)W + 1.f);
   const float ys = (float)i * sy - 0.5f;
@@ -36,13 +36,17 @@ inline void warp_taps(int p, int H, int W, __global const store_t* disp, int d_o
                  ly * (1.f - lx) * vy1 * vx0, ly * lx * vy1 * vx1);
 }
 
+// warp_cpu's work-items are (j, i, n): a work-item per pixel from its row and column, without
+// the three integer divisions of a flat index (a 136x240x48 warp ran at 19 % of the copy
+// bandwidth on a Zen 3, waft-bench-ops memory).
 __kernel void warp_cpu(WARP_ARGS) {
-  const int p = get_global_id(0);
-  if (p >= N * H * W) return;
+  const int j = get_global_id(0), i = get_global_id(1), n = get_global_id(2);
+  if (j >= W || i >= H || n >= N) return;
+  const int p = (n * H + i) * W + j;
   int4 idx;
   float4 w;
-  warp_taps(p, H, W, disp, d_off, d_ld, sx, sy, &idx, &w);
-  __global const store_t* base = f + (size_t)(p / (H * W)) * H * W * C;
+  warp_taps(p, i, j, H, W, disp, d_off, d_ld, sx, sy, &idx, &w);
+  __global const store_t* base = f + (size_t)n * H * W * C;
   __global const store_t* p0 = base + (size_t)idx.s0 * C;
   __global const store_t* p1 = base + (size_t)idx.s1 * C;
   __global const store_t* p2 = base + (size_t)idx.s2 * C;
@@ -68,7 +72,7 @@ __kernel void warp_gpu(WARP_ARGS) {
   const int c = e % C, p = e / C;
   int4 idx;
   float4 w;
-  warp_taps(p, H, W, disp, d_off, d_ld, sx, sy, &idx, &w);
+  warp_taps(p, (p / W) % H, p % W, H, W, disp, d_off, d_ld, sx, sy, &idx, &w);
   __global const store_t* base = f + (size_t)(p / (H * W)) * H * W * C + c;
   store1(y, (size_t)p * y_ld + y_off + c,
          w.s0 * load1(base, (size_t)idx.s0 * C) + w.s1 * load1(base, (size_t)idx.s1 * C) +

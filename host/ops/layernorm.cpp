@@ -1,5 +1,7 @@
 #include "host/ops/layernorm.hpp"
 
+#include "host/program_cache.hpp"
+
 namespace waft::ops {
 
 namespace {
@@ -33,6 +35,7 @@ TensorId layer_norm(Graph& g, const std::string& name, TensorId x, const LayerNo
   node.name = name;
   node.family = "layernorm";
   node.kernel = "layernorm_rows";
+  node.options = wide_loads_option(g.device().info());  // host/program_cache.hpp
   node.args = {Arg::in(x),         Arg::in(w.weight), Arg::in(w.bias), Arg::out(y),
                Arg::integer(rows), Arg::integer(s.c), Arg::real(eps)};
   node.global = {round_up(rows, kRowsPerGroup)};

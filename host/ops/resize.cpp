@@ -8,7 +8,8 @@ namespace waft::ops {
 
 namespace {
 
-constexpr size_t kGroup = 64;  // fixed: PoCL compiles one work-group function per local size
+constexpr size_t kGroup = 64;     // fixed: PoCL compiles one work-group function per local size
+constexpr size_t kRowGroup = 16;  // bilinear_cpu: pixels of a row per work-group
 
 // Resolves a PixelGrid against a tensor's shape and checks that it fits.
 PixelGrid resolve(PixelGrid v, const Shape& s, const std::string& name, const std::string& what) {
@@ -54,8 +55,13 @@ void resize_bilinear_into(Graph& g, const std::string& name, TensorId x, TensorI
                Arg::integer(os.h), Arg::integer(os.w), Arg::integer(out_channel_offset),
                Arg::integer(os.c)};
   const size_t pixels = size_t(os.n) * os.h * os.w;
-  node.global = {round_up(cpu ? pixels : pixels * xs.c, kGroup)};
-  node.local = {kGroup};
+  if (cpu) {  // (ox, oy, n)
+    node.global = {round_up(size_t(os.w), kRowGroup), size_t(os.h), size_t(os.n)};
+    node.local = {kRowGroup, 1, 1};
+  } else {
+    node.global = {round_up(pixels * xs.c, kGroup)};
+    node.local = {kGroup};
+  }
   node.flops = 7.0 * pixels * xs.c;
   g.add_node(std::move(node));
 }

@@ -7,8 +7,9 @@
 namespace waft::ops {
 
 namespace {
-constexpr size_t kGroup = 64;  // fixed: PoCL compiles one work-group function per local size
-}
+constexpr size_t kGroup = 64;     // fixed: PoCL compiles one work-group function per local size
+constexpr size_t kRowGroup = 16;  // warp_cpu: pixels of a row per work-group
+}  // namespace
 
 TensorId disp_warp(Graph& g, const std::string& name, TensorId fmap, TensorId disp) {
   const TensorId y = g.tensor(name, g.shape(fmap));
@@ -54,8 +55,13 @@ void disp_warp_into(Graph& g, const std::string& name, TensorId fmap, TensorId d
                Arg::integer(out_channel_offset),
                Arg::integer(os.c)};
   const size_t pixels = fs.pixels();
-  node.global = {round_up(cpu ? pixels : pixels * fs.c, kGroup)};
-  node.local = {kGroup};
+  if (cpu) {  // (column, row, image)
+    node.global = {round_up(size_t(fs.w), kRowGroup), size_t(fs.h), size_t(fs.n)};
+    node.local = {kRowGroup, 1, 1};
+  } else {
+    node.global = {round_up(pixels * fs.c, kGroup)};
+    node.local = {kGroup};
+  }
   node.flops = 7.0 * pixels * fs.c;
   g.add_node(std::move(node));
 }

@@ -68,6 +68,7 @@ Options:
   --style cpu|tiled force the kernel style (default: the device's)
   --gemm-tile RxC   CPU GEMM micro-tile, R in 1..12 rows, C in {16, 32, 48, 64} columns
   --attn-block QxK  CPU attention blocking: Q in {4, 6, 8, 12} queries x K in {16, 32} keys
+  --act A           gemm: the epilogue's activation, none (default), gelu or silu
   --winograd M      conv3x3: also Winograd F(M x M, 3x3), M = 2 or 4, timed interleaved with
                     the direct kernel (GFLOP/s are direct-equivalent: direct FLOPs / time)
 )";
@@ -84,6 +85,7 @@ struct Options {
   int tile_rows = 0, tile_cols = 0;     // CPU GEMM micro-tile override (0: the device's)
   int winograd = 0;                     // conv3x3: also time Winograd F(m x m, 3x3)
   int attn_queries = 0, attn_keys = 0;  // CPU attention blocking override (0: the device's)
+  ops::Act act = ops::Act::None;        // gemm: the activation of the epilogue (--act)
 };
 
 // Runs the graph once to warm up, then `repeat` times; returns the median device time of the
@@ -143,13 +145,17 @@ void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options&
   const TensorId x = g.input("x", Shape{1, 1, M, K});
   const auto w = ops::upload_linear(g, "w", std::vector<float>(size_t(N) * K, 0.01f),
                                     std::vector<float>(N, 0.f), N, K);
-  g.mark_output(ops::linear(g, "gemm", x, w));
+  g.mark_output(ops::linear(g, "gemm", x, w, {o.act}));
   g.compile();
   g.write(x, std::vector<float>(size_t(M) * K, 1.f));
   const double ms = time_graph(g, o.repeat);
   const double flop = 2.0 * M * N * K;
-  std::printf("gemm %dx%dx%d (%s %s): %.3f ms, %.1f GFLOP/s", M, N, K, style_name(g.tuning().gemm),
-              w.tile.valid() ? w.tile.str().c_str() : "tiled", ms, flop / ms * 1e-6);
+  std::printf("gemm %dx%dx%d%s (%s %s): %.3f ms, %.1f GFLOP/s", M, N, K,
+              o.act == ops::Act::Gelu   ? " + GELU"
+              : o.act == ops::Act::Silu ? " + SiLU"
+                                        : "",
+              style_name(g.tuning().gemm), w.tile.valid() ? w.tile.str().c_str() : "tiled", ms,
+              flop / ms * 1e-6);
   const double blas = bench_blas(M, N, K, o.repeat);
   if (blas > 0)
     std::printf(" | OpenBLAS %.3f ms, %.1f GFLOP/s | ratio %.2fx", blas, flop / blas * 1e-6,
@@ -652,6 +658,14 @@ int main(int argc, char** argv) {
           throw Error(
               std::string("--attn-block QxK: K counts keys, 16 a vector; the CPU kernel takes ") +
               ops::kAttentionCpuBlockingRule);
+      } else if (a == "--act") {
+        const std::string v = value();
+        if (v == "gelu")
+          o.act = ops::Act::Gelu;
+        else if (v == "silu")
+          o.act = ops::Act::Silu;
+        else if (v != "none")
+          throw Error("--act expects none, gelu or silu");
       } else if (a == "--winograd") {
         o.winograd = to_int(value());
         if (o.winograd != 2 && o.winograd != 4) throw Error("--winograd expects 2 or 4");

@@ -190,10 +190,12 @@ inline float16 exp2_16_poly(float16 x)
 // SiLU x / (1 + e^-x) with e^-x = 2^(-x log2(e)): 4 fewer FMA-pipe instructions per vector than
 // through exp_poly, the cost of the InstanceNorm + SiLU apply (an FMA-bound kernel: 1.20 ms
 // against 0.63 ms without the SiLU for a 136x240x48 map on a Zen 3). The product x log2(e)
-// rounds once, 2^-24 relative, so e^-x is off by |x| 2^-24 relatively: 1e-6 at |x| = 17, where
-// SiLU's sigmoid is 4e-8 or 1 - 4e-8, and below 1 ulp of the result for smaller |x|
-// (tools/check_silu_exp2.py). Beyond the clamp at |x| log2(e) = 126 (|x| = 87.3) the result is
-// x (x > 0) or x 2^-126 (x < 0), as the float32 formula's x and -0.
+// rounds once (exp_poly's range reduction is exact), so e^-x is off by up to |x| log2(e) 2^-25
+// ln 2 relatively, and for negative x that reaches the result almost whole: about 1.6 ulp near
+// x = -3, 5 ulp at x = -10, 16 ulp (1.0e-6 relative) near x = -17, where SiLU is -5e-7; within
+// 1.02e-6 relative for |x| <= 20 (tools/check_silu_exp2.py). Beyond the clamp at
+// |x| log2(e) = 126 (|x| = 87.3) the result is x (x > 0) or x 2^-126 (x < 0), as the float32
+// formula's x and -0.
 inline float silu(float x) { return x / (1.0f + exp2_poly(x * -EXP_LOG2E)); }
 inline float16 silu16(float16 x) { return x / (1.0f + exp2_16_poly(x * -EXP_LOG2E)); }
 

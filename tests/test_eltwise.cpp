@@ -41,7 +41,10 @@ TEST_CASE("eltwise: unary GELU/SiLU/affine and add, both variants") {
       // GELU's float32 error is absolute, up to 8.4e-7 near |x| = 5 (kernels/common.cl), and
       // OpenCL lets a division be off by 2.5 ulp where it adds up to 5e-7 more.
       test::check_close(g.read(ge), rg, 1.5e-6, 1e-5, "gelu" + tag);
-      test::check_close(g.read(si), rs, 1e-6, 1e-5, "silu" + tag);
+      // SiLU relative to its value, so that the negative tail (values down to 1e-36) is held
+      // too: its 2^x form is within 1.02e-6 relative for |x| <= 20 and 1.3e-6 at x = -30
+      // (kernels/common.cl, tools/check_silu_exp2.py), plus 2.5 ulp for OpenCL's division.
+      test::check_close(g.read(si), rs, 1e-12, 5e-6, "silu" + tag);
       test::check_close(g.read(af), ra, 1e-6, 1e-6, "affine" + tag);
       test::check_close(g.read(ad), rd, 0, 0, "add" + tag);
     }

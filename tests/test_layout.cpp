@@ -5,8 +5,8 @@
 using namespace waft;
 
 TEST_CASE("layout: copy3d drops the class token and lays batches side by side on channels") {
-  // Both variants; the CPU one's blocks of 16 tokens whole and cut (T = 36), and its 16-, 4-
-  // and 1-channel pieces.
+  // Both variants; the CPU one's blocks of 16 tokens whole and cut (35 tokens copied: 2 x 16 +
+  // 3), and its 16-, 4- and 1-channel pieces.
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
     for (auto [N, h, w, C] : {std::tuple{2, 3, 5, 64}, std::tuple{2, 1, 1, 7},
                               std::tuple{2, 4, 6, 384}, std::tuple{2, 5, 7, 23}}) {

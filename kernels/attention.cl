@@ -57,13 +57,6 @@ __kernel void attention_pack(int T, int Tp, int D, int heads, __global const sto
   }
 }
 
-inline float hmax16(float16 v) {
-  const float8 a = fmax(v.lo, v.hi);
-  const float4 b = fmax(a.lo, a.hi);
-  const float2 c = fmax(b.lo, b.hi);
-  return fmax(c.x, c.y);
-}
-
 // 2^x for attention_cpu's softmax, x = score - running maximum <= 0 (-inf for masked keys), in
 // base 2: the kernel folds log2(e) into the queries' scale, so that no ln 2 range reduction is
 // needed (EXP2_POLY_BODY, kernels/common.cl; 13 vector instructions per 16 lanes against 18 for
@@ -72,13 +65,6 @@ inline float hmax16(float16 v) {
 // keys' values are the zero padding of vp.
 inline float16 softmax_exp2_16(float16 x)
     EXP2_POLY_BODY(float16, int16, as_int16, as_float16, fmax(x, -126.0f))
-
-inline float hsum16(float16 v) {
-  const float8 a = v.lo + v.hi;
-  const float4 b = a.lo + a.hi;
-  const float2 c = b.lo + b.hi;
-  return c.x + c.y;
-}
 
 // attention_cpu: QB queries (4, 6, 8 or 12, a build option) of one head per work-item, keys in blocks
 // of KB = 128 (64 was 3 % slower), each block in two phases, each a register-blocked product like

@@ -5,13 +5,6 @@
 //  - copy_channels_gpu: one work-item per element, channel fastest, so that neighbouring
 //    work-items touch neighbouring addresses.
 
-inline void copy_run(__global const store_t* s, __global store_t* d, int n) {
-  int c = 0;
-  for (; c + 16 <= n; c += 16) storev16(loadv16(0, s + c), 0, d + c);
-  for (; c + 4 <= n; c += 4) storev4(loadv4(0, s + c), 0, d + c);
-  for (; c < n; ++c) store1(d, c, load1(s, c));
-}
-
 __kernel void copy_channels_cpu(__global const store_t* src, int s_off, int s_ld, int count,
                                 __global store_t* dst, int d_off, int d_ld, int pixels) {
   const int p = get_global_id(0);

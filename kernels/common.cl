@@ -82,6 +82,31 @@ typedef float16 waft_float16u __attribute__((aligned(4)));
 #define storev16(v, o, p) vstore16((v), (o), (p))
 #endif
 
+// Horizontal reductions of a float16 / float4 (the softmaxes, LayerNorm, the CPU attention).
+inline float hsum16(float16 v) {
+  const float8 a = v.lo + v.hi;
+  const float4 b = a.lo + a.hi;
+  const float2 c = b.lo + b.hi;
+  return c.x + c.y;
+}
+inline float hmax16(float16 v) {
+  const float8 a = fmax(v.lo, v.hi);
+  const float4 b = fmax(a.lo, a.hi);
+  const float2 c = fmax(b.lo, b.hi);
+  return fmax(c.x, c.y);
+}
+inline float hsum4(float4 v) { return (v.x + v.y) + (v.z + v.w); }
+
+// d[i] = s[i] for i < n: a contiguous run copied in float16 / float4 / scalar pieces, so that
+// CPU drivers move whole vectors whatever n is (the CPU forms of the channel, window and
+// token copies).
+inline void copy_run(__global const store_t* s, __global store_t* d, int n) {
+  int i = 0;
+  for (; i + 16 <= n; i += 16) storev16(loadv16(0, s + i), 0, d + i);
+  for (; i + 4 <= n; i += 4) storev4(loadv4(0, s + i), 0, d + i);
+  for (; i < n; ++i) store1(d, i, load1(s, i));
+}
+
 #define ACT_NONE 0
 #define ACT_GELU 1
 #define ACT_SILU 2

@@ -60,13 +60,7 @@ __kernel void window_cpu(WINDOW_ARGS) {
   __global store_t* d = y + (((size_t)n * Ho + oy) * Wo + ox0) * C;
   window_zero(d, a * C);
   if (b > a) {
-    __global const store_t* s = x + (((size_t)n * H + iy) * W + ix0 + a) * C;
-    __global store_t* e = d + a * C;
-    const int len = (b - a) * C;
-    int i = 0;
-    for (; i + 16 <= len; i += 16) storev16(loadv16(0, s + i), 0, e + i);
-    for (; i + 4 <= len; i += 4) storev4(loadv4(0, s + i), 0, e + i);
-    for (; i < len; ++i) store1(e, i, load1(s, i));
+    copy_run(x + (((size_t)n * H + iy) * W + ix0 + a) * C, d + a * C, (b - a) * C);
   }
   window_zero(d + b * C, (cnt - b) * C);
 }

@@ -29,6 +29,24 @@
 // Pixels per work-item of the apply kernel (a launcher constant too).
 #define APPLY_PIXELS 16
 
+// Channels [c0, c0 + 16) of one block, given their sum over the block's cnt pixels: the second
+// pass around the first mean m, then o[c] = mean and o[C + c] = M2 (or 1 / sqrt(var + eps) when
+// final_stats).
+inline void chunk_stats(__global const store_t* xb, int C, int cnt, int c0, float16 sum,
+                        __global float* o, int final_stats, float eps) {
+  const float16 m = sum / (float)cnt;
+  float16 s1 = (float16)(0.0f), s2 = (float16)(0.0f);
+  for (int p = 0; p < cnt; ++p) {
+    const float16 d = loadv16(0, xb + (size_t)p * C + c0) - m;
+    s1 += d;
+    s2 = fma(d, d, s2);
+  }
+  // sum((d - s1/n)^2) = sum(d^2) - s1^2/n
+  const float16 m2 = fmax(s2 - s1 * (s1 / (float)cnt), 0.0f);
+  vstore16(m + s1 / (float)cnt, 0, o + c0);
+  vstore16(final_stats ? 1.0f / sqrt(m2 / (float)cnt + eps) : m2, 0, o + C + c0);
+}
+
 __kernel void instnorm_partial(__global const store_t* x, __global float* out, int HW, int C,
                                int block, int final_stats, float eps) {
   const int b = get_global_id(0);
@@ -40,38 +58,29 @@ __kernel void instnorm_partial(__global const store_t* x, __global float* out, i
   __global const store_t* xb = x + ((size_t)n * HW + p0) * C;
   __global float* o = out + ((size_t)n * nblocks + b) * 2 * C;
   const int cv = C / 16 * 16;
-  // First pass over memory pixel by pixel, all of a pixel's channels at once (up to 64), so
-  // that the block streams in address order: chunk by chunk, each load waited on memory (82 %
-  // of the kernel's samples on the first pass's add, perf, Zen 3).
-  float16 sum0 = (float16)(0.0f), sum1 = sum0, sum2 = sum0, sum3 = sum0;
-  const int streamed = cv <= 64 ? cv : 0;
-  if (streamed > 0) {
+  if (cv > 64) {
+    // More channels than four float16 accumulators hold: the first pass chunk by chunk.
+    for (int c0 = 0; c0 < cv; c0 += 16) {
+      float16 sum = (float16)(0.0f);
+      for (int p = 0; p < cnt; ++p) sum += loadv16(0, xb + (size_t)p * C + c0);
+      chunk_stats(xb, C, cnt, c0, sum, o, final_stats, eps);
+    }
+  } else if (cv > 0) {
+    // First pass over memory pixel by pixel, all of a pixel's channels at once, so that the
+    // block streams in address order: chunk by chunk, each load waited on memory (82 % of the
+    // kernel's samples on the first pass's add, perf, Zen 3).
+    float16 sum0 = (float16)(0.0f), sum1 = sum0, sum2 = sum0, sum3 = sum0;
     for (int p = 0; p < cnt; ++p) {
       __global const store_t* xp = xb + (size_t)p * C;
       sum0 += loadv16(0, xp);
-      if (streamed > 16) sum1 += loadv16(0, xp + 16);
-      if (streamed > 32) sum2 += loadv16(0, xp + 32);
-      if (streamed > 48) sum3 += loadv16(0, xp + 48);
+      if (cv > 16) sum1 += loadv16(0, xp + 16);
+      if (cv > 32) sum2 += loadv16(0, xp + 32);
+      if (cv > 48) sum3 += loadv16(0, xp + 48);
     }
-  }
-  for (int c0 = 0; c0 < cv; c0 += 16) {
-    float16 s = c0 == 0 ? sum0 : c0 == 16 ? sum1 : c0 == 32 ? sum2 : sum3;
-    if (streamed == 0) {
-      s = (float16)(0.0f);
-      for (int p = 0; p < cnt; ++p) s += loadv16(0, xb + (size_t)p * C + c0);
-    }
-    const float16 m = s / (float)cnt;
-    float16 s1 = (float16)(0.0f), s2 = (float16)(0.0f);
-    for (int p = 0; p < cnt; ++p) {
-      const float16 d = loadv16(0, xb + (size_t)p * C + c0) - m;
-      s1 += d;
-      s2 = fma(d, d, s2);
-    }
-    // sum((d - s1/n)^2) = sum(d^2) - s1^2/n
-    const float16 m2 = fmax(s2 - s1 * (s1 / (float)cnt), 0.0f);
-    const float16 mean = m + s1 / (float)cnt;
-    vstore16(mean, 0, o + c0);
-    vstore16(final_stats ? 1.0f / sqrt(m2 / (float)cnt + eps) : m2, 0, o + C + c0);
+    chunk_stats(xb, C, cnt, 0, sum0, o, final_stats, eps);
+    if (cv > 16) chunk_stats(xb, C, cnt, 16, sum1, o, final_stats, eps);
+    if (cv > 32) chunk_stats(xb, C, cnt, 32, sum2, o, final_stats, eps);
+    if (cv > 48) chunk_stats(xb, C, cnt, 48, sum3, o, final_stats, eps);
   }
   for (int c = cv; c < C; ++c) {
     float s = 0.0f;

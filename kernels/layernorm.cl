@@ -9,13 +9,6 @@
 // when the mean is large (tokens around 100 with a spread of 0.1), and sum(d) / C is the part
 // of the mean that m's rounding lost. The output uses ((x - m) - corr), never a rounded mean.
 
-inline float hsum16(float16 v) {
-  const float8 a = v.lo + v.hi;
-  const float4 b = a.lo + a.hi;
-  const float2 c = b.lo + b.hi;
-  return c.x + c.y;
-}
-
 __kernel void layernorm_rows(__global const store_t* x, __global const store_t* weight,
                              __global const store_t* bias, __global store_t* y, int rows, int C,
                              float eps) {

@@ -15,14 +15,8 @@ __kernel void copy3d_cpu(__global const store_t* src, int src_off, int src_sn, i
   const int t0 = get_global_id(0) * COPY3D_TOKENS, n = get_global_id(1);
   if (t0 >= T || n >= N) return;
   const int t1 = min(t0 + COPY3D_TOKENS, T);
-  for (int t = t0; t < t1; ++t) {
-    __global const store_t* s = src + src_off + n * src_sn + t * src_st;
-    __global store_t* d = dst + dst_off + n * dst_sn + t * dst_st;
-    int c = 0;
-    for (; c + 16 <= C; c += 16) storev16(loadv16(0, s + c), 0, d + c);
-    for (; c + 4 <= C; c += 4) storev4(loadv4(0, s + c), 0, d + c);
-    for (; c < C; ++c) store1(d, c, load1(s, c));
-  }
+  for (int t = t0; t < t1; ++t)
+    copy_run(src + src_off + n * src_sn + t * src_st, dst + dst_off + n * dst_sn + t * dst_st, C);
 }
 
 __kernel void copy3d_gpu(__global const store_t* src, int src_off, int src_sn, int src_st,

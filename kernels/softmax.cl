@@ -11,22 +11,6 @@
 // special cases of PoCL's. The same kernels serve GPUs: the ranges are short and each pixel's
 // values share cache lines.
 
-inline float hmax16(float16 v) {
-  float8 a = fmax(v.lo, v.hi);
-  float4 b = fmax(a.lo, a.hi);
-  float2 c = fmax(b.lo, b.hi);
-  return fmax(c.x, c.y);
-}
-inline float hsum16(float16 v) {
-  float8 a = v.lo + v.hi;
-  float4 b = a.lo + a.hi;
-  float2 c = b.lo + b.hi;
-  return c.x + c.y;
-}
-inline float hsum4(float4 v) {
-  return (v.x + v.y) + (v.z + v.w);
-}
-
 inline float range_max(__global const store_t* x, int n) {
   float16 m16 = (float16)(-INFINITY);
   float4 m4 = (float4)(-INFINITY);

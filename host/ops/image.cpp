@@ -29,9 +29,7 @@ TensorId window(Graph& g, const std::string& name, const char* op, TensorId x, i
                Arg::out(y),      Arg::integer(os.n), Arg::integer(ho),   Arg::integer(wo),
                Arg::integer(dy), Arg::integer(dx)};
   if (cpu) {  // a work-item per run of kWindowRun pixels of a row
-    node.global = {round_up(size_t(ceil_div(wo, kWindowRun)), kWindowGroup), size_t(ho),
-                   size_t(os.n)};
-    node.local = {kWindowGroup, 1, 1};
+    row_launch(node, size_t(ceil_div(wo, kWindowRun)), size_t(ho), size_t(os.n), kWindowGroup);
   } else {
     node.global = {round_up(os.numel(), kGroup)};
     node.local = {kGroup};

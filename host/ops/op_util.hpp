@@ -20,6 +20,14 @@ inline int ceil_div(int a, int b) {
   return (a + b - 1) / b;
 }
 
+// A 3-D launch over the rows of images, (x, row, image): x_items work-items along a row (rounded
+// up to the group), `group` of them per work-group. The CPU forms of the per-pixel kernels take
+// their row and image from the grid instead of dividing a flat index.
+inline void row_launch(NodeDesc& node, size_t x_items, size_t rows, size_t images, size_t group) {
+  node.global = {round_up(x_items, group), rows, images};
+  node.local = {group, 1, 1};
+}
+
 // `preferred` work-items a group, halved until the device's limits take it: for the 1-D kernels
 // whose results do not depend on the group size.
 inline size_t group_1d(Graph& g, size_t preferred) {

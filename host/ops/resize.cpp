@@ -55,9 +55,8 @@ void resize_bilinear_into(Graph& g, const std::string& name, TensorId x, TensorI
                Arg::integer(os.h), Arg::integer(os.w), Arg::integer(out_channel_offset),
                Arg::integer(os.c)};
   const size_t pixels = size_t(os.n) * os.h * os.w;
-  if (cpu) {  // (ox, oy, n)
-    node.global = {round_up(size_t(os.w), kRowGroup), size_t(os.h), size_t(os.n)};
-    node.local = {kRowGroup, 1, 1};
+  if (cpu) {
+    row_launch(node, size_t(os.w), size_t(os.h), size_t(os.n), kRowGroup);
   } else {
     node.global = {round_up(pixels * xs.c, kGroup)};
     node.local = {kGroup};

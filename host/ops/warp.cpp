@@ -55,9 +55,8 @@ void disp_warp_into(Graph& g, const std::string& name, TensorId fmap, TensorId d
                Arg::integer(out_channel_offset),
                Arg::integer(os.c)};
   const size_t pixels = fs.pixels();
-  if (cpu) {  // (column, row, image)
-    node.global = {round_up(size_t(fs.w), kRowGroup), size_t(fs.h), size_t(fs.n)};
-    node.local = {kRowGroup, 1, 1};
+  if (cpu) {
+    row_launch(node, size_t(fs.w), size_t(fs.h), size_t(fs.n), kRowGroup);
   } else {
     node.global = {round_up(pixels * fs.c, kGroup)};
     node.local = {kGroup};

@@ -10,6 +10,7 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <sstream>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -48,7 +49,7 @@ const char* kUsage = R"(waft-bench-ops: GFLOP/s of single kernels
 
 Usage:
   waft-bench-ops gemm M N K [options]        C[M,N] = A[M,K] B[K,N] (+ OpenBLAS side by side)
-  waft-bench-ops conv3x3 H W CIN COUT [options]  3x3 stride-1 convolution over a 1xHxWxCIN map
+  waft-bench-ops conv3x3 H W CIN COUT [options]  3x3 convolution (pad 1) over a 1xHxWxCIN map
   waft-bench-ops attention B T D [options]   flash attention, heads of 64, over a [B, T, 3D] qkv
   waft-bench-ops suite [options]             the shapes recorded in bench/RESULTS.md
   waft-bench-ops peak [options]              FP32 FMA throughput and copy bandwidth of the device
@@ -71,6 +72,9 @@ Options:
   --act A           gemm: the epilogue's activation, none (default), gelu or silu
   --winograd M      conv3x3: also Winograd F(M x M, 3x3), M = 2 or 4, timed interleaved with
                     the direct kernel (GFLOP/s are direct-equivalent: direct FLOPs / time)
+  --stride S        conv3x3: stride 1 (default) or 2 (pad 1 either way)
+  --conv-px LIST    conv3x3: the direct kernel at each of these pixel blockings (2, 3, 4, 6, 8
+                    output pixels a work-item, e.g. 2,3,4), timed interleaved
 )";
 
 double median(std::vector<double> v) {
@@ -84,6 +88,8 @@ struct Options {
   std::string style;
   int tile_rows = 0, tile_cols = 0;     // CPU GEMM micro-tile override (0: the device's)
   int winograd = 0;                     // conv3x3: also time Winograd F(m x m, 3x3)
+  int stride = 1;                       // conv3x3: the stride (2: no Winograd)
+  std::vector<int> conv_px;             // conv3x3: direct kernel at each of these pixel blockings
   int attn_queries = 0, attn_keys = 0;  // CPU attention blocking override (0: the device's)
   ops::Act act = ops::Act::None;        // gemm: the activation of the epilogue (--act)
 };
@@ -163,28 +169,45 @@ void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options&
   std::printf("\n");
 }
 
-// With --winograd M, the direct kernel and F(M x M, 3x3) on the same data, timed interleaved in
-// one run; GFLOP/s are direct-equivalent (the direct convolution's FLOPs over the time).
+// With --winograd M, the direct kernel and F(M x M, 3x3) on the same data; with --conv-px, the
+// direct kernel at each pixel blocking. All paths are timed interleaved in one run; GFLOP/s are
+// direct-equivalent (the direct convolution's FLOPs over the time).
 void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, const Options& o) {
+  const int S = o.stride, Ho = ops::conv2d_out_size(H, 3, S, 1),
+            Wo = ops::conv2d_out_size(W, 3, S, 1);
   std::vector<float> xv(size_t(H) * W * CI), wv(size_t(CO) * CI * 9);
   for (size_t i = 0; i < xv.size(); ++i) xv[i] = float((i * 7919) % 1000) * 1e-3f - 0.5f;
   for (size_t i = 0; i < wv.size(); ++i) wv[i] = (float((i * 104729) % 1000) * 1e-3f - 0.5f) * 0.1f;
   struct Path {
+    std::string label;
     std::unique_ptr<Graph> g;
     TensorId y;
     std::vector<double> ms;
   };
   std::vector<Path> paths;
-  for (int m : {0, o.winograd}) {
-    if (m == 0 && !paths.empty()) break;
-    Path p{std::make_unique<Graph>(dev), kNoTensor, {}};
+  // (Winograd m, pixels a work-item; 0: the device's)
+  std::vector<std::pair<int, int>> variants;
+  if (o.conv_px.empty()) variants.push_back({0, 0});
+  for (int px : o.conv_px) variants.push_back({0, px});
+  if (o.winograd) variants.push_back({o.winograd, 0});
+  for (const auto& [m, px] : variants) {
+    Path p{m    ? "winograd F(" + std::to_string(m) + ",3)"
+           : px ? "direct px " + std::to_string(px)
+                : "direct",
+           std::make_unique<Graph>(dev),
+           kNoTensor,
+           {}};
     apply_style(*p.g, o);
     Tuning t = p.g->tuning();
     t.conv_winograd = m;
+    if (px) {
+      for (int& v : t.conv_cpu_pixels) v = px;
+      t.conv_cpu_pixels_forced = true;
+    }
     p.g->set_tuning(t);
     const TensorId x = p.g->input("x", Shape{1, H, W, CI});
-    const auto w = ops::upload_conv2d(*p.g, "w", wv, std::vector<float>(CO, 0.f), CO, CI, 3);
-    p.y = ops::conv2d(*p.g, "conv", x, w, 1, 1);
+    const auto w = ops::upload_conv2d(*p.g, "w", wv, std::vector<float>(CO, 0.f), CO, CI, 3, S, 1);
+    p.y = ops::conv2d(*p.g, "conv", x, w, S, 1);
     p.g->mark_output(p.y);
     p.g->compile();
     p.g->write(x, xv);
@@ -196,18 +219,22 @@ void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, co
       p.g->run();
       p.ms.push_back(p.g->node_timings().at(0).ms);
     }
-  const double flop = 2.0 * H * W * CO * CI * 9;
+  const double flop = 2.0 * Ho * Wo * CO * CI * 9;
   const double ms0 = median(paths[0].ms);
-  std::printf("conv3x3 %dx%d %d->%d (%s): direct %.3f ms, %.1f GFLOP/s", H, W, CI, CO,
-              style_name(paths[0].g->tuning().conv), ms0, flop / ms0 * 1e-6);
-  if (paths.size() > 1) {
-    const double ms1 = median(paths[1].ms);
-    const auto a = paths[0].g->read(paths[0].y), b = paths[1].g->read(paths[1].y);
-    double diff = 0;
-    for (size_t i = 0; i < a.size(); ++i) diff = std::max(diff, double(std::fabs(a[i] - b[i])));
-    std::printf(
-        " | winograd F(%d,3) %.3f ms, %.1f direct-equivalent GFLOP/s, %.2fx, max |diff| %.2g",
-        o.winograd, ms1, flop / ms1 * 1e-6, ms0 / ms1, diff);
+  const auto ref = paths[0].g->read(paths[0].y);
+  std::printf("conv3x3 %dx%d %d->%d stride %d (%s):", H, W, CI, CO, S,
+              style_name(paths[0].g->tuning().conv));
+  for (size_t i = 0; i < paths.size(); ++i) {
+    const double ms = median(paths[i].ms);
+    std::printf("%s %s %.3f ms, %.1f GFLOP/s", i ? " |" : "", paths[i].label.c_str(), ms,
+                flop / ms * 1e-6);
+    if (i > 0) {
+      const auto b = paths[i].g->read(paths[i].y);
+      double diff = 0;
+      for (size_t j = 0; j < ref.size(); ++j)
+        diff = std::max(diff, double(std::fabs(ref[j] - b[j])));
+      std::printf(", %.2fx, max |diff| %.2g", ms0 / ms, diff);
+    }
   }
   std::printf("\n");
 }
@@ -666,6 +693,17 @@ int main(int argc, char** argv) {
           o.act = ops::Act::Silu;
         else if (v != "none")
           throw Error("--act expects none, gelu or silu");
+      } else if (a == "--stride") {
+        o.stride = to_int(value());
+        if (o.stride != 1 && o.stride != 2) throw Error("--stride expects 1 or 2");
+      } else if (a == "--conv-px") {
+        std::stringstream list(value());
+        for (std::string v; std::getline(list, v, ',');) {
+          const int px = to_int(v);
+          if (px != 2 && px != 3 && px != 4 && px != 6 && px != 8)
+            throw Error("--conv-px: pixels a work-item are 2, 3, 4, 6 or 8, not '" + v + "'");
+          o.conv_px.push_back(px);
+        }
       } else if (a == "--winograd") {
         o.winograd = to_int(value());
         if (o.winograd != 2 && o.winograd != 4) throw Error("--winograd expects 2 or 4");

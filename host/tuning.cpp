@@ -34,8 +34,11 @@ Tuning Tuning::for_device(const DeviceInfo& info) {
   t.gemm = t.conv = t.attention = cpu ? KernelStyle::CPU : KernelStyle::Tiled;
   t.native_float_width = static_cast<int>(info.native_float_width);
   if (cpu && info.native_float_width < 16) {
-    // 48 channels (3 vectors = 6 registers a pixel): 2 pixels; 4 spill (measured 8-10 % slower
-    // on 136x240x48 -> 48, bench/RESULTS.md).
+    // 16 registers, a float16 is two: the convolutions take one vector of channels
+    // (ops::conv2d_vectors) x 6 pixels, 12 accumulator registers as the GEMM's 6 x 16. (The
+    // others serve tests that force the wide rule: 3 vectors x 4 pixels spilled, 8-10 % slower
+    // on 136x240x48 -> 48, bench/RESULTS.md.)
+    t.conv_cpu_pixels[0] = 6;
     t.conv_cpu_pixels[2] = 2;
   }
   if (!cpu) {
@@ -95,6 +98,17 @@ std::vector<GemmTile> Tuning::gemm_cpu_candidates() const {
     return {{8, 2}, {12, 2}, {6, 2}, {4, 2},  {8, 3}, {6, 3},
             {4, 3}, {6, 4},  {4, 4}, {12, 1}, {8, 1}};
   return {{6, 1}, {4, 1}, {5, 1}, {3, 2}, {2, 2}};
+}
+
+std::vector<int> Tuning::conv_cpu_pixel_candidates(int vectors) const {
+  const int v = std::clamp(vectors, 1, 3);
+  // Registers a float16 takes, and the register file: px * v accumulators, v weight vectors and
+  // one broadcast must fit.
+  const int regs = native_float_width >= 16 ? 1 : 2, file = native_float_width >= 16 ? 32 : 16;
+  std::vector<int> c{conv_cpu_pixels[v - 1]};
+  for (int px : {2, 3, 4, 6, 8})
+    if (px != c[0] && (px * v + v) * regs + 1 <= file) c.push_back(px);
+  return c;
 }
 
 std::pair<int, int> Tuning::attn_cpu_heuristic() const {
@@ -180,8 +194,9 @@ std::string Tuning::describe() const {
       << ",WN=" << gemm_wn << ")";
   s << " conv=" << style_name(conv);
   if (conv == KernelStyle::CPU)
-    s << "(px " << conv_cpu_pixels[0] << "/" << conv_cpu_pixels[1] << "/" << conv_cpu_pixels[2]
-      << ")";
+    s << "(px " << (conv_cpu_pixels_forced ? "" : "tuned or ") << conv_cpu_pixels[0] << "/"
+      << conv_cpu_pixels[1] << "/" << conv_cpu_pixels[2]
+      << (conv_cpu_pixels_forced ? "" : " heuristic") << ")";
   if (conv_winograd > 0)
     s << " winograd=F(" << conv_winograd << ",3)";
   else if (conv_winograd < 0 && conv == KernelStyle::CPU)

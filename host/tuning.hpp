@@ -39,9 +39,13 @@ struct Tuning {
   int gemm_tm = 64, gemm_tn = 64, gemm_tk = 16, gemm_wm = 4, gemm_wn = 4;
   // Direct/implicit-GEMM convolutions follow the GEMM style.
   KernelStyle conv = KernelStyle::CPU;
-  // CPU conv2d: output pixels per work-item for 1, 2 and 3 float16 vectors of output channels
-  // (2, 3, 4, 6 or 8), sized so the accumulators stay in registers.
+  // CPU conv2d and conv_transpose: output pixels per work-item for 1, 2 and 3 float16 vectors of
+  // output channels (ops::conv2d_vectors; 2, 3, 4, 6 or 8), sized so the accumulators stay in
+  // registers.
   int conv_cpu_pixels[3] = {8, 4, 4};
+  // Use conv_cpu_pixels as they are (tests and benchmarks set them) instead of the device's
+  // tuned choice (ops::conv_cpu_pixels_choice), of which they are the heuristic.
+  bool conv_cpu_pixels_forced = false;
   // Stride-1 3x3 convolutions (pad 1) through Winograd F(m x m, 3x3): 0 = direct, else m (2 or
   // 4). Chosen per device by the tuner, as direct vs Winograd is a matter of each CPU's memory
   // bandwidth against its FMA throughput.
@@ -64,6 +68,10 @@ struct Tuning {
   GemmTile gemm_cpu_heuristic(int n) const;
   // Every tile the GEMM tuner may pick on this device (each is covered by tests/test_gemm.cpp).
   std::vector<GemmTile> gemm_cpu_candidates() const;
+  // The CPU convolutions' pixel blockings for `vectors` float16s of channels that keep the
+  // accumulators in registers, the heuristic (conv_cpu_pixels) first: the tuner's candidates
+  // (each is covered by tests/test_conv2d.cpp and tests/test_conv_transpose.cpp).
+  std::vector<int> conv_cpu_pixel_candidates(int vectors) const;
   // The same for the CPU attention's (queries, key vectors): heuristic and tuner candidates.
   std::pair<int, int> attn_cpu_heuristic() const;
   std::vector<std::pair<int, int>> attn_cpu_candidates() const;

@@ -15,7 +15,7 @@
 // are passed as any valid buffer and never read.
 //
 // Two variants of the same contract:
-//  - conv2d_cpu: for CPU drivers (PoCL). One work-item computes PX (4 or 8) neighbouring output
+//  - conv2d_cpu: for CPU drivers (PoCL). One work-item computes PX (2 to 8) neighbouring output
 //    pixels of one row times 16*NV output channels in PX*NV *named* float16 accumulators (arrays
 //    of vectors spill). Taps whose row is outside the image are skipped; taps whose column is
 //    outside point that pixel at `zeros` (Cin zeros), so the inner loop has no branches. No local

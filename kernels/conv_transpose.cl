@@ -10,9 +10,9 @@
 // Build options: HAS_BIAS (0/1), ACT (ACT_*). Absent operands are any valid buffer, never read.
 //
 // Two variants of the same contract:
-//  - conv_transpose_cpu: for CPU drivers (PoCL). One work-item computes PX consecutive input
-//    pixels times 16*NV channels of one sub-pixel in PX*NV *named* float16 accumulators; no local
-//    memory, no barriers.
+//  - conv_transpose_cpu: for CPU drivers (PoCL). One work-item computes PX (2 to 8) consecutive
+//    input pixels times 16*NV channels of one sub-pixel in PX*NV *named* float16 accumulators;
+//    no local memory, no barriers.
 //  - conv_transpose_tiled: for GPUs, the local-memory GEMM tiling of kernels/gemm.cl with the
 //    scattered store.
 
@@ -37,12 +37,19 @@ inline size_t out_pixel(int p, int a, int b, int H, int W, int K) {
   return ((size_t)(n * H + y) * K + a) * ((size_t)W * K) + (size_t)x * K + b;
 }
 
-#if PX == 4
+// Expands M(i) for the PX pixels of a work-item (2, 3, 4, 6 or 8, as conv2d_cpu's).
+#if PX == 2
+#define FOR_PX(M) M(0) M(1)
+#elif PX == 3
+#define FOR_PX(M) M(0) M(1) M(2)
+#elif PX == 4
 #define FOR_PX(M) M(0) M(1) M(2) M(3)
+#elif PX == 6
+#define FOR_PX(M) M(0) M(1) M(2) M(3) M(4) M(5)
 #elif PX == 8
 #define FOR_PX(M) M(0) M(1) M(2) M(3) M(4) M(5) M(6) M(7)
 #else
-#error "PX must be 4 or 8"
+#error "PX must be 2, 3, 4, 6 or 8"
 #endif
 
 // Finishes pixel i's channels at its scattered output pixel.

@@ -118,4 +118,19 @@ void run_graph(Graph& g, const std::vector<std::pair<TensorId, std::vector<float
   g.run();
 }
 
+void force_conv_blocking(Tuning& t, const std::array<int, 3>& px, int width) {
+  for (int i = 0; i < 3; ++i)
+    if (px[i]) t.conv_cpu_pixels[i] = px[i];
+  if (px[0]) t.conv_cpu_pixels_forced = true;
+  if (width) t.native_float_width = width;
+}
+
+std::string conv_blocking_label(const std::array<int, 3>& px, int width) {
+  std::string s;
+  if (px[0])
+    s += " px" + std::to_string(px[0]) + "/" + std::to_string(px[1]) + "/" + std::to_string(px[2]);
+  if (width) s += " width" + std::to_string(width);
+  return s;
+}
+
 }  // namespace waft::test

@@ -4,6 +4,7 @@
 
 #include <doctest/doctest.h>
 
+#include <array>
 #include <memory>
 #include <string>
 #include <vector>
@@ -72,6 +73,14 @@ struct Diff {
 // (and appends it to the file named by WAFT_ERROR_REPORT, for the issue notes), and CHECKs.
 Diff check_close(const std::vector<float>& got, const std::vector<float>& want, double atol,
                  double rtol, const std::string& label);
+
+// The CPU convolutions' blocking forced for a test (tests/test_conv2d.cpp, test_conv_transpose):
+// px, the pixels a work-item for 1/2/3 channel vectors ({0, 0, 0}: the device's, tuned or not);
+// width, the native float width the channel block follows (0: the device's; 8 takes one vector,
+// 16 the channel-count rule, ops::conv2d_vectors), so every blocking runs on every machine.
+// conv_blocking_label: " px8/4/2 width16", or "" for the device's.
+void force_conv_blocking(Tuning& t, const std::array<int, 3>& px, int width);
+std::string conv_blocking_label(const std::array<int, 3>& px, int width);
 
 // Builds and runs a graph whose inputs are filled from `inputs` (in the order they were declared).
 void run_graph(Graph& g, const std::vector<std::pair<TensorId, std::vector<float>>>& inputs);

@@ -54,21 +54,21 @@ double tolerance(int cin, int k) {
 }
 
 // small_tiles: the 32x32 tiles (64 work-items) of devices with small work-groups.
-// px: CPU pixels per work-item for 1/2/3 vectors ({0,0,0}: the device's choice).
-Graph make_graph(KernelStyle style, bool small_tiles = false, std::array<int, 3> px = {0, 0, 0}) {
+// px, width: the CPU blocking forced (test::force_conv_blocking; zeros: the device's).
+Graph make_graph(KernelStyle style, bool small_tiles = false, std::array<int, 3> px = {0, 0, 0},
+                 int width = 0) {
   Graph g(test::device(), test::graph_options());
   Tuning t = g.tuning();
   t.conv = style;
   t.conv_winograd = 0;  // the direct kernels, also under WAFT_WINOGRAD (tests/test_winograd.cpp)
   if (small_tiles) t.gemm_tm = t.gemm_tn = 32;
-  for (int i = 0; i < 3; ++i)
-    if (px[i]) t.conv_cpu_pixels[i] = px[i];
+  test::force_conv_blocking(t, px, width);
   g.set_tuning(t);
   return g;
 }
 
 void run_case(const Case& c, KernelStyle style, bool small_tiles = false,
-              std::array<int, 3> px = {0, 0, 0}) {
+              std::array<int, 3> px = {0, 0, 0}, int width = 0) {
   const int ho = ops::conv2d_out_size(c.h, c.k, c.stride, c.pad);
   const int wo = ops::conv2d_out_size(c.w, c.k, c.stride, c.pad);
   if (test::skip_large(double(c.n) * ho * wo * c.cout * c.cin * c.k * c.k,
@@ -77,7 +77,7 @@ void run_case(const Case& c, KernelStyle style, bool small_tiles = false,
                            std::to_string(c.cout) + " k" + std::to_string(c.k),
                        style == KernelStyle::Tiled))
     return;
-  Graph g = make_graph(style, small_tiles, px);
+  Graph g = make_graph(style, small_tiles, px, width);
   const auto xv = test::random_vector(size_t(c.n) * c.h * c.w * c.cin, 31);
   const auto wv = test::random_vector(size_t(c.cout) * c.cin * c.k * c.k, 32);
   const auto bv = test::random_vector(c.cout, 33);
@@ -106,16 +106,13 @@ void run_case(const Case& c, KernelStyle style, bool small_tiles = false,
     if (c.residual) v += rv[i];
     ref[i] = float(v);
   }
-  const std::string label = std::string("conv2d ") + style_name(style) + (small_tiles ? "32" : "") +
-                            (px[0] ? " px" + std::to_string(px[0]) + "/" + std::to_string(px[1]) +
-                                         "/" + std::to_string(px[2])
-                                   : "") +
-                            " n" + std::to_string(c.n) + " " + std::to_string(c.h) + "x" +
-                            std::to_string(c.w) + " " + std::to_string(c.cin) + "->" +
-                            std::to_string(c.cout) + " k" + std::to_string(c.k) + " s" +
-                            std::to_string(c.stride) + " p" + std::to_string(c.pad) +
-                            (c.bias ? " bias" : "") + (c.residual ? " res" : "") +
-                            (c.act != ops::Act::None ? " act" + std::to_string(int(c.act)) : "");
+  const std::string label =
+      std::string("conv2d ") + style_name(style) + (small_tiles ? "32" : "") +
+      test::conv_blocking_label(px, width) + " n" + std::to_string(c.n) + " " +
+      std::to_string(c.h) + "x" + std::to_string(c.w) + " " + std::to_string(c.cin) + "->" +
+      std::to_string(c.cout) + " k" + std::to_string(c.k) + " s" + std::to_string(c.stride) + " p" +
+      std::to_string(c.pad) + (c.bias ? " bias" : "") + (c.residual ? " res" : "") +
+      (c.act != ops::Act::None ? " act" + std::to_string(int(c.act)) : "");
   test::check_close(g.read(y), ref, tolerance(c.cin, c.k), 1e-5, label);
 }
 
@@ -199,13 +196,16 @@ TEST_CASE("conv2d: tiled variant with 32x32 tiles") {
   run_case({2, 9, 11, 48, 41, 3, 2, 1, true, true}, KernelStyle::Tiled, true);
 }
 
-TEST_CASE("conv2d: every CPU pixel blocking (2, 3, 4, 6, 8 pixels a work-item)") {
-  // 16, 32 and 48 output channels select 1, 2 and 3 vectors; widths 13 and 7 leave tails.
+TEST_CASE("conv2d: every CPU blocking (1, 2, 3 channel vectors x 2, 3, 4, 6, 8 pixels)") {
+  // Width 16: 16, 32 and 48 output channels select 1, 2 and 3 vectors; width 8: one vector for
+  // all. Image widths 13 and 7 leave tails. Each column of the px table holds every size.
   const Case cases[] = {{1, 9, 13, 8, 16, 3, 1, 1},
                         {1, 9, 13, 8, 32, 3, 1, 1, true, true},
                         {2, 5, 7, 12, 48, 3, 2, 1},
                         {1, 9, 13, 8, 41, 3, 1, 1}};
-  for (const std::array<int, 3> px : {std::array<int, 3>{8, 4, 2}, std::array<int, 3>{6, 3, 3},
-                                      std::array<int, 3>{4, 2, 6}, std::array<int, 3>{2, 8, 8}})
-    for (const Case& c : cases) run_case(c, KernelStyle::CPU, false, px);
+  for (int width : {8, 16})
+    for (const std::array<int, 3> px :
+         {std::array<int, 3>{8, 4, 2}, std::array<int, 3>{6, 3, 3}, std::array<int, 3>{4, 2, 6},
+          std::array<int, 3>{2, 8, 8}, std::array<int, 3>{3, 6, 4}})
+      for (const Case& c : cases) run_case(c, KernelStyle::CPU, false, px, width);
 }

@@ -1,5 +1,6 @@
 // kernels/conv_transpose.cl (both variants) against plain loops over PyTorch's ConvTranspose2d
 // weight layout [cin, cout, k, k], in double.
+#include <array>
 #include <cmath>
 
 #include "host/ops/conv_transpose.hpp"
@@ -42,24 +43,28 @@ double tolerance(int cin) {
   return 8e-6 * std::sqrt(double(cin));
 }
 
-// small_tiles: the 32x32 tiles (64 work-items) of devices with small work-groups.
-Graph make_graph(KernelStyle style, bool small_tiles = false) {
+// small_tiles: the 32x32 tiles (64 work-items) of devices with small work-groups. px, width: the
+// CPU blocking forced (test::force_conv_blocking; zeros: the device's).
+Graph make_graph(KernelStyle style, bool small_tiles = false, std::array<int, 3> px = {0, 0, 0},
+                 int width = 0) {
   Graph g(test::device(), test::graph_options());
   Tuning t = g.tuning();
   t.conv = style;
   if (small_tiles) t.gemm_tm = t.gemm_tn = 32;
+  test::force_conv_blocking(t, px, width);
   g.set_tuning(t);
   return g;
 }
 
-void run_case(const Case& c, KernelStyle style, bool small_tiles = false) {
+void run_case(const Case& c, KernelStyle style, bool small_tiles = false,
+              std::array<int, 3> px = {0, 0, 0}, int width = 0) {
   if (test::skip_large(double(c.n) * c.h * c.w * c.cin * c.cout * c.k * c.k,
                        std::string("conv_transpose ") + style_name(style) + " " +
                            std::to_string(c.cin) + "->" + std::to_string(c.cout) + " k" +
                            std::to_string(c.k),
                        style == KernelStyle::Tiled))
     return;
-  Graph g = make_graph(style, small_tiles);
+  Graph g = make_graph(style, small_tiles, px, width);
   const auto xv = test::random_vector(size_t(c.n) * c.h * c.w * c.cin, 51);
   const auto wv = test::random_vector(size_t(c.cin) * c.cout * c.k * c.k, 52);
   const auto bv = test::random_vector(c.cout, 53);
@@ -76,11 +81,12 @@ void run_case(const Case& c, KernelStyle style, bool small_tiles = false) {
     if (c.act == ops::Act::Gelu) v = 0.5 * v * (1 + std::erf(v / std::sqrt(2.0)));
     ref[i] = float(v);
   }
-  const std::string label =
-      std::string("conv_transpose ") + style_name(style) + (small_tiles ? "32" : "") + " n" +
-      std::to_string(c.n) + " " + std::to_string(c.h) + "x" + std::to_string(c.w) + " " +
-      std::to_string(c.cin) + "->" + std::to_string(c.cout) + " k" + std::to_string(c.k) +
-      (c.bias ? " bias" : "") + (c.act != ops::Act::None ? " gelu" : "");
+  const std::string label = std::string("conv_transpose ") + style_name(style) +
+                            (small_tiles ? "32" : "") + test::conv_blocking_label(px, width) +
+                            " n" + std::to_string(c.n) + " " + std::to_string(c.h) + "x" +
+                            std::to_string(c.w) + " " + std::to_string(c.cin) + "->" +
+                            std::to_string(c.cout) + " k" + std::to_string(c.k) +
+                            (c.bias ? " bias" : "") + (c.act != ops::Act::None ? " gelu" : "");
   test::check_close(g.read(y), ref, tolerance(c.cin), 1e-5, label);
 }
 
@@ -97,6 +103,17 @@ TEST_CASE("conv_transpose: k = stride 8, 4, 2 and awkward sizes, both variants")
   };
   for (KernelStyle s : {KernelStyle::CPU, KernelStyle::Tiled})
     for (const Case& c : cases) run_case(c, s);
+}
+
+TEST_CASE("conv_transpose: every CPU blocking (1, 2, 3 channel vectors x 2, 3, 4, 6, 8 pixels)") {
+  // Width 16: 16, 32 and 48 output channels select 1, 2 and 3 vectors; width 8: one vector for
+  // all. 3 x 5 = 15 input pixels leave a tail for every pixel count but 3.
+  const Case cases[] = {{1, 3, 5, 12, 16, 2}, {1, 3, 5, 20, 32, 2, false}, {1, 3, 5, 9, 48, 4}};
+  for (int width : {8, 16})
+    for (const std::array<int, 3> px :
+         {std::array<int, 3>{8, 4, 2}, std::array<int, 3>{6, 3, 3}, std::array<int, 3>{4, 2, 6},
+          std::array<int, 3>{2, 8, 8}, std::array<int, 3>{3, 6, 4}})
+      for (const Case& c : cases) run_case(c, KernelStyle::CPU, false, px, width);
 }
 
 TEST_CASE("conv_transpose: reads and writes channel slices") {

@@ -65,7 +65,85 @@ int tune_winograd(Graph& g) {
   return best;
 }
 
+// The pixel-blocking tuner measures the network's first strided convolution: 3x3, stride 2, 48
+// channels of a half-resolution map (136 x 240 at 272 x 480) to 96 (the iteration ViTs' first
+// patch embedding), with bias; on devices whose rule picks more than one vector for 96 channels
+// the output width is the smallest that gives the blocking being tuned.
+int pixel_tune_cout(const Tuning& t, int vectors) {
+  if (conv2d_vectors(t, 96) == vectors) return 96;
+  for (int cout : {16, 32, 48, 144})
+    if (conv2d_vectors(t, cout) == vectors) return cout;
+  throw Error("conv2d pixel tuner: no output width selects " + std::to_string(vectors) +
+              " channel vectors");
+}
+
+std::unique_ptr<Graph> strided_conv_graph(const std::shared_ptr<Device>& dev, int vectors, int px) {
+  auto g = std::make_unique<Graph>(dev);
+  Tuning tu = g->tuning();
+  tu.conv_winograd = 0;
+  tu.conv_cpu_pixels[vectors - 1] = px;
+  tu.conv_cpu_pixels_forced = true;
+  g->set_tuning(tu);
+  const int cout = pixel_tune_cout(tu, vectors);
+  std::vector<float> w(size_t(cout) * kTuneC * 9), b(cout), x(size_t(kTuneH) * kTuneW * kTuneC);
+  for (size_t i = 0; i < w.size(); ++i) w[i] = float(int(i * 7 % 13) - 6) * 0.01f;
+  for (size_t i = 0; i < x.size(); ++i) x[i] = float(int(i * 5 % 11) - 5) * 0.1f;
+  for (int i = 0; i < cout; ++i) b[i] = 0.01f * i;
+  const TensorId xi = g->input("x", Shape{1, kTuneH, kTuneW, kTuneC});
+  const Conv2dWeights cw = upload_conv2d(*g, "tune", w, b, cout, kTuneC, 3, 2, 1);
+  if (cw.vectors != vectors)
+    throw Error("conv2d pixel tuner: packed for " + std::to_string(cw.vectors) +
+                " vectors, tuning " + std::to_string(vectors));
+  g->mark_output(conv2d(*g, "tune", xi, cw, 2, 1));
+  g->compile();
+  g->write(xi, x);
+  return g;
+}
+
+int tune_conv_pixels(Graph& g, int vectors, const std::string& key) {
+  TuningDb& db = g.device().tuning_db();
+  std::lock_guard<std::recursive_mutex> lock(db.measuring());
+  if (auto v = db.find("conv2d", key)) return v->value("px", 0);
+  const auto start = std::chrono::steady_clock::now();
+  std::cerr << "waft: tuning the convolutions' pixel blocking (" << 16 * vectors
+            << " channels a work-item) on " << g.device().info().name
+            << " (once per device; WAFT_TUNE=off skips) ..." << std::flush;
+  const std::vector<int> sizes = g.tuning().conv_cpu_pixel_candidates(vectors);
+  std::vector<std::unique_ptr<Graph>> graphs;
+  for (int px : sizes) graphs.push_back(strided_conv_graph(g.device_ptr(), vectors, px));
+  const std::vector<double> ms = tuner_race_ms(graphs, 5, 5, 0);
+  const size_t pick = tuner_pick(ms, kTuneMargin);
+  const double secs =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::cerr << " " << sizes[pick] << " pixels (" << ms[pick] << " ms; heuristic " << sizes[0] << " "
+            << ms[0] << " ms; " << secs << " s)\n";
+  db.store("conv2d", key,
+           {{"px", sizes[pick]},
+            {"vectors", vectors},
+            {"choice", std::to_string(sizes[pick]) + " px x " + std::to_string(16 * vectors)},
+            {"ms", ms[pick]},
+            {"heuristic", std::to_string(sizes[0]) + " px x " + std::to_string(16 * vectors)},
+            {"heuristic_ms", ms[0]}});
+  return sizes[pick];
+}
+
 }  // namespace
+
+int conv_cpu_pixels_choice(Graph& g, int vectors) {
+  const Tuning& tu = g.tuning();
+  const int heuristic = tu.conv_cpu_pixels[std::clamp(vectors, 1, 3) - 1];
+  if (tu.conv_cpu_pixels_forced || tu.conv != KernelStyle::CPU || tune_mode() == TuneMode::Off)
+    return heuristic;
+  const std::vector<int> sizes = tu.conv_cpu_pixel_candidates(vectors);
+  const std::string key = "cpu nv=" + std::to_string(vectors);
+  int px = 0;
+  if (auto v = g.device().tuning_db().find("conv2d", key))
+    px = v->value("px", 0);
+  else
+    px = tune_conv_pixels(g, vectors, key);
+  // A stored size that is no longer a candidate (a table from another build) falls back.
+  return std::find(sizes.begin(), sizes.end(), px) != sizes.end() ? px : heuristic;
+}
 
 int conv3x3_winograd_choice(Graph& g) {
   const Tuning& tu = g.tuning();
@@ -78,11 +156,10 @@ int conv3x3_winograd_choice(Graph& g) {
   return tune_winograd(g);
 }
 
-int conv_cpu_pixels(int vectors) {
-  return vectors == 1 ? 8 : 4;
-}
+namespace {
 
-int conv2d_vectors(int cout) {
+// The channel-count rule of conv2d_vectors for 32 vector registers.
+int wide_vectors(int cout) {
   const int vecs = ceil_div(cout, 16);
   if (vecs <= 3) return vecs;
   // Wider channels: blocks of 2 vectors (x 4 pixels) measured faster on PoCL than 3 (x 4) at
@@ -92,8 +169,14 @@ int conv2d_vectors(int cout) {
   return waste3 < waste2 ? 3 : 2;
 }
 
+}  // namespace
+
+int conv2d_vectors(const Tuning& t, int cout) {
+  return t.conv == KernelStyle::CPU && t.native_float_width < 16 ? 1 : wide_vectors(cout);
+}
+
 int conv2d_ldw(int cout) {
-  return static_cast<int>(round_up(cout, 16 * conv2d_vectors(cout)));
+  return static_cast<int>(round_up(cout, 16 * wide_vectors(cout)));
 }
 
 int conv2d_out_size(int in, int k, int stride, int pad) {
@@ -103,13 +186,17 @@ int conv2d_out_size(int in, int k, int stride, int pad) {
   return (in + 2 * pad - k) / stride + 1;
 }
 
-std::vector<float> pack_conv2d_weight(const std::vector<float>& w, int cout, int cin, int k) {
+std::vector<float> pack_conv2d_weight(const std::vector<float>& w, int cout, int cin, int k,
+                                      int vectors) {
   const size_t taps = static_cast<size_t>(k) * k;
   if (w.size() != static_cast<size_t>(cout) * cin * taps)
     throw Error("pack_conv2d_weight: " + std::to_string(w.size()) + " values for [" +
                 std::to_string(cout) + ", " + std::to_string(cin) + ", " + std::to_string(k) +
                 ", " + std::to_string(k) + "]");
-  const size_t ldw = conv2d_ldw(cout), bw = 16 * conv2d_vectors(cout), rows = taps * cin;
+  if (vectors < 1 || vectors > 3 || conv2d_ldw(cout) % (16 * vectors))
+    throw Error("pack_conv2d_weight: " + std::to_string(vectors) +
+                " channel vectors do not tile the packed width for cout=" + std::to_string(cout));
+  const size_t ldw = conv2d_ldw(cout), bw = 16 * size_t(vectors), rows = taps * cin;
   std::vector<float> p(rows * ldw, 0.f);
   for (int o = 0; o < cout; ++o)
     for (int i = 0; i < cin; ++i)
@@ -139,6 +226,7 @@ Conv2dWeights upload_conv2d(Graph& g, const std::string& name, const std::vector
   cw.cout = cout;
   cw.cin = cin;
   cw.k = k;
+  cw.vectors = conv2d_vectors(g.tuning(), cout);
   const int wm = k == 3 ? conv3x3_winograd_choice(g) : 0;
   const bool winograd = wm != 0 && winograd_supported(g, cin, wm);
   if (winograd) cw.winograd = upload_winograd_weight(g, name, w, cout, cin, wm);
@@ -146,7 +234,7 @@ Conv2dWeights upload_conv2d(Graph& g, const std::string& name, const std::vector
   // ones at m = 4: keeping both would cost a third more device memory for DAv2S-4).
   if (!(winograd && stride == 1 && pad == 1))
     cw.w = g.constant(name + ".weight", Shape{1, 1, k * k * cin, conv2d_ldw(cout)},
-                      pack_conv2d_weight(w, cout, cin, k));
+                      pack_conv2d_weight(w, cout, cin, k, cw.vectors));
   if (!bias.empty())
     cw.bias = g.constant(name + ".bias", Shape{1, 1, 1, conv2d_ldw(cout)},
                          pack_conv2d_channel_vector(bias, cout));
@@ -198,7 +286,7 @@ void conv2d_into(Graph& g, const std::string& name, TensorId x, int x_offset,
           "the weights were uploaded for a stride-1 pad-1 Winograd convolution only (stride " +
               std::to_string(stride) + ", pad " + std::to_string(pad) + " asked)");
   const bool tiled = t.conv == KernelStyle::Tiled;
-  const int nv = conv2d_vectors(Cout), px = g.tuning().conv_cpu_pixels[nv - 1];
+  const int nv = w.vectors, px = tiled ? t.conv_cpu_pixels[nv - 1] : conv_cpu_pixels_choice(g, nv);
   NodeDesc node;
   node.name = name;
   node.family = "conv2d";

@@ -14,17 +14,25 @@
 
 namespace waft::ops {
 
-// float16 vectors of output channels per work-item in the CPU kernels (1 to 3), chosen from the
-// channel count so that little of the last block is padding (48 channels: 3 vectors, one block;
-// 96 and 192: 2).
-int conv2d_vectors(int cout);
-// Output pixels per work-item in the CPU kernels (4 or 8) for a block of `vectors` float16s.
-int conv_cpu_pixels(int vectors);
+// float16 vectors of output channels per work-item in the CPU kernels (1 to 3). With 32 vector
+// registers (AVX-512: native float width 16), chosen from the channel count so that little of
+// the last block is padding (48 channels: 3 vectors, one block; 96 and 192: 2). With 16 (AVX2,
+// where a float16 is two of them) one vector, as the GEMM's and Winograd's 6 x 16 micro-tiles:
+// 2 vectors x 4 pixels filled all 16 registers with accumulators and used each weight for 4
+// products, not 6 (DAv2S-4's direct convolutions at 272x480 went from 49-53 % of the FMA peak
+// to 76-83 %, the transposed ones from 35-40 % to 50-55 %, Zen 3, bench/RESULTS.md).
+int conv2d_vectors(const Tuning& t, int cout);
+// Output pixels per work-item of the CPU kernels (conv2d_cpu, conv_transpose_cpu) for a block of
+// `vectors` float16s: Tuning::conv_cpu_pixels when forced, with WAFT_TUNE=off or for GPU-style
+// kernels, else the device's stored choice, else measured now (a 3x3 stride-2 convolution,
+// each of Tuning::conv_cpu_pixel_candidates) and stored.
+int conv_cpu_pixels_choice(Graph& g, int vectors);
 // Work-items per group of the CPU kernels, along the pixel blocks (shared with conv_transpose).
 // One fixed size: PoCL compiles a work-group function per local size, and idle work-items at
 // the end of a row return at once.
 constexpr size_t kConvCpuGroup = 8;
-// Columns of the packed weight: cout rounded up to the CPU kernel's channel block.
+// Columns of the packed weight: cout rounded up to the widest channel block conv2d_vectors may
+// pick for it (a multiple of every block it may pick, so the width depends on cout alone).
 int conv2d_ldw(int cout);
 // Stride-1 3x3 convolutions direct (0) or through Winograd F(m x m, 3x3) (m = 2, 4) on this
 // graph's device: Tuning::conv_winograd when set (>= 0: tests, WAFT_WINOGRAD), else the device's
@@ -34,9 +42,11 @@ int conv3x3_winograd_choice(Graph& g);
 int conv2d_out_size(int in, int k, int stride, int pad);
 
 // PyTorch [cout, cin, k, k] -> the matrix [r = (ky*k + kx)*cin + ci, o] with conv2d_ldw(cout)
-// zero-padded columns, stored in column panels of b = 16*conv2d_vectors(cout) columns: element
-// (r, o) at ((o / b)*k*k*cin + r)*b + o % b (one CPU work-item's weights are contiguous).
-std::vector<float> pack_conv2d_weight(const std::vector<float>& w, int cout, int cin, int k);
+// zero-padded columns, stored in column panels of b = 16*vectors columns (vectors:
+// conv2d_vectors): element (r, o) at ((o / b)*k*k*cin + r)*b + o % b (one CPU work-item's
+// weights are contiguous).
+std::vector<float> pack_conv2d_weight(const std::vector<float>& w, int cout, int cin, int k,
+                                      int vectors);
 // A per-output-channel vector (bias) zero-padded to conv2d_ldw(cout).
 std::vector<float> pack_conv2d_channel_vector(const std::vector<float>& v, int cout);
 
@@ -48,6 +58,7 @@ struct Conv2dWeights {
   // winograd.hpp); conv2d_into then takes stride-1 pad-1 convolutions through it.
   TensorId winograd = kNoTensor;
   int cout = 0, cin = 0, k = 1;
+  int vectors = 1;  // the CPU kernel's channel block (float16 vectors) the panels were packed for
 };
 
 // Packs and uploads (as graph constants) a PyTorch-layout weight [cout, cin, k, k] and optional

@@ -10,14 +10,17 @@ int conv_transpose_ldt(int cout) {
   return conv2d_ldw(cout);
 }
 
-std::vector<float> pack_conv_transpose_weight(const std::vector<float>& w, int cin, int cout,
-                                              int k) {
+std::vector<float> pack_conv_transpose_weight(const std::vector<float>& w, int cin, int cout, int k,
+                                              int vectors) {
   const size_t subs = static_cast<size_t>(k) * k;
   if (w.size() != static_cast<size_t>(cin) * cout * subs)
     throw Error("pack_conv_transpose_weight: " + std::to_string(w.size()) + " values for [" +
                 std::to_string(cin) + ", " + std::to_string(cout) + ", " + std::to_string(k) +
                 ", " + std::to_string(k) + "]");
-  const size_t ldt = conv_transpose_ldt(cout), bw = 16 * conv2d_vectors(cout);
+  if (vectors < 1 || vectors > 3 || conv_transpose_ldt(cout) % (16 * vectors))
+    throw Error("pack_conv_transpose_weight: " + std::to_string(vectors) +
+                " channel vectors do not tile the packed width for cout=" + std::to_string(cout));
+  const size_t ldt = conv_transpose_ldt(cout), bw = 16 * size_t(vectors);
   std::vector<float> p(cin * subs * ldt, 0.f);
   for (int i = 0; i < cin; ++i)
     for (int o = 0; o < cout; ++o)
@@ -39,9 +42,10 @@ ConvTransposeWeights upload_conv_transpose(Graph& g, const std::string& name,
   tw.cin = cin;
   tw.cout = cout;
   tw.k = k;
+  tw.vectors = conv2d_vectors(g.tuning(), cout);
   const int ldt = conv_transpose_ldt(cout);
   tw.w = g.constant(name + ".weight", Shape{1, 1, cin, k * k * ldt},
-                    pack_conv_transpose_weight(w, cin, cout, k));
+                    pack_conv_transpose_weight(w, cin, cout, k, tw.vectors));
   if (!bias.empty())
     tw.bias =
         g.constant(name + ".bias", Shape{1, 1, 1, ldt}, pack_conv2d_channel_vector(bias, cout));
@@ -68,7 +72,9 @@ void conv_transpose_into(Graph& g, const std::string& name, TensorId x, int x_of
           "weight tensor " + g.shape(w.w).str() + " is not packed for cin=" + std::to_string(Cin) +
               ", cout=" + std::to_string(Cout) + ", k=" + std::to_string(K));
   const Tuning& t = g.tuning();
-  const int nv = conv2d_vectors(Cout), px = conv_cpu_pixels(nv);
+  // The pixel blocking tuned on conv2d_cpu: the same micro-kernel (kernels/common.cl).
+  const int nv = w.vectors, px = t.conv == KernelStyle::Tiled ? t.conv_cpu_pixels[nv - 1]
+                                                              : conv_cpu_pixels_choice(g, nv);
   const int M = static_cast<int>(xs.pixels());
   NodeDesc node;
   node.name = name;

@@ -17,16 +17,17 @@ namespace waft::ops {
 int conv_transpose_ldt(int cout);
 
 // PyTorch [cin, cout, k, k] -> the matrix [i, j = (a*k + b)*ldt + o] (ldt =
-// conv_transpose_ldt(cout), zero-padded), stored in column panels of p = 16*conv2d_vectors(cout)
-// columns: element (i, j) at ((j / p)*cin + i)*p + j % p (one CPU work-item's weights are
-// contiguous).
-std::vector<float> pack_conv_transpose_weight(const std::vector<float>& w, int cin, int cout,
-                                              int k);
+// conv_transpose_ldt(cout), zero-padded), stored in column panels of p = 16*vectors columns
+// (vectors: conv2d_vectors): element (i, j) at ((j / p)*cin + i)*p + j % p (one CPU work-item's
+// weights are contiguous).
+std::vector<float> pack_conv_transpose_weight(const std::vector<float>& w, int cin, int cout, int k,
+                                              int vectors);
 
 struct ConvTransposeWeights {
   TensorId w = kNoTensor;     // [1, 1, cin, k*k*conv_transpose_ldt(cout)] as panels
   TensorId bias = kNoTensor;  // [1, 1, 1, conv_transpose_ldt(cout)] or none
   int cin = 0, cout = 0, k = 1;
+  int vectors = 1;  // the CPU kernel's channel block (float16 vectors) the panels were packed for
 };
 
 // Packs and uploads (as graph constants) a PyTorch-layout weight [cin, cout, k, k] (note: the

@@ -88,7 +88,7 @@ struct Options {
   std::string style;
   int tile_rows = 0, tile_cols = 0;     // CPU GEMM micro-tile override (0: the device's)
   int winograd = 0;                     // conv3x3: also time Winograd F(m x m, 3x3)
-  int stride = 1;                       // conv3x3: the stride (2: no Winograd)
+  int stride = 1;                       // conv3x3: the stride (2: direct only)
   std::vector<int> conv_px;             // conv3x3: direct kernel at each of these pixel blockings
   int attn_queries = 0, attn_keys = 0;  // CPU attention blocking override (0: the device's)
   ops::Act act = ops::Act::None;        // gemm: the activation of the epilogue (--act)
@@ -717,6 +717,9 @@ int main(int argc, char** argv) {
       std::fputs(kUsage, stderr);
       return 2;
     }
+    if (o.stride != 1 && o.winograd)
+      throw Error("--winograd takes stride-1 convolutions only (--stride " +
+                  std::to_string(o.stride) + " asked)");
     auto dev = Device::open(o.device);
     std::printf("device: %s | %s | driver %s\n", dev->info().name.c_str(),
                 dev->info().platform_name.c_str(), dev->info().driver_version.c_str());

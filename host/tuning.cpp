@@ -35,10 +35,11 @@ Tuning Tuning::for_device(const DeviceInfo& info) {
   t.native_float_width = static_cast<int>(info.native_float_width);
   if (cpu && info.native_float_width < 16) {
     // 16 registers, a float16 is two: the convolutions take one vector of channels
-    // (ops::conv2d_vectors) x 6 pixels, 12 accumulator registers as the GEMM's 6 x 16. (The
-    // others serve tests that force the wide rule: 3 vectors x 4 pixels spilled, 8-10 % slower
-    // on 136x240x48 -> 48, bench/RESULTS.md.)
+    // (ops::conv2d_vectors) x 6 pixels, 12 accumulator registers as the GEMM's 6 x 16. The
+    // others serve Tunings that force the wide rule (tests): 2 vectors x 2 pixels fit; 3 vectors
+    // spill at any count, least at 2 (4 were 8-10 % slower on 136x240x48 -> 48, RESULTS.md).
     t.conv_cpu_pixels[0] = 6;
+    t.conv_cpu_pixels[1] = 2;
     t.conv_cpu_pixels[2] = 2;
   }
   if (!cpu) {

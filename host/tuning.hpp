@@ -41,7 +41,7 @@ struct Tuning {
   KernelStyle conv = KernelStyle::CPU;
   // CPU conv2d and conv_transpose: output pixels per work-item for 1, 2 and 3 float16 vectors of
   // output channels (ops::conv2d_vectors; 2, 3, 4, 6 or 8), sized so the accumulators stay in
-  // registers.
+  // registers where they can (Tuning::for_device); the heuristic of the device's tuned choice.
   int conv_cpu_pixels[3] = {8, 4, 4};
   // Use conv_cpu_pixels as they are (tests and benchmarks set them) instead of the device's
   // tuned choice (ops::conv_cpu_pixels_choice), of which they are the heuristic.

@@ -121,7 +121,7 @@ void run_graph(Graph& g, const std::vector<std::pair<TensorId, std::vector<float
 void force_conv_blocking(Tuning& t, const std::array<int, 3>& px, int width) {
   for (int i = 0; i < 3; ++i)
     if (px[i]) t.conv_cpu_pixels[i] = px[i];
-  if (px[0]) t.conv_cpu_pixels_forced = true;
+  if (px[0] || px[1] || px[2]) t.conv_cpu_pixels_forced = true;
   if (width) t.native_float_width = width;
 }
 

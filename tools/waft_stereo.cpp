@@ -164,11 +164,11 @@ choices measured on it (see tune), with the file they are stored in.
                  [--device D] [--force]
 
 Measures, on the device, the free parameters of the kernel families (GEMM micro-tiles per shape,
-attention blocking, Winograd or direct, convolution pixel blocking) for the shapes a model uses at an input size, and stores the fastest
-in the tuning cache (beside the program cache: WAFT_CACHE_DIR, else ~/.cache/waft-stereo), keyed
-by device name, driver version and kernel source. Without tune, the engine measures on first
-use of each shape (a progress line per shape on stderr); WAFT_TUNE=off keeps the built-in
-heuristics, WAFT_TUNE=force measures again.
+attention blocking, Winograd or direct, convolution pixel blocking) for the shapes a model uses
+at an input size, and stores the fastest in the tuning cache (beside the program cache:
+WAFT_CACHE_DIR, else ~/.cache/waft-stereo), keyed by device name, driver version and kernel
+source. Without tune, the engine measures on first use of each shape (a progress line per shape
+on stderr); WAFT_TUNE=off keeps the built-in heuristics, WAFT_TUNE=force measures again.
 
   --arch NAME      an official architecture with random weights: dav2s-4 (default), dav2b-4,
                    dav2l-5 (the shapes are what matters, not the values)

@@ -37,6 +37,9 @@ int tune_winograd(Graph& g) {
   TuningDb& db = g.device().tuning_db();
   std::lock_guard<std::recursive_mutex> lock(db.measuring());
   if (auto v = db.find("winograd", kWinogradKey)) return v->value("m", 0);
+  // The direct candidate's pixel blocking first, so that its tuner's progress line does not
+  // land inside this one's.
+  conv_cpu_pixels_choice(g, conv2d_vectors(g.tuning(), kTuneC));
   const auto start = std::chrono::steady_clock::now();
   std::cerr << "waft: tuning 3x3 convolutions (direct or Winograd) on " << g.device().info().name
             << " (once per device; WAFT_TUNE=off skips) ..." << std::flush;
@@ -68,18 +71,19 @@ int tune_winograd(Graph& g) {
 // The pixel-blocking tuner measures the network's first strided convolution: 3x3, stride 2, 48
 // channels of a half-resolution map (136 x 240 at 272 x 480) to 96 (the iteration ViTs' first
 // patch embedding), with bias; on devices whose rule picks more than one vector for 96 channels
-// the output width is the smallest that gives the blocking being tuned.
+// the output width is the smallest that gives the blocking being tuned. 0: the rule never gives
+// it (weights packed under another Tuning), nothing to tune.
 int pixel_tune_cout(const Tuning& t, int vectors) {
-  if (conv2d_vectors(t, 96) == vectors) return 96;
-  for (int cout : {16, 32, 48, 144})
+  for (int cout : {96, 16, 32, 48, 144})
     if (conv2d_vectors(t, cout) == vectors) return cout;
-  throw Error("conv2d pixel tuner: no output width selects " + std::to_string(vectors) +
-              " channel vectors");
+  return 0;
 }
 
-std::unique_ptr<Graph> strided_conv_graph(const std::shared_ptr<Device>& dev, int vectors, int px) {
+// The tuner's graph: the caller's Tuning (style, float width) with only the pixel count forced.
+std::unique_ptr<Graph> strided_conv_graph(const std::shared_ptr<Device>& dev, const Tuning& base,
+                                          int vectors, int px) {
   auto g = std::make_unique<Graph>(dev);
-  Tuning tu = g->tuning();
+  Tuning tu = base;
   tu.conv_winograd = 0;
   tu.conv_cpu_pixels[vectors - 1] = px;
   tu.conv_cpu_pixels_forced = true;
@@ -100,17 +104,25 @@ std::unique_ptr<Graph> strided_conv_graph(const std::shared_ptr<Device>& dev, in
   return g;
 }
 
+// The stored pixel count for `key` when it is one of the candidates, else 0.
+int stored_pixels(TuningDb& db, const std::string& key, const std::vector<int>& candidates) {
+  const auto v = db.find("conv2d", key);
+  const int px = v ? v->value("px", 0) : 0;
+  return std::find(candidates.begin(), candidates.end(), px) != candidates.end() ? px : 0;
+}
+
 int tune_conv_pixels(Graph& g, int vectors, const std::string& key) {
   TuningDb& db = g.device().tuning_db();
   std::lock_guard<std::recursive_mutex> lock(db.measuring());
-  if (auto v = db.find("conv2d", key)) return v->value("px", 0);
+  const std::vector<int> sizes = g.tuning().conv_cpu_pixel_candidates(vectors);
+  if (int px = stored_pixels(db, key, sizes)) return px;  // another thread measured meanwhile
   const auto start = std::chrono::steady_clock::now();
   std::cerr << "waft: tuning the convolutions' pixel blocking (" << 16 * vectors
             << " channels a work-item) on " << g.device().info().name
             << " (once per device; WAFT_TUNE=off skips) ..." << std::flush;
-  const std::vector<int> sizes = g.tuning().conv_cpu_pixel_candidates(vectors);
   std::vector<std::unique_ptr<Graph>> graphs;
-  for (int px : sizes) graphs.push_back(strided_conv_graph(g.device_ptr(), vectors, px));
+  for (int px : sizes)
+    graphs.push_back(strided_conv_graph(g.device_ptr(), g.tuning(), vectors, px));
   const std::vector<double> ms = tuner_race_ms(graphs, 5, 5, 0);
   const size_t pick = tuner_pick(ms, kTuneMargin);
   const double secs =
@@ -132,17 +144,16 @@ int tune_conv_pixels(Graph& g, int vectors, const std::string& key) {
 int conv_cpu_pixels_choice(Graph& g, int vectors) {
   const Tuning& tu = g.tuning();
   const int heuristic = tu.conv_cpu_pixels[std::clamp(vectors, 1, 3) - 1];
-  if (tu.conv_cpu_pixels_forced || tu.conv != KernelStyle::CPU || tune_mode() == TuneMode::Off)
+  if (tu.conv_cpu_pixels_forced || tu.conv != KernelStyle::CPU || tune_mode() == TuneMode::Off ||
+      pixel_tune_cout(tu, vectors) == 0)
     return heuristic;
-  const std::vector<int> sizes = tu.conv_cpu_pixel_candidates(vectors);
+  // Measured on conv2d_cpu (the entry carries conv2d.cl's hash); conv_transpose_cpu runs the same
+  // micro-kernel (kernels/common.cl) and takes the same choice.
   const std::string key = "cpu nv=" + std::to_string(vectors);
-  int px = 0;
-  if (auto v = g.device().tuning_db().find("conv2d", key))
-    px = v->value("px", 0);
-  else
-    px = tune_conv_pixels(g, vectors, key);
-  // A stored size that is no longer a candidate (a table from another build) falls back.
-  return std::find(sizes.begin(), sizes.end(), px) != sizes.end() ? px : heuristic;
+  // A stored size that is not a candidate (a table from another build) is measured again.
+  if (int px = stored_pixels(g.device().tuning_db(), key, tu.conv_cpu_pixel_candidates(vectors)))
+    return px;
+  return tune_conv_pixels(g, vectors, key);
 }
 
 int conv3x3_winograd_choice(Graph& g) {
@@ -233,7 +244,8 @@ Conv2dWeights upload_conv2d(Graph& g, const std::string& name, const std::vector
   // A convolution known to be stride 1, pad 1 needs only the transformed weights (4x the direct
   // ones at m = 4: keeping both would cost a third more device memory for DAv2S-4).
   if (!(winograd && stride == 1 && pad == 1))
-    cw.w = g.constant(name + ".weight", Shape{1, 1, k * k * cin, conv2d_ldw(cout)},
+    cw.w = g.constant(name + ".weight",
+                      Shape{1, conv2d_ldw(cout) / (16 * cw.vectors), k * k * cin, 16 * cw.vectors},
                       pack_conv2d_weight(w, cout, cin, k, cw.vectors));
   if (!bias.empty())
     cw.bias = g.constant(name + ".bias", Shape{1, 1, 1, conv2d_ldw(cout)},
@@ -262,10 +274,13 @@ void conv2d_into(Graph& g, const std::string& name, TensorId x, int x_offset,
           "output channels [" + std::to_string(out_offset) + ", " +
               std::to_string(out_offset + Cout) + ") exceed " + os.str());
   const int ldw = conv2d_ldw(Cout);
-  if (w.w != kNoTensor)  // absent when only the Winograd weights were uploaded (checked below)
-    require(g.shape(w.w).w == K * K * Cin && g.shape(w.w).c == ldw, "conv2d", name,
-            "weight tensor " + g.shape(w.w).str() + " is not packed for cout=" +
-                std::to_string(Cout) + ", cin=" + std::to_string(Cin) + ", k=" + std::to_string(K));
+  if (w.w != kNoTensor) {  // absent when only the Winograd weights were uploaded (checked below)
+    const Shape ws = g.shape(w.w);
+    require(ws.w == K * K * Cin && ws.h * ws.c == ldw && ws.c == 16 * w.vectors, "conv2d", name,
+            "weight tensor " + ws.str() + " is not packed for cout=" + std::to_string(Cout) +
+                ", cin=" + std::to_string(Cin) + ", k=" + std::to_string(K) + " in panels of " +
+                std::to_string(16 * w.vectors));
+  }
   require(w.zeros != kNoTensor && g.shape(w.zeros).numel() >= static_cast<size_t>(Cin), "conv2d",
           name, "weights lack their zero row (use upload_conv2d)");
   int ldr = 0;

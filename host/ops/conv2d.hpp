@@ -19,8 +19,8 @@ namespace waft::ops {
 // the last block is padding (48 channels: 3 vectors, one block; 96 and 192: 2). With 16 (AVX2,
 // where a float16 is two of them) one vector, as the GEMM's and Winograd's 6 x 16 micro-tiles:
 // 2 vectors x 4 pixels filled all 16 registers with accumulators and used each weight for 4
-// products, not 6 (DAv2S-4's direct convolutions at 272x480 went from 49-53 % of the FMA peak
-// to 76-83 %, the transposed ones from 35-40 % to 50-55 %, Zen 3, bench/RESULTS.md).
+// products, not 6 (DAv2S-4's direct convolutions at 272x480 went from 55-59 % of the FMA peak
+// to 89-100 %, the transposed ones from 39-45 % to 59-64 %, Zen 3, bench/RESULTS.md).
 int conv2d_vectors(const Tuning& t, int cout);
 // Output pixels per work-item of the CPU kernels (conv2d_cpu, conv_transpose_cpu) for a block of
 // `vectors` float16s: Tuning::conv_cpu_pixels when forced, with WAFT_TUNE=off or for GPU-style
@@ -51,7 +51,9 @@ std::vector<float> pack_conv2d_weight(const std::vector<float>& w, int cout, int
 std::vector<float> pack_conv2d_channel_vector(const std::vector<float>& v, int cout);
 
 struct Conv2dWeights {
-  TensorId w = kNoTensor;      // [1, 1, k*k*cin, conv2d_ldw(cout)] as panels (see above)
+  // [1, panels, k*k*cin, 16*vectors]: the panels above, their width in the shape (constants are
+  // shared between graphs by name and shape: two blockings must not meet under one key)
+  TensorId w = kNoTensor;
   TensorId bias = kNoTensor;   // [1, 1, 1, conv2d_ldw(cout)] or none
   TensorId zeros = kNoTensor;  // [1, 1, 1, cin] zeros, read by taps outside the image
   // 3x3 only, when Tuning::conv_winograd asks: U = G w G^T for kernels/winograd.cl (host/ops/

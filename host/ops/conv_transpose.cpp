@@ -44,8 +44,9 @@ ConvTransposeWeights upload_conv_transpose(Graph& g, const std::string& name,
   tw.k = k;
   tw.vectors = conv2d_vectors(g.tuning(), cout);
   const int ldt = conv_transpose_ldt(cout);
-  tw.w = g.constant(name + ".weight", Shape{1, 1, cin, k * k * ldt},
-                    pack_conv_transpose_weight(w, cin, cout, k, tw.vectors));
+  tw.w =
+      g.constant(name + ".weight", Shape{1, k * k * ldt / (16 * tw.vectors), cin, 16 * tw.vectors},
+                 pack_conv_transpose_weight(w, cin, cout, k, tw.vectors));
   if (!bias.empty())
     tw.bias =
         g.constant(name + ".bias", Shape{1, 1, 1, ldt}, pack_conv2d_channel_vector(bias, cout));
@@ -68,9 +69,12 @@ void conv_transpose_into(Graph& g, const std::string& name, TensorId x, int x_of
           "output channels [" + std::to_string(out_offset) + ", " +
               std::to_string(out_offset + Cout) + ") exceed " + os.str());
   const int ldt = conv_transpose_ldt(Cout);
-  require(g.shape(w.w).w == Cin && g.shape(w.w).c == K * K * ldt, "conv_transpose", name,
-          "weight tensor " + g.shape(w.w).str() + " is not packed for cin=" + std::to_string(Cin) +
-              ", cout=" + std::to_string(Cout) + ", k=" + std::to_string(K));
+  const Shape ws = g.shape(w.w);
+  require(ws.w == Cin && ws.h * ws.c == K * K * ldt && ws.c == 16 * w.vectors, "conv_transpose",
+          name,
+          "weight tensor " + ws.str() + " is not packed for cin=" + std::to_string(Cin) +
+              ", cout=" + std::to_string(Cout) + ", k=" + std::to_string(K) + " in panels of " +
+              std::to_string(16 * w.vectors));
   const Tuning& t = g.tuning();
   // The pixel blocking tuned on conv2d_cpu: the same micro-kernel (kernels/common.cl).
   const int nv = w.vectors, px = t.conv == KernelStyle::Tiled ? t.conv_cpu_pixels[nv - 1]

@@ -12,8 +12,8 @@
 
 namespace waft::ops {
 
-// Columns per sub-pixel (a, b) of the packed weight: cout padded to the CPU kernel's channel
-// block (as conv2d_ldw).
+// Columns per sub-pixel (a, b) of the packed weight: cout padded to the widest channel block
+// conv2d_vectors may pick for it (as conv2d_ldw), so that no block straddles two sub-pixels.
 int conv_transpose_ldt(int cout);
 
 // PyTorch [cin, cout, k, k] -> the matrix [i, j = (a*k + b)*ldt + o] (ldt =
@@ -24,7 +24,9 @@ std::vector<float> pack_conv_transpose_weight(const std::vector<float>& w, int c
                                               int vectors);
 
 struct ConvTransposeWeights {
-  TensorId w = kNoTensor;     // [1, 1, cin, k*k*conv_transpose_ldt(cout)] as panels
+  // [1, panels, cin, 16*vectors]: k*k*conv_transpose_ldt(cout) columns as panels, their width in
+  // the shape (as Conv2dWeights::w)
+  TensorId w = kNoTensor;
   TensorId bias = kNoTensor;  // [1, 1, 1, conv_transpose_ldt(cout)] or none
   int cin = 0, cout = 0, k = 1;
   int vectors = 1;  // the CPU kernel's channel block (float16 vectors) the panels were packed for

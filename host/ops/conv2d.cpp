@@ -144,7 +144,11 @@ int tune_conv_pixels(Graph& g, int vectors, const std::string& key) {
 int conv_cpu_pixels_choice(Graph& g, int vectors) {
   const Tuning& tu = g.tuning();
   const int heuristic = tu.conv_cpu_pixels[std::clamp(vectors, 1, 3) - 1];
+  // Measured only where the device itself runs the CPU-style kernels: a test forcing them on a
+  // GPU or on the Oclgrind simulator gets the heuristic (simulated, one tuning race would take
+  // an hour, and its choice would say nothing of a device that never runs them).
   if (tu.conv_cpu_pixels_forced || tu.conv != KernelStyle::CPU || tune_mode() == TuneMode::Off ||
+      Tuning::for_device(g.device().info()).conv != KernelStyle::CPU ||
       pixel_tune_cout(tu, vectors) == 0)
     return heuristic;
   // Measured on conv2d_cpu (the entry carries conv2d.cl's hash); conv_transpose_cpu runs the same

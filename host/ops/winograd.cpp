@@ -16,10 +16,17 @@ int c16(int cin) {
   return static_cast<int>(round_up(cin, 16));
 }
 
-// The CPU micro-kernel's shape: tiles (GEMM rows) per run and float16 vectors of output channels
-// (conv2d_vectors), as gemm_cpu's: AVX-512 (32 registers) 8 rows x up to 3 vectors (24
-// accumulators + 3 weight vectors + 1 broadcast); AVX2 (16 registers, a float16 is two) 6 rows x
-// 1 vector.
+// The CPU micro-kernel's shape: tiles (GEMM rows) per run and float16 vectors of output channels,
+// as gemm_cpu's: AVX-512 (32 registers) 8 rows x up to 3 vectors (24 accumulators + 3 weight
+// vectors + 1 broadcast); AVX2 (16 registers, a float16 is two) 6 rows x 1 vector. The vectors
+// follow conv2d_vectors' CPU rule whatever style the direct convolutions take: the Winograd
+// kernel is CPU-style only (tests run it on GPU-style devices too, Oclgrind's small local memory
+// among them).
+int winograd_vectors(const Tuning& t, int cout) {
+  Tuning cpu = t;
+  cpu.conv = KernelStyle::CPU;
+  return conv2d_vectors(cpu, cout);
+}
 int winograd_max_rows(const Tuning& t) {
   return t.native_float_width >= 16 ? 8 : 6;
 }
@@ -93,7 +100,7 @@ std::vector<float> winograd_transform_weight(const std::vector<float>& w, int co
 
 TensorId upload_winograd_weight(Graph& g, const std::string& name, const std::vector<float>& w,
                                 int cout, int cin, int m) {
-  const int nv = conv2d_vectors(g.tuning(), cout), cn = 16 * nv;
+  const int nv = winograd_vectors(g.tuning(), cout), cn = 16 * nv;
   // Float whatever the storage (kernels/winograd.cl: U's entries go below half's normal range).
   return g.constant(name + ".winograd" + std::to_string(m),
                     Shape{ceil_div(cout, cn), winograd_alpha2(m), c16(cin), cn},

@@ -305,7 +305,7 @@ void conv2d_into(Graph& g, const std::string& name, TensorId x, int x_offset,
           "the weights were uploaded for a stride-1 pad-1 Winograd convolution only (stride " +
               std::to_string(stride) + ", pad " + std::to_string(pad) + " asked)");
   const bool tiled = t.conv == KernelStyle::Tiled;
-  const int nv = w.vectors, px = tiled ? t.conv_cpu_pixels[nv - 1] : conv_cpu_pixels_choice(g, nv);
+  const int nv = w.vectors, px = conv_cpu_pixels_choice(g, nv);  // the heuristic when tiled
   NodeDesc node;
   node.name = name;
   node.family = "conv2d";

@@ -77,8 +77,7 @@ void conv_transpose_into(Graph& g, const std::string& name, TensorId x, int x_of
               std::to_string(16 * w.vectors));
   const Tuning& t = g.tuning();
   // The pixel blocking tuned on conv2d_cpu: the same micro-kernel (kernels/common.cl).
-  const int nv = w.vectors, px = t.conv == KernelStyle::Tiled ? t.conv_cpu_pixels[nv - 1]
-                                                              : conv_cpu_pixels_choice(g, nv);
+  const int nv = w.vectors, px = conv_cpu_pixels_choice(g, nv);  // the heuristic when tiled
   const int M = static_cast<int>(xs.pixels());
   NodeDesc node;
   node.name = name;

@@ -126,7 +126,7 @@ DeviceInfo select_device(const std::string& spec) {
   throw Error(msg.str());
 }
 
-Device::Device(const DeviceInfo& info) : info_(info) {
+Device::Device(const DeviceInfo& info) : info_(info), tuning_(Tuning::for_device(info)) {
   cl_try("creating the OpenCL context for " + info_.name, [&] {
     context_ = cl::Context(info_.device);
     queue_ = cl::CommandQueue(context_, info_.device, CL_QUEUE_PROFILING_ENABLE);

@@ -9,6 +9,7 @@
 
 #include "host/cl.hpp"
 #include "host/program_cache.hpp"
+#include "host/tuning.hpp"
 #include "host/tuning_db.hpp"
 
 namespace waft {
@@ -67,9 +68,14 @@ class Device {
   ProgramCache& programs() { return *programs_; }
   // Kernel choices measured on this device (same folder as the program cache).
   TuningDb& tuning_db() { return *tuning_db_; }
+  // The device's own kernel styles and heuristics (Tuning::for_device when it was opened, with
+  // the WAFT_* overrides then set): what a graph starts from, and what tells the tuners whether
+  // the device itself runs a variant that a graph's Tuning may force (tests).
+  const Tuning& tuning() const { return tuning_; }
 
  private:
   DeviceInfo info_;
+  Tuning tuning_;
   cl::Context context_;
   cl::CommandQueue queue_;
   std::unique_ptr<ProgramCache> programs_;

@@ -61,7 +61,7 @@ size_t ConstantPool::bytes() const {
 }
 
 Graph::Graph(std::shared_ptr<Device> device, GraphOptions options)
-    : device_(std::move(device)), options_(options), tuning_(Tuning::for_device(device_->info())) {}
+    : device_(std::move(device)), options_(options), tuning_(device_->tuning()) {}
 
 size_t Graph::check(TensorId t) const {
   if (t < 0 || t >= static_cast<TensorId>(tensors_.size()))

@@ -345,3 +345,21 @@ inline void store_epilogue16(float16 v, int c, size_t pix, int N, __global const
 #error "NV must be 1, 2 or 3"
 #endif
 #endif
+
+// FOR_PX(M) expands M(i) for the PX pixels of a work-item of those kernels (2, 3, 4, 6 or 8: the
+// candidates of ops::conv_cpu_pixels_choice). PX comes from the launchers' options, as NV does.
+#ifdef PX
+#if PX == 2
+#define FOR_PX(M) M(0) M(1)
+#elif PX == 3
+#define FOR_PX(M) M(0) M(1) M(2)
+#elif PX == 4
+#define FOR_PX(M) M(0) M(1) M(2) M(3)
+#elif PX == 6
+#define FOR_PX(M) M(0) M(1) M(2) M(3) M(4) M(5)
+#elif PX == 8
+#define FOR_PX(M) M(0) M(1) M(2) M(3) M(4) M(5) M(6) M(7)
+#else
+#error "PX must be 2, 3, 4, 6 or 8"
+#endif
+#endif

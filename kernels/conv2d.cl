@@ -27,9 +27,6 @@
 #ifndef NV
 #define NV 1
 #endif
-#ifndef PX
-#define PX 8
-#endif
 
 #define BW (16 * NV)
 
@@ -39,26 +36,7 @@
       __global const store_t *bias, __global const store_t *zeros, __global const store_t *R, \
       int r_off, int ldr, __global store_t *Y, int y_off, int ldy
 
-// Expands M(i) for the PX pixels of a work-item (2, 3, 4, 6 or 8); IX_LAST is the last one's
-// column.
-#if PX == 2
-#define FOR_PX(M) M(0) M(1)
-#define IX_LAST ix1
-#elif PX == 3
-#define FOR_PX(M) M(0) M(1) M(2)
-#define IX_LAST ix2
-#elif PX == 6
-#define FOR_PX(M) M(0) M(1) M(2) M(3) M(4) M(5)
-#define IX_LAST ix5
-#elif PX == 4
-#define FOR_PX(M) M(0) M(1) M(2) M(3)
-#define IX_LAST ix3
-#elif PX == 8
-#define FOR_PX(M) M(0) M(1) M(2) M(3) M(4) M(5) M(6) M(7)
-#define IX_LAST ix7
-#else
-#error "PX must be 2, 3, 4, 6 or 8"
-#endif
+// FOR_PX(M), the PX pixels of a work-item: kernels/common.cl, beside the micro-kernel.
 
 // Finishes pixel i's channels through store_epilogue16 (bias, epilogue, residual, channel offset).
 #define STORE_VEC(acc, off) \
@@ -85,7 +63,8 @@ __kernel void conv2d_cpu(CONV_ARGS) {
   FOR_PX(DECL)
   // When every pixel's whole kernel row lies inside the image and the input is not a channel
   // slice, the K taps of a kernel row are one contiguous run of K*Cin values.
-  const int merged = ldx == Cin && ix0 >= 0 && IX_LAST + K <= W;
+  const int ix_last = min(ox0 + PX - 1, Wo - 1) * S - P;  // the last pixel's first column
+  const int merged = ldx == Cin && ix0 >= 0 && ix_last + K <= W;
   const int chunks = merged ? 1 : K;
   const int run = merged ? K * Cin : Cin;
   __global const store_t* wpanel = Wt + (size_t)(c0 / BW) * K * K * Cin * BW;

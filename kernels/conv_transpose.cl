@@ -19,9 +19,6 @@
 #ifndef NV
 #define NV 1
 #endif
-#ifndef PX
-#define PX 8
-#endif
 
 #define BW (16 * NV)
 
@@ -37,20 +34,7 @@ inline size_t out_pixel(int p, int a, int b, int H, int W, int K) {
   return ((size_t)(n * H + y) * K + a) * ((size_t)W * K) + (size_t)x * K + b;
 }
 
-// Expands M(i) for the PX pixels of a work-item (2, 3, 4, 6 or 8, as conv2d_cpu's).
-#if PX == 2
-#define FOR_PX(M) M(0) M(1)
-#elif PX == 3
-#define FOR_PX(M) M(0) M(1) M(2)
-#elif PX == 4
-#define FOR_PX(M) M(0) M(1) M(2) M(3)
-#elif PX == 6
-#define FOR_PX(M) M(0) M(1) M(2) M(3) M(4) M(5)
-#elif PX == 8
-#define FOR_PX(M) M(0) M(1) M(2) M(3) M(4) M(5) M(6) M(7)
-#else
-#error "PX must be 2, 3, 4, 6 or 8"
-#endif
+// FOR_PX(M), the PX pixels of a work-item: kernels/common.cl, beside the micro-kernel.
 
 // Finishes pixel i's channels at its scattered output pixel.
 // No residual here (HAS_RES = 0): Y stands in for the operand, never read.

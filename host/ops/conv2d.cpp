@@ -148,8 +148,7 @@ int conv_cpu_pixels_choice(Graph& g, int vectors) {
   // GPU or on the Oclgrind simulator gets the heuristic (simulated, one tuning race would take
   // an hour, and its choice would say nothing of a device that never runs them).
   if (tu.conv_cpu_pixels_forced || tu.conv != KernelStyle::CPU || tune_mode() == TuneMode::Off ||
-      Tuning::for_device(g.device().info()).conv != KernelStyle::CPU ||
-      pixel_tune_cout(tu, vectors) == 0)
+      g.device().tuning().conv != KernelStyle::CPU || pixel_tune_cout(tu, vectors) == 0)
     return heuristic;
   // Measured on conv2d_cpu (the entry carries conv2d.cl's hash); conv_transpose_cpu runs the same
   // micro-kernel (kernels/common.cl) and takes the same choice.
@@ -186,8 +185,13 @@ int wide_vectors(int cout) {
 
 }  // namespace
 
+int cpu_conv_vectors(int native_float_width, int cout) {
+  return native_float_width < 16 ? 1 : wide_vectors(cout);
+}
+
 int conv2d_vectors(const Tuning& t, int cout) {
-  return t.conv == KernelStyle::CPU && t.native_float_width < 16 ? 1 : wide_vectors(cout);
+  return t.conv == KernelStyle::CPU ? cpu_conv_vectors(t.native_float_width, cout)
+                                    : wide_vectors(cout);
 }
 
 int conv2d_ldw(int cout) {

@@ -22,6 +22,9 @@ namespace waft::ops {
 // products, not 6 (DAv2S-4's direct convolutions at 272x480 went from 55-59 % of the FMA peak
 // to 89-100 %, the transposed ones from 39-45 % to 59-64 %, Zen 3, bench/RESULTS.md).
 int conv2d_vectors(const Tuning& t, int cout);
+// The CPU-style kernels' rule of conv2d_vectors, for a native float width (Winograd's, whatever
+// style the direct convolutions take).
+int cpu_conv_vectors(int native_float_width, int cout);
 // Output pixels per work-item of the CPU kernels (conv2d_cpu, conv_transpose_cpu) for a block of
 // `vectors` float16s: Tuning::conv_cpu_pixels when forced, with WAFT_TUNE=off or for GPU-style
 // kernels, else the device's stored choice, else measured now (a 3x3 stride-2 convolution,

@@ -19,13 +19,11 @@ int c16(int cin) {
 // The CPU micro-kernel's shape: tiles (GEMM rows) per run and float16 vectors of output channels,
 // as gemm_cpu's: AVX-512 (32 registers) 8 rows x up to 3 vectors (24 accumulators + 3 weight
 // vectors + 1 broadcast); AVX2 (16 registers, a float16 is two) 6 rows x 1 vector. The vectors
-// follow conv2d_vectors' CPU rule whatever style the direct convolutions take: the Winograd
-// kernel is CPU-style only (tests run it on GPU-style devices too, Oclgrind's small local memory
-// among them).
+// follow the CPU-style convolutions' rule (cpu_conv_vectors) whatever style the direct ones
+// take: the Winograd kernel is CPU-style only (tests run it on GPU-style devices too, Oclgrind's
+// small local memory among them).
 int winograd_vectors(const Tuning& t, int cout) {
-  Tuning cpu = t;
-  cpu.conv = KernelStyle::CPU;
-  return conv2d_vectors(cpu, cout);
+  return cpu_conv_vectors(t.native_float_width, cout);
 }
 int winograd_max_rows(const Tuning& t) {
   return t.native_float_width >= 16 ? 8 : 6;

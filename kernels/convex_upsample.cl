@@ -8,8 +8,9 @@
 // [m_off, m_off + 36) of a tensor with m_ld channels, both at H x W; output at channel offset
 // y_off of a [N, 2H, 2W, y_ld] tensor.
 //  - convex_upsample_cpu: a work-item per low-resolution pixel. The 36 weights are computed once
-//    (max-subtracted softmaxes, the four sub-pixels' side by side in float16), then each channel chunk (float16,
-//    float4, scalar) of the nine neighbours is loaded once and blended into the four outputs.
+//    (max-subtracted softmaxes, the four sub-pixels' side by side in float16), then each channel
+//    chunk (float16, float4) of the nine neighbours is loaded once and blended into the four
+//    outputs; single channels blend the four sub-pixels at once in the weights' layout.
 //  - convex_upsample_gpu: a work-item per output element, channel fastest; each recomputes its
 //    sub-pixel's nine-way softmax (the mask values are shared by neighbouring work-items and hit
 //    the cache).
@@ -20,10 +21,11 @@
       int y_ld
 
 __kernel void convex_upsample_cpu(CONVEX_ARGS) {
-  const int p = get_global_id(0);
-  if (p >= N * H * W) return;
-  const int xx = p % W, t = p / W, yy = t % H, n = t / H;
-  __global const store_t* mp = mask + (size_t)p * m_ld + m_off;
+  // Grid (column, row, image): no divisions of a flat index.
+  const int xx = get_global_id(0), yy = get_global_id(1), n = get_global_id(2);
+  if (xx >= W) return;
+  const size_t p = ((size_t)n * H + yy) * W + xx;
+  __global const store_t* mp = mask + p * m_ld + m_off;
 
   // Mask channel 4k + s holds neighbour k, sub-pixel s = 2a + b: the 36 logits are two float16
   // (neighbours 0-3 and 4-7, four sub-pixels each) and a float4 (neighbour 8), and the four
@@ -90,12 +92,26 @@ __kernel void convex_upsample_cpu(CONVEX_ARGS) {
     STORE(o2, 0, d2 + c);                                                                \
     STORE(o3, 0, d3 + c);                                                                \
   }
-#define LOAD1(z, ptr) load1(ptr, 0)
-#define STORE1(v, z, ptr) store1(ptr, 0, v)
   int c = 0;
   for (; c + 16 <= C; c += 16) CONVEX_BLEND(float16, loadv16, storev16)
   for (; c + 4 <= C; c += 4) CONVEX_BLEND(float4, loadv4, storev4)
-  for (; c < C; ++c) CONVEX_BLEND(float, LOAD1, STORE1)
+  // Single channels (the disparity, C = 1, and the tails): the weights stay in the softmaxes'
+  // layout (neighbour-major, the four sub-pixels side by side), each neighbour's value is
+  // repeated over its four lanes, and two float16 products plus a fold give the four outputs,
+  // where blending each sub-pixel alone took 36 lane extractions and 36 scalar products.
+  const float16 wa = (float16)(w0, w1, w2, w3), wb = (float16)(w4, w5, w6, w7);
+  for (; c < C; ++c) {
+#define NBV(k) (float4)(load1(nb##k, c))
+    const float16 va = (float16)(NBV(0), NBV(1), NBV(2), NBV(3));
+    const float16 vb = (float16)(NBV(4), NBV(5), NBV(6), NBV(7));
+    const float16 pa = fma(wb, vb, wa * va);
+    const float4 o = fma(w8, NBV(8), (pa.s0123 + pa.s4567) + (pa.s89ab + pa.scdef));
+#undef NBV
+    store1(d0, c, o.s0);
+    store1(d1, c, o.s1);
+    store1(d2, c, o.s2);
+    store1(d3, c, o.s3);
+  }
 }
 
 __kernel void convex_upsample_gpu(CONVEX_ARGS) {

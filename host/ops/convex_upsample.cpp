@@ -6,6 +6,7 @@ namespace waft::ops {
 
 namespace {
 constexpr size_t kGroup = 64;      // fixed: PoCL compiles one work-group function per local size
+constexpr size_t kRowGroup = 16;   // convex_upsample_cpu: low-resolution pixels of a row a group
 constexpr int kMaskChannels = 36;  // 9 neighbours x 2 x 2 sub-pixels
 }  // namespace
 
@@ -53,8 +54,12 @@ void convex_upsample_into(Graph& g, const std::string& name, TensorId x, Channel
                Arg::integer(out_channel_offset),
                Arg::integer(os.c)};
   const size_t pixels = xs.pixels();
-  node.global = {round_up(cpu ? pixels : pixels * 4 * C, kGroup)};
-  node.local = {kGroup};
+  if (cpu) {
+    row_launch(node, size_t(xs.w), size_t(xs.h), size_t(xs.n), kRowGroup);
+  } else {
+    node.global = {round_up(pixels * 4 * C, kGroup)};
+    node.local = {kGroup};
+  }
   node.flops = pixels * (4.0 * 9 * 4 + 4.0 * 9 * 2 * C);  // softmaxes + blends
   // The mask's 0.25 scale and its softmax over the 9 neighbours, done in the blend.
   node.fused_ops = 2;

@@ -78,6 +78,10 @@ inline float16 softmax_exp2_16(float16 x)
 //     the private array p.
 //  B. o = o * alpha + p @ v, 16 * KV output channels at a time: QB x KV accumulators loaded
 //     from the private array o, KV vload16 of v per key.
+// Both inner loops are unrolled 4 times (a hint; PoCL's LLVM left them rolled): at QB = 6 an
+// iteration is 12 FMAs among some 24 instructions, and the loop's own counting and addressing
+// kept the FMA pipes from filling. Zen 3, `waft-bench-ops attention 1 8160 384`, 5 paired
+// rounds: +1 % to +17 %, median +12 % (unrolled 2 or 8 times: 4-6 % below 4 times).
 #ifndef QB
 #define QB 4
 #endif
@@ -150,6 +154,7 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
 #define SDECL(i) float16 s##i = (float16)(0.0f); KV1(float16 t##i = (float16)(0.0f);)
       FOR_Q(SDECL)
       __global const store_t* kp = kth + (j0 + jb) * HEAD_DIM;
+#pragma unroll 4
       for (int d = 0; d < HEAD_DIM; ++d) {
         const float16 k = loadv16(d, kp);
         KV1(const float16 k2 = loadv16(d, kp + 16 * HEAD_DIM);)
@@ -201,6 +206,7 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
   KV1(float16 b##i = j0 == 0 ? (float16)(0.0f) : OV(i * HEAD_DIM + c + 16) * alpha##i;)
       FOR_Q(ALOAD)
       __global const store_t* vc = vh + c;
+#pragma unroll 4
       for (int jj = 0; jj < nk; ++jj) {
         const float16 v = loadv16(0, vc + (j0 + jj) * HEAD_DIM);
         KV1(const float16 v2 = loadv16(0, vc + (j0 + jj) * HEAD_DIM + 16);)

@@ -190,7 +190,10 @@ TEST_CASE("gemm: writes into a channel slice and reads a channel slice") {
 // per candidate, each a device time of a real run (finite, positive), the one left behind after
 // two rounds included; a candidate with 1024x the work (16M multiply-adds, where launch costs
 // no longer count) cannot come out faster. Under the simulator (small shapes) 64x, unordered.
-TEST_CASE("gemm: the tuners' interleaved race gives every candidate its fastest run") {
+namespace {
+// Two compiled GEMM graphs as tuner candidates: 16 rows, and 16,384 (1,024 with
+// WAFT_TEST_SMALL), so the second does 1024x (64x) the first's work.
+std::vector<std::unique_ptr<Graph>> small_and_big_gemms() {
   std::vector<std::unique_ptr<Graph>> graphs;
   const int big = test::small_shapes() ? 1024 : 16384;
   for (const int m : {16, big}) {
@@ -204,6 +207,12 @@ TEST_CASE("gemm: the tuners' interleaved race gives every candidate its fastest 
     g->write(x, test::random_vector(size_t(m) * k, 3));
     graphs.push_back(std::move(g));
   }
+  return graphs;
+}
+}  // namespace
+
+TEST_CASE("gemm: the tuners' interleaved race gives every candidate its fastest run") {
+  const std::vector<std::unique_ptr<Graph>> graphs = small_and_big_gemms();
   const std::vector<double> ms = ops::tuner_race_ms(graphs, 3, 5, 0);
   REQUIRE(ms.size() == 2);
   for (const double v : ms) {
@@ -211,6 +220,25 @@ TEST_CASE("gemm: the tuners' interleaved race gives every candidate its fastest 
     CHECK(v > 0);
   }
   if (!test::small_shapes()) CHECK(ms[0] < ms[1]);
+}
+
+TEST_CASE("gemm: a tuner's pick other than the heuristic is confirmed by running both again") {
+  std::vector<std::unique_ptr<Graph>> small_big = small_and_big_gemms();
+  // The race left the heuristic (the small GEMM) with a figure inflated by other load, 1e6 ms:
+  // the slow candidate is picked, then the confirmation runs the heuristic again.
+  std::vector<double> ms = {1e6, ops::tuner_run_ms(*small_big[1])};
+  const size_t pick = ops::tuner_confirmed_pick(small_big, ms, 0.95);
+  CHECK(ms[0] < 1e6);  // measured again
+  if (!test::small_shapes()) CHECK(pick == 0);
+  // A pick that is faster stands: the big GEMM as the heuristic, the small one as the candidate.
+  std::swap(small_big[0], small_big[1]);
+  ms = {ops::tuner_run_ms(*small_big[0]), ops::tuner_run_ms(*small_big[1])};
+  const size_t faster = ops::tuner_confirmed_pick(small_big, ms, 0.95);
+  if (!test::small_shapes()) CHECK(faster == 1);
+  // No candidate beats the heuristic: nothing is run again.
+  std::vector<double> fixed = {1.0, 2.0};
+  CHECK(ops::tuner_confirmed_pick(small_big, fixed, 0.95) == 0);
+  CHECK(fixed == std::vector<double>{1.0, 2.0});
 }
 
 TEST_CASE("gemm: the tuners' pick keeps the heuristic unless a candidate beats it by the margin") {

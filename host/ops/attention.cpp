@@ -47,11 +47,11 @@ std::pair<int, int> tune_attention_cpu(Graph& g) {
   std::vector<std::unique_ptr<Graph>> graphs;
   for (const auto& c : blockings)
     graphs.push_back(attention_graph(g.device_ptr(), c.first, c.second));
-  const std::vector<double> ms = tuner_race_ms(graphs, 3, 3, 0);
-  const double heuristic_ms = ms[0];
+  std::vector<double> ms = tuner_race_ms(graphs, 3, 3, 0);
   // 10 %, not kTuneMargin: 4x32 measured 3-5 % faster alone and ran 28 % slower in the
   // network (DAv2S-4, 544x960, 2026-12-15), where keys and values come cold from memory.
-  const size_t best = tuner_pick(ms, 0.9);
+  const size_t best = tuner_confirmed_pick(graphs, ms, 0.9);
+  const double heuristic_ms = ms[0];
   const std::pair<int, int> choice = blockings[best];
   const double secs =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -48,9 +48,9 @@ int tune_winograd(Graph& g) {
     if (winograd_supported(g, kTuneC, m)) sizes.push_back(m);
   std::vector<std::unique_ptr<Graph>> graphs;
   for (int m : sizes) graphs.push_back(conv3x3_graph(g.device_ptr(), m));
-  const std::vector<double> ms = tuner_race_ms(graphs, 5, 5, 0);
+  std::vector<double> ms = tuner_race_ms(graphs, 5, 5, 0);
+  const size_t pick = tuner_confirmed_pick(graphs, ms, kTuneMargin);
   const double direct_ms = ms[0];
-  const size_t pick = tuner_pick(ms, kTuneMargin);
   const int best = sizes[pick];
   const double best_ms = ms[pick];
   const double secs =
@@ -123,8 +123,8 @@ int tune_conv_pixels(Graph& g, int vectors, const std::string& key) {
   std::vector<std::unique_ptr<Graph>> graphs;
   for (int px : sizes)
     graphs.push_back(strided_conv_graph(g.device_ptr(), g.tuning(), vectors, px));
-  const std::vector<double> ms = tuner_race_ms(graphs, 5, 5, 0);
-  const size_t pick = tuner_pick(ms, kTuneMargin);
+  std::vector<double> ms = tuner_race_ms(graphs, 5, 5, 0);
+  const size_t pick = tuner_confirmed_pick(graphs, ms, kTuneMargin);
   const double secs =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::cerr << " " << sizes[pick] << " pixels (" << ms[pick] << " ms; heuristic " << sizes[0] << " "

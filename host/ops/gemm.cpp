@@ -64,9 +64,9 @@ GemmTile tune_gemm_cpu(Graph& g, int n, int k) {
   std::vector<std::unique_ptr<Graph>> graphs;
   for (const GemmTile& t : tiles) graphs.push_back(gemm_tile_graph(g.device_ptr(), m, n, k, t));
   // At least 3 runs and 30 ms of them each (small shapes are noisy), at most 20.
-  const std::vector<double> ms = tuner_race_ms(graphs, 3, 20, 30);
+  std::vector<double> ms = tuner_race_ms(graphs, 3, 20, 30);
+  const size_t best = tuner_confirmed_pick(graphs, ms, kTuneMargin);
   const double heuristic_ms = ms[0];
-  const size_t best = tuner_pick(ms, kTuneMargin);
   const double secs =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::cerr << " " << tiles[best].str() << " (" << ms[best] << " ms; heuristic " << heuristic.str()

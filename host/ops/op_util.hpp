@@ -54,6 +54,14 @@ inline void require(bool cond, const std::string& op, const std::string& name,
 // time, 9-13 s -> 21 s at 544x960, 2026-12-15). From the second round a candidate whose
 // fastest is above 1.5x the best so far leaves the race (its figure stays). One untimed run of
 // each first: PoCL compiles the work-group functions at the first launch.
+// One run of a tuner candidate's graph: its device time in ms.
+inline double tuner_run_ms(Graph& g) {
+  g.run();
+  double ms = 0;
+  for (const auto& t : g.node_timings()) ms += t.ms;
+  return ms;
+}
+
 inline std::vector<double> tuner_race_ms(const std::vector<std::unique_ptr<Graph>>& graphs,
                                          int min_runs, int max_runs, double min_total_ms) {
   const size_t n = graphs.size();
@@ -63,9 +71,7 @@ inline std::vector<double> tuner_race_ms(const std::vector<std::unique_ptr<Graph
   for (int r = 0; r < max_runs; ++r) {
     for (size_t i = 0; i < n; ++i) {
       if (!racing[i]) continue;
-      graphs[i]->run();
-      double ms = 0;
-      for (const auto& t : graphs[i]->node_timings()) ms += t.ms;
+      const double ms = tuner_run_ms(*graphs[i]);
       best[i] = std::min(best[i], ms);
       total[i] += ms;
     }
@@ -90,6 +96,24 @@ inline size_t tuner_pick(const std::vector<double>& ms, double margin) {
   for (size_t i = 1; i < ms.size(); ++i)
     if (ms[i] < ms[best] && ms[i] < margin * ms[0]) best = i;
   return best;
+}
+
+// tuner_pick, with a pick other than the heuristic confirmed: the two are run alternately
+// `rounds` more times and their figures (the minima) updated, and the pick stands only if it
+// still beats the heuristic by the margin; else the next pick is confirmed the same way. The
+// race drops a candidate after two runs when it is 1.5x behind the leader, so a burst of other
+// load on the heuristic's first runs could leave it with an inflated figure: on a busy Zen 3
+// (2026-12-18) `tune --force` moved 5 of 17 choices off the heuristic with figures 1.1-1.8x
+// apart, for tiles that measure alike when the host is quiet. ms is updated in place.
+inline size_t tuner_confirmed_pick(const std::vector<std::unique_ptr<Graph>>& graphs,
+                                   std::vector<double>& ms, double margin, int rounds = 3) {
+  std::vector<bool> confirmed(ms.size(), false);
+  for (size_t pick = tuner_pick(ms, margin);; pick = tuner_pick(ms, margin)) {
+    if (pick == 0 || confirmed[pick]) return pick;
+    for (int r = 0; r < rounds; ++r)
+      for (const size_t i : {size_t(0), pick}) ms[i] = std::min(ms[i], tuner_run_ms(*graphs[i]));
+    confirmed[pick] = true;
+  }
 }
 
 }  // namespace waft::ops

@@ -78,10 +78,11 @@ inline float16 softmax_exp2_16(float16 x)
 //     the private array p.
 //  B. o = o * alpha + p @ v, 16 * KV output channels at a time: QB x KV accumulators loaded
 //     from the private array o, KV vload16 of v per key.
-// Both inner loops are unrolled 4 times (a hint; PoCL's LLVM left them rolled): at QB = 6 an
-// iteration is 12 FMAs among some 24 instructions, and the loop's own counting and addressing
-// kept the FMA pipes from filling. Zen 3, `waft-bench-ops attention 1 8160 384`, 5 paired
-// rounds: +1 % to +17 %, median +12 % (unrolled 2 or 8 times: 4-6 % below 4 times).
+// Both inner loops are unrolled 4 times (`#pragma unroll`: a hint that Clang-based compilers and
+// NVIDIA's take, and others ignore as an unknown pragma). PoCL's LLVM had left them rolled: at
+// QB = 6 an iteration is 12 FMAs among some 24 instructions, and the loop's own counting and
+// addressing kept the FMA pipes from filling. Zen 3, `waft-bench-ops attention 1 8160 384`,
+// 5 paired rounds: +1 % to +17 %, median +12 % (unrolled 2 or 8 times: 4-6 % below 4 times).
 #ifndef QB
 #define QB 4
 #endif

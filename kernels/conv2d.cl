@@ -24,8 +24,10 @@
 //    input (zero outside the image): a work-group computes TM pixels x TN channels through local
 //    tiles of TK reduction steps; each work-item owns WM x WN results.
 
-#ifndef NV
-#define NV 1
+// NV and PX come from the launcher (host/ops/conv2d.cpp): the micro-kernel in kernels/common.cl,
+// read before this file, is defined from them.
+#if !defined(NV) || !defined(PX)
+#error "conv2d.cl needs -DNV (float16 vectors of channels) and -DPX (pixels) per work-item"
 #endif
 
 #define BW (16 * NV)

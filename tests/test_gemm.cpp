@@ -186,10 +186,6 @@ TEST_CASE("gemm: writes into a channel slice and reads a channel slice") {
   }
 }
 
-// The tuners' timer (host/ops/op_util.hpp): candidates timed in interleaved rounds. One figure
-// per candidate, each a device time of a real run (finite, positive), the one left behind after
-// two rounds included; a candidate with 1024x the work (16M multiply-adds, where launch costs
-// no longer count) cannot come out faster. Under the simulator (small shapes) 64x, unordered.
 namespace {
 // Two compiled GEMM graphs as tuner candidates: 16 rows, and 16,384 (1,024 with
 // WAFT_TEST_SMALL), so the second does 1024x (64x) the first's work.
@@ -211,6 +207,10 @@ std::vector<std::unique_ptr<Graph>> small_and_big_gemms() {
 }
 }  // namespace
 
+// The tuners' timer (host/ops/op_util.hpp): candidates timed in interleaved rounds. One figure
+// per candidate, each a device time of a real run (finite, positive), the one left behind after
+// two rounds included; a candidate with 1024x the work (16M multiply-adds, where launch costs
+// no longer count) cannot come out faster. Under the simulator (small shapes) 64x, unordered.
 TEST_CASE("gemm: the tuners' interleaved race gives every candidate its fastest run") {
   const std::vector<std::unique_ptr<Graph>> graphs = small_and_big_gemms();
   const std::vector<double> ms = ops::tuner_race_ms(graphs, 3, 5, 0);

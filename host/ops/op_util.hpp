@@ -43,6 +43,14 @@ inline void require(bool cond, const std::string& op, const std::string& name,
   if (!cond) throw Error(op + " '" + name + "': " + what);
 }
 
+// One run of a tuner candidate's graph: its device time in ms.
+inline double tuner_run_ms(Graph& g) {
+  g.run();
+  double ms = 0;
+  for (const auto& t : g.node_timings()) ms += t.ms;
+  return ms;
+}
+
 // The tuners' timer: the candidates' compiled graphs (the heuristic's first) timed in
 // interleaved rounds, each round running every candidate still in the race once, so that a
 // burst of other load falls on all of them alike instead of on whichever was being timed (timed
@@ -54,14 +62,6 @@ inline void require(bool cond, const std::string& op, const std::string& name,
 // time, 9-13 s -> 21 s at 544x960, 2026-12-15). From the second round a candidate whose
 // fastest is above 1.5x the best so far leaves the race (its figure stays). One untimed run of
 // each first: PoCL compiles the work-group functions at the first launch.
-// One run of a tuner candidate's graph: its device time in ms.
-inline double tuner_run_ms(Graph& g) {
-  g.run();
-  double ms = 0;
-  for (const auto& t : g.node_timings()) ms += t.ms;
-  return ms;
-}
-
 inline std::vector<double> tuner_race_ms(const std::vector<std::unique_ptr<Graph>>& graphs,
                                          int min_runs, int max_runs, double min_total_ms) {
   const size_t n = graphs.size();
@@ -100,20 +100,19 @@ inline size_t tuner_pick(const std::vector<double>& ms, double margin) {
 
 // tuner_pick, with a pick other than the heuristic confirmed: the two are run alternately
 // `rounds` more times and their figures (the minima) updated, and the pick stands only if it
-// still beats the heuristic by the margin; else the next pick is confirmed the same way. The
-// race drops a candidate after two runs when it is 1.5x behind the leader, so a burst of other
-// load on the heuristic's first runs could leave it with an inflated figure: on a busy Zen 3
-// (2026-12-18) `tune --force` moved 5 of 17 choices off the heuristic with figures 1.1-1.8x
-// apart, for tiles that measure alike when the host is quiet. ms is updated in place.
+// still beats the heuristic by the margin, else the heuristic is kept (no other candidate can
+// then pass: the pick had the lowest figure). Figures only go down, so what this corrects is a
+// heuristic's figure inflated by other load: the race drops a candidate after two runs when it
+// is 1.5x behind the leader, and on a busy Zen 3 (2026-12-18) `tune --force` moved 5 of 17
+// choices off the heuristic with figures 1.1-1.8x apart, for tiles that measure alike when the
+// host is quiet. ms is updated in place.
 inline size_t tuner_confirmed_pick(const std::vector<std::unique_ptr<Graph>>& graphs,
                                    std::vector<double>& ms, double margin, int rounds = 3) {
-  std::vector<bool> confirmed(ms.size(), false);
-  for (size_t pick = tuner_pick(ms, margin);; pick = tuner_pick(ms, margin)) {
-    if (pick == 0 || confirmed[pick]) return pick;
-    for (int r = 0; r < rounds; ++r)
-      for (const size_t i : {size_t(0), pick}) ms[i] = std::min(ms[i], tuner_run_ms(*graphs[i]));
-    confirmed[pick] = true;
-  }
+  const size_t pick = tuner_pick(ms, margin);
+  if (pick == 0) return 0;
+  for (int r = 0; r < rounds; ++r)
+    for (const size_t i : {size_t(0), pick}) ms[i] = std::min(ms[i], tuner_run_ms(*graphs[i]));
+  return tuner_pick(ms, margin);
 }
 
 }  // namespace waft::ops

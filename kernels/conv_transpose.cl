@@ -16,8 +16,8 @@
 //  - conv_transpose_tiled: for GPUs, the local-memory GEMM tiling of kernels/gemm.cl with the
 //    scattered store.
 
-// NV and PX come from the launcher (host/ops/conv_transpose.cpp): the micro-kernel in kernels/common.cl,
-// read before this file, is defined from them.
+// NV and PX come from the launcher (host/ops/conv_transpose.cpp): the micro-kernel in
+// kernels/common.cl, read before this file, is defined from them.
 #if !defined(NV) || !defined(PX)
 #error "conv_transpose.cl needs -DNV (float16 vectors of channels) and -DPX (pixels) per work-item"
 #endif

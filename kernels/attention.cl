@@ -66,9 +66,9 @@ __kernel void attention_pack(int T, int Tp, int D, int heads, __global const sto
 inline float16 softmax_exp2_16(float16 x)
     EXP2_POLY_BODY(float16, int16, as_int16, as_float16, fmax(x, -126.0f))
 
-// attention_cpu: QB queries (4, 6, 8 or 12, a build option) of one head per work-item, keys in blocks
-// of KB = 128 (64 was 3 % slower), each block in two phases, each a register-blocked product like
-// the GEMM micro-kernel (kernels/gemm.cl): QB x (16 * KV) accumulators, KV vector loads and QB
+// attention_cpu: QB queries (4, 6, 8 or 12, a build option) of one head per work-item, keys in
+// blocks of KB (below), each block in two phases, each a register-blocked product like the
+// GEMM micro-kernel (kernels/gemm.cl): QB x (16 * KV) accumulators, KV vector loads and QB
 // broadcasts per step, so that loads do not outnumber FMAs (QB = 4, KV = 1 issued 5 loads per
 // 4 FMAs). QB * KV accumulators + KV operands must fit the vector registers (AVX-512: 32,
 // AVX2: 16 of half the width): the tuner picks among those that do (host/ops/attention.cpp).
@@ -89,7 +89,12 @@ inline float16 softmax_exp2_16(float16 x)
 #ifndef KV
 #define KV 1
 #endif
-#define KB 128
+// Keys per block: QB * KB = 3072 probabilities (12 KiB of private memory, in L1 beside the
+// outputs and queries: KB = 512 at QB = 6), so that the per-block work (maxima, rescale
+// factors, the outputs' reload and rescale) is spread over more keys. Zen 3, QB = 6,
+// `waft-bench-ops attention 1 T 384`, 10-12 paired rounds, median speed against KB = 128:
+// 512 +8 % at 2,040 tokens, +10 % at 510; 256 +8 % / +7 %; 1024 no better than 512.
+#define KB (3072 / QB)
 #define KSTEP (16 * KV)
 
 #if QB == 4

@@ -112,7 +112,10 @@ TEST_CASE("attention: CPU-style variant, every blocking the tuner may pick") {
     CAPTURE(kv);
     CHECK(ops::valid_attention_cpu_blocking(qb, kv));
     for (const Case& c : kCases) run_case(c, KernelStyle::CPU, qb, kv);
+    // Several key blocks (KB = 3072 / QB keys: 256 to 768), the second one peaky, so that the
+    // running maxima move between blocks.
     run_case({1, 1025, 64, 1}, KernelStyle::CPU, qb, kv);
+    run_case({1, 1025, 64, 4}, KernelStyle::CPU, qb, kv);
   }
 }
 

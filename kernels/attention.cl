@@ -89,6 +89,16 @@ inline float16 softmax_exp2_16(float16 x)
 #ifndef KV
 #define KV 1
 #endif
+// Sub-blocks of QB queries per work-item (the host's -DNQ: 24 queries in all, so 6 at QB = 4,
+// 4 at QB = 6, 3 at QB = 8, 2 at QB = 12). Each block of keys and values is read once from
+// beyond L2 and then serves every sub-block from L2: a head's keys and values (1 MiB at
+// 2,040 tokens) do not fit a 512 KiB L2, and with one sub-block every 6 queries streamed them
+// all again. Zen 3, QB = 6, `waft-bench-ops attention 1 T 384` against one sub-block, paired
+// rounds: median +3.7 % at 2,040 tokens (24 rounds), +5.8 % at 8,160 (5), +2 % at 510 (12).
+// The private arrays come to 24 KiB (p 12, queries and outputs 6 each), within L1.
+#ifndef NQ
+#define NQ 1
+#endif
 // Keys per block: QB * KB = 3072 probabilities (12 KiB of private memory, in L1 beside the
 // outputs and queries: KB = 512 at QB = 6), so that the per-block work (maxima, rescale
 // factors, the outputs' reload and rescale) is spread over more keys. Zen 3, QB = 6,
@@ -119,78 +129,86 @@ inline float16 softmax_exp2_16(float16 x)
 __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const store_t* qkv,
                             __global const store_t* kt, __global const store_t* vp,
                             __global store_t* out) {
-  const int i0 = get_global_id(0) * QB;
+  const int i0 = get_global_id(0) * (QB * NQ);
   const int h = get_global_id(1);
   const int b = get_global_id(2);
   if (i0 >= T) return;
   const size_t ld = 3 * (size_t)D;
   __global const store_t* rows = qkv + (size_t)b * T * ld;
-  // Queries past T repeat the last one; their results are not stored.
-#define QPTR(i) __global const store_t* q##i = rows + min(i0 + i, T - 1) * ld + h * HEAD_DIM;
-  FOR_Q(QPTR)
-#define MDECL(i) float m##i = -INFINITY, l##i = 0.0f, alpha##i = 0.0f;
-  FOR_Q(MDECL)
+  // Running maxima and sums of the work-item's NQ * QB queries, kept between key blocks.
+  float ms[NQ * QB], ls[NQ * QB];
+  for (int q = 0; q < NQ * QB; ++q) {
+    ms[q] = -INFINITY;
+    ls[q] = 0.0f;
+  }
   __global const store_t* kth = kt + (size_t)(b * heads + h) * HEAD_DIM * Tp;
   __global const store_t* vh = vp + (size_t)(b * heads + h) * HEAD_DIM * Tp;
   // Private arrays aligned to whole vectors and written as float16 lvalues: PoCL's vstore16
   // into a float array was four 16-byte stores each.
   float p[QB * KB] __attribute__((aligned(64)));        // probabilities, [query][key]
-  float o[QB * HEAD_DIM] __attribute__((aligned(64)));  // output accumulators, [query][channel]
+  float os[NQ * QB * HEAD_DIM] __attribute__((aligned(64)));  // outputs, [query][channel]
 #define PV(off) (*(float16*)(p + (off)))
 #define OV(off) (*(float16*)(o + (off)))
   const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   // Queries converted (from half storage) and scaled once, into private floats, so that the
   // score loop has no multiply: by log2(e) / 8, scores in base 2 for softmax_exp2_16 (the
-  // product rounds once more than q/8 alone: 6e-8 of a score, 2^-24 relative).
-  float qf[QB * HEAD_DIM] __attribute__((aligned(64)));
-#define QCONV(i)                         \
-  for (int d = 0; d < HEAD_DIM; d += 16) \
-    *(float16*)(qf + i * HEAD_DIM + d) = loadv16(0, q##i + d) * SCALE_LOG2E;
-  FOR_Q(QCONV)
-#undef QCONV
+  // product rounds once more than q/8 alone: 6e-8 of a score, 2^-24 relative). Queries past T
+  // repeat the last one; their results are not stored.
+  float qs[NQ * QB * HEAD_DIM] __attribute__((aligned(64)));
+  for (int q = 0; q < NQ * QB; ++q) {
+    __global const store_t* qrow = rows + min(i0 + q, T - 1) * ld + h * HEAD_DIM;
+    for (int d = 0; d < HEAD_DIM; d += 16)
+      *(float16*)(qs + q * HEAD_DIM + d) = loadv16(0, qrow + d) * SCALE_LOG2E;
+  }
 #define QELEM(i, d) qf[i * HEAD_DIM + (d)]
 
   for (int j0 = 0; j0 < T; j0 += KB) {
     const int nk = min(KB, T - j0);
-    // Phase A: raw scores into p, block maxima in bm. kt is padded with zero keys to Tp, a
-    // multiple of 16 * KV (the host's choice), so every vector read is inside this head's keys.
+    // The block's keys and values serve the NQ sub-blocks of QB queries in turn.
+    for (int sb = 0; sb < NQ; ++sb) {
+      const float* qf = qs + sb * QB * HEAD_DIM;
+      float* o = os + sb * QB * HEAD_DIM;
+#define MDECL(i) float m##i = ms[sb * QB + i], l##i = ls[sb * QB + i], alpha##i;
+      FOR_Q(MDECL)
+      // Phase A: raw scores into p, block maxima in bm. kt is padded with zero keys to Tp, a
+      // multiple of 16 * KV (the host's choice), so every vector read is inside this head's keys.
 #define BMDECL(i) float16 bm##i = (float16)(-INFINITY);
-    FOR_Q(BMDECL)
-    for (int jb = 0; jb < nk; jb += KSTEP) {
+      FOR_Q(BMDECL)
+      for (int jb = 0; jb < nk; jb += KSTEP) {
 #define SDECL(i) float16 s##i = (float16)(0.0f); KV1(float16 t##i = (float16)(0.0f);)
-      FOR_Q(SDECL)
-      __global const store_t* kp = kth + (j0 + jb) * HEAD_DIM;
+        FOR_Q(SDECL)
+        __global const store_t* kp = kth + (j0 + jb) * HEAD_DIM;
 #pragma unroll 4
-      for (int d = 0; d < HEAD_DIM; ++d) {
-        const float16 k = loadv16(d, kp);
-        KV1(const float16 k2 = loadv16(d, kp + 16 * HEAD_DIM);)
+        for (int d = 0; d < HEAD_DIM; ++d) {
+          const float16 k = loadv16(d, kp);
+          KV1(const float16 k2 = loadv16(d, kp + 16 * HEAD_DIM);)
 #define SFMA(i)                                 \
   {                                             \
     const float16 qd = (float16)QELEM(i, d);    \
     s##i = fma(qd, k, s##i);                    \
     KV1(t##i = fma(qd, k2, t##i);)              \
   }
-        FOR_Q(SFMA)
-      }
-      // Keys past T (zero padding of kt) get -inf, so probability exactly 0; only the last
-      // step of the last block has any.
-      if (j0 + jb + KSTEP > T) {
-        const int16 valid = lane + (j0 + jb) < T;
-        KV1(const int16 valid2 = lane + (j0 + jb + 16) < T;)
+          FOR_Q(SFMA)
+        }
+        // Keys past T (zero padding of kt) get -inf, so probability exactly 0; only the last
+        // step of the last block has any.
+        if (j0 + jb + KSTEP > T) {
+          const int16 valid = lane + (j0 + jb) < T;
+          KV1(const int16 valid2 = lane + (j0 + jb + 16) < T;)
 #define SMASK(i)                                         \
   s##i = select((float16)(-INFINITY), s##i, valid); \
   KV1(t##i = select((float16)(-INFINITY), t##i, valid2);)
-        FOR_Q(SMASK)
-      }
+          FOR_Q(SMASK)
+        }
 #define SSTORE(i)                \
   bm##i = fmax(bm##i, s##i);     \
   PV(i * KB + jb) = s##i;        \
   KV1(bm##i = fmax(bm##i, t##i); PV(i * KB + jb + 16) = t##i;)
-      FOR_Q(SSTORE)
-    }
-    // Online softmax: new maxima, rescale factors, probabilities in place. Entries of p past
-    // nk (up to the last KSTEP boundary) hold -inf scores: probability 0.
-    const int nkp = (nk + KSTEP - 1) / KSTEP * KSTEP;
+        FOR_Q(SSTORE)
+      }
+      // Online softmax: new maxima, rescale factors, probabilities in place. Entries of p past
+      // nk (up to the last KSTEP boundary) hold -inf scores: probability 0.
+      const int nkp = (nk + KSTEP - 1) / KSTEP * KSTEP;
 #define SOFTMAX(i)                                             \
   {                                                            \
     const float mn = fmax(m##i, hmax16(bm##i));                \
@@ -204,41 +222,43 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
     l##i = fma(l##i, alpha##i, hsum16(sum));                   \
     m##i = mn;                                                 \
   }
-    FOR_Q(SOFTMAX)
-    // Phase B: o = o * alpha + p @ v, 16 * KV channels at a time.
-    for (int c = 0; c < HEAD_DIM; c += 16 * KV) {
+      FOR_Q(SOFTMAX)
+      // Phase B: o = o * alpha + p @ v, 16 * KV channels at a time.
+      for (int c = 0; c < HEAD_DIM; c += 16 * KV) {
 #define ALOAD(i)                                                                         \
   float16 a##i = j0 == 0 ? (float16)(0.0f) : OV(i * HEAD_DIM + c) * alpha##i; \
   KV1(float16 b##i = j0 == 0 ? (float16)(0.0f) : OV(i * HEAD_DIM + c + 16) * alpha##i;)
-      FOR_Q(ALOAD)
-      __global const store_t* vc = vh + c;
+        FOR_Q(ALOAD)
+        __global const store_t* vc = vh + c;
 #pragma unroll 4
-      for (int jj = 0; jj < nk; ++jj) {
-        const float16 v = loadv16(0, vc + (j0 + jj) * HEAD_DIM);
-        KV1(const float16 v2 = loadv16(0, vc + (j0 + jj) * HEAD_DIM + 16);)
+        for (int jj = 0; jj < nk; ++jj) {
+          const float16 v = loadv16(0, vc + (j0 + jj) * HEAD_DIM);
+          KV1(const float16 v2 = loadv16(0, vc + (j0 + jj) * HEAD_DIM + 16);)
 #define AFMA(i)                                \
   {                                            \
     const float16 pj = (float16)p[i * KB + jj]; \
     a##i = fma(pj, v, a##i);                   \
     KV1(b##i = fma(pj, v2, b##i);)             \
   }
-        FOR_Q(AFMA)
-      }
+          FOR_Q(AFMA)
+        }
 #define ASTORE(i)        \
   OV(i * HEAD_DIM + c) = a##i; \
   KV1(OV(i * HEAD_DIM + c + 16) = b##i;)
-      FOR_Q(ASTORE)
+        FOR_Q(ASTORE)
+      }
+#define MSAVE(i)          \
+  ms[sb * QB + i] = m##i; \
+  ls[sb * QB + i] = l##i;
+      FOR_Q(MSAVE)
     }
   }
-#define OSTORE(i)                                                               \
-  if (i0 + i < T) {                                                             \
-    __global store_t* orow = out + ((size_t)b * T + i0 + i) * D + h * HEAD_DIM; \
-    const float r = 1.0f / l##i;                                                \
-    for (int c = 0; c < HEAD_DIM; c += 16)                                      \
-      storev16(OV(i * HEAD_DIM + c) * r, 0, orow + c);                          \
+  for (int q = 0; q < NQ * QB && i0 + q < T; ++q) {
+    __global store_t* orow = out + ((size_t)b * T + i0 + q) * D + h * HEAD_DIM;
+    const float r = 1.0f / ls[q];
+    for (int c = 0; c < HEAD_DIM; c += 16)
+      storev16(*(float16*)(os + q * HEAD_DIM + c) * r, 0, orow + c);
   }
-  FOR_Q(OSTORE)
-#undef QPTR
 #undef QELEM
 #undef MDECL
 #undef BMDECL
@@ -252,7 +272,7 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
 #undef ALOAD
 #undef AFMA
 #undef ASTORE
-#undef OSTORE
+#undef MSAVE
 }
 
 #ifdef BQ

@@ -6,7 +6,12 @@
 namespace waft::ops {
 
 namespace {
-constexpr size_t kCpuGroup = 8;  // query blocks per work-group (fixed local size)
+constexpr size_t kCpuGroup = 2;  // work-items per work-group (fixed local size; small, so that
+                                 // 510 tokens still make 11 groups a head for many cores)
+// Queries per attention_cpu work-item, in sub-blocks of the blocking's QB (kernels/attention.cl,
+// NQ): each block of keys and values is fetched once for all of them. A multiple of every QB
+// the tuner may pick (4, 6, 8, 12).
+constexpr int kCpuQueriesPerItem = 24;
 
 // The tuner measures one self-attention of ViT-S size (6 heads of 64, 2040 tokens: the 34 x 60
 // token grid of a 544 x 960 input); the choice is kept per device.
@@ -143,11 +148,13 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
   node.name = name;
   node.family = "attention";
   node.kernel = "attention_cpu";
-  node.options = "-DQB=" + std::to_string(queries) + " -DKV=" + std::to_string(key_vectors);
+  node.options = "-DQB=" + std::to_string(queries) + " -DKV=" + std::to_string(key_vectors) +
+                 " -DNQ=" + std::to_string(kCpuQueriesPerItem / queries);
   node.args = {Arg::integer(T), Arg::integer(Tp), Arg::integer(D), Arg::integer(heads),
                Arg::in(qkv),    Arg::in(kt),      Arg::in(vp),     Arg::out(out)};
   node.local = {kCpuGroup, 1, 1};
-  node.global = {round_up(ceil_div(T, queries), kCpuGroup), size_t(heads), size_t(B)};
+  node.global = {round_up(ceil_div(T, kCpuQueriesPerItem), kCpuGroup), size_t(heads),
+                 size_t(B)};
   node.flops = flops;
   g.add_node(std::move(node));
   return out;

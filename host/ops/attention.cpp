@@ -153,8 +153,7 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
   node.args = {Arg::integer(T), Arg::integer(Tp), Arg::integer(D), Arg::integer(heads),
                Arg::in(qkv),    Arg::in(kt),      Arg::in(vp),     Arg::out(out)};
   node.local = {kCpuGroup, 1, 1};
-  node.global = {round_up(ceil_div(T, kCpuQueriesPerItem), kCpuGroup), size_t(heads),
-                 size_t(B)};
+  node.global = {round_up(ceil_div(T, kCpuQueriesPerItem), kCpuGroup), size_t(heads), size_t(B)};
   node.flops = flops;
   g.add_node(std::move(node));
   return out;

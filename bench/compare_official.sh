@@ -21,6 +21,8 @@
 # runs vary far less than the times themselves.
 # --ov-default also runs OpenVINO with its own precision choice (bf16 on AMX CPUs): listed for
 # the record; float32 is the engine's contract and the fair comparison.
+# --json FILE writes the summary: every program's times and ratios (per round too), and
+# waft-stereo's stages, kernel families and tuning of the last round (waft-bench's JSON keys).
 # Environment defaults: OFFICIAL_ROOT, ONNX_DIR, PEERS_PYTHON. Relative paths are taken from the
 # repository root (the script runs there).
 set -euo pipefail
@@ -153,7 +155,11 @@ peers = [("ort", lambda j: "ONNX Runtime %s CPU" % j["onnxruntime"], "1.5x", 1.5
          ("ov_default", lambda j: "OpenVINO %s default (%s)" % (j["openvino"].split("-")[0], precision(j)), "for the record", None),
          ("official", lambda j: "official PyTorch", "4x", 4.0)]
 summary = {"arch": arch, "size": size, "threads": int(threads), "runs": int(repeat),
-           "rounds": rounds, "waft_s": ws, "waft_s_rounds": waft_s, "peers": {}}
+           "rounds": rounds, "waft_s": ws, "waft_s_rounds": waft_s,
+           "waft_last_round": {k: w.get(k) for k in ("device", "total_ms", "stages", "kernels",
+                                                     "gflops", "pct_peak", "peak_gflops",
+                                                     "peak_gbps", "tuning")},
+           "peers": {}}
 for key, label, target, need in peers:
     js = runs(key)
     if js is None:

@@ -17,8 +17,8 @@
 #
 # --rounds N runs the whole sequence N times, one program after the other in each round, and
 # adds each peer's ratio per round (its median over waft-stereo's of the same round) and the
-# median of those ratios: on a host whose load swings within minutes, ratios of neighbouring
-# runs vary far less than the times themselves.
+# median of those ratios, the targets' measure; their spread shows how far the host's load
+# moved them from round to round.
 # --ov-default also runs OpenVINO with its own precision choice (bf16 on AMX CPUs): listed for
 # the record; float32 is the engine's contract and the fair comparison.
 # --json FILE writes the summary: every program's times and ratios (per round too), and
@@ -69,8 +69,9 @@ if [ -n "$peers_py" ] && [ -f "$ref/ort_bench.py" ] &&
 fi
 
 case "$rounds" in
-  ''|*[!0-9]*|0) echo "--rounds needs a positive integer, got '$rounds'" >&2; exit 2 ;;
+  ''|*[!0-9]*) echo "--rounds needs a positive integer, got '$rounds'" >&2; exit 2 ;;
 esac
+if [ "$rounds" -lt 1 ]; then echo "--rounds needs a positive integer, got '$rounds'" >&2; exit 2; fi
 
 if [ "$have_peers" = 1 ] && [ ! -f "$onnx" ] && [ "$have_torch" = 1 ]; then
   echo "== exporting the official $cfg to ONNX at $size ($onnx; about 1-2 min)"
@@ -114,7 +115,8 @@ run_round() {
     fi
   fi
   if [ "$have_torch" = 1 ]; then
-    echo "== official PyTorch forward ($cfg, $size, $threads threads, OpenBLAS SkylakeX kernels where the CPU has them)$tag"
+    echo "== official PyTorch forward ($cfg, $size, $threads threads," \
+         "OpenBLAS SkylakeX kernels where the CPU has them)$tag"
     # The machines' environment pins OpenBLAS to Haswell kernels and an L2 size; the reference
     # run uses its best kernels, in this command only.
     if grep -q avx512f /proc/cpuinfo; then coretype=SkylakeX; else coretype=Haswell; fi
@@ -174,11 +176,13 @@ for key, label, target, need in peers:
                  per_round if rounds > 1 else None, j.get("max_abs_vs_torch"), target, need))
     summary["peers"][key] = {"label": label(j), "median_s": med,
                              "min_s": min(x["min"] for x in t), "max_s": max(x["max"] for x in t),
+                             "median_s_rounds": [x["median"] for x in t],
                              "speedup": speedup, "speedup_rounds": per_round, "target": need,
                              "max_abs_vs_torch": j.get("max_abs_vs_torch"),
                              "peak_rss_mib": j.get("peak_rss_mib")}
 if rounds > 1:
-    print(f"\n== {arch} {size}, {threads} threads, {rounds} rounds of a median of {repeat} (one run, one machine)")
+    print(f"\n== {arch} {size}, {threads} threads, {rounds} rounds of a median of {repeat}"
+          " (one run, one machine)")
 else:
     print(f"\n== {arch} {size}, {threads} threads, median of {repeat} (one run, one machine)")
 print(f"{'program':44s} {'median s':>9s} {'min':>7s} {'max':>7s}  {'waft speed-up':>13s}  {'target':>16s}  {'|d| px':>8s}")
@@ -193,7 +197,8 @@ if rounds > 1:
           " of the program's median / waft-stereo's in the same round)")
     print("waft-stereo per round (s): " + ", ".join(f"{x:.2f}" for x in waft_s))
 else:
-    print("(waft speed-up = the program's median / waft-stereo's; |d| = max |disparity - PyTorch's|)")
+    print("(waft speed-up = the program's median / waft-stereo's;"
+          " |d| = max |disparity - PyTorch's|)")
 print(f"waft-stereo device: {w['device']} ({w.get('platform', '')}, driver {w.get('driver', '')})")
 print(f"waft-stereo: peak device memory {w['peak_device_bytes']/2**20:.0f} MiB activations + "
       f"{w['weight_bytes']/2**20:.0f} MiB weights; "

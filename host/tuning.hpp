@@ -54,8 +54,8 @@ struct Tuning {
   // Attention: queries per work-group (tiled) and key block length.
   KernelStyle attention = KernelStyle::CPU;
   int attn_block_q = 32, attn_block_k = 32;
-  // CPU attention (kernels/attention.cl QB, KV): queries per work-item and key/channel vectors
-  // per step; forced when both are set, else tuned per device (0 x 0).
+  // CPU attention (kernels/attention.cl QB, KV): queries per sub-block (a work-item takes 24)
+  // and key/channel vectors per step; forced when both are set, else tuned per device (0 x 0).
   int attn_cpu_queries = 0, attn_cpu_key_vectors = 0;
 
   static Tuning for_device(const DeviceInfo& info);

@@ -66,9 +66,10 @@ __kernel void attention_pack(int T, int Tp, int D, int heads, __global const sto
 inline float16 softmax_exp2_16(float16 x)
     EXP2_POLY_BODY(float16, int16, as_int16, as_float16, fmax(x, -126.0f))
 
-// attention_cpu: QB queries (4, 6, 8 or 12, a build option) of one head per work-item, keys in
-// blocks of KB (below), each block in two phases, each a register-blocked product like the
-// GEMM micro-kernel (kernels/gemm.cl): QB x (16 * KV) accumulators, KV vector loads and QB
+// attention_cpu: per work-item NQ sub-blocks of QB queries (QB = 4, 6, 8 or 12, a build option;
+// 24 queries in all, below) of one head, keys in blocks of KB (below), each block and sub-block
+// in two phases, each a register-blocked product like the GEMM micro-kernel
+// (kernels/gemm.cl): QB x (16 * KV) accumulators, KV vector loads and QB
 // broadcasts per step, so that loads do not outnumber FMAs (QB = 4, KV = 1 issued 5 loads per
 // 4 FMAs). QB * KV accumulators + KV operands must fit the vector registers (AVX-512: 32,
 // AVX2: 16 of half the width): the tuner picks among those that do (host/ops/attention.cpp).
@@ -90,22 +91,26 @@ inline float16 softmax_exp2_16(float16 x)
 #define KV 1
 #endif
 // Sub-blocks of QB queries per work-item (the host's -DNQ: 24 queries in all, so 6 at QB = 4,
-// 4 at QB = 6, 3 at QB = 8, 2 at QB = 12). Each block of keys and values is read once from
-// beyond L2 and then serves every sub-block from L2: a head's keys and values (1 MiB at
-// 2,040 tokens) do not fit a 512 KiB L2, and with one sub-block every 6 queries streamed them
-// all again. Zen 3, QB = 6, `waft-bench-ops attention 1 T 384` against one sub-block, paired
-// rounds: median +3.7 % at 2,040 tokens (24 rounds), +5.8 % at 8,160 (5), +2 % at 510 (12).
-// The private arrays come to 24 KiB (p 12, queries and outputs 6 each), within L1.
+// 4 at QB = 6, 3 at QB = 8, 2 at QB = 12). Each block of keys and values (1.5 MiB / QB of
+// floats: 256 KiB at QB = 6) is fetched once for all the sub-blocks, which reread it from L2
+// where it fits (Zen 3: 512 KiB a core). A head's keys and values (1 MiB at 2,040 tokens) do
+// not fit that L2, and with one sub-block every 6 queries streamed them all again. Zen 3,
+// QB = 6, `waft-bench-ops attention 1 T 384` against one sub-block, paired rounds: median
+// +3.7 % at 2,040 tokens (24 rounds), +5.8 % at 8,160 (5), +2 % at 510 (12). Sub-blocks past T
+// are skipped. The private arrays come to 24 KiB (p 12, queries and outputs 6 each).
 #ifndef NQ
-#define NQ 1
+#define NQ 1  // as QB's and KV's defaults: for the programs built for this file's other kernels
 #endif
-// Keys per block: QB * KB = 3072 probabilities (12 KiB of private memory, in L1 beside the
-// outputs and queries: KB = 512 at QB = 6), so that the per-block work (maxima, rescale
-// factors, the outputs' reload and rescale) is spread over more keys. Zen 3, QB = 6,
-// `waft-bench-ops attention 1 T 384`, 10-12 paired rounds, median speed against KB = 128:
-// 512 +8 % at 2,040 tokens, +10 % at 510; 256 +8 % / +7 %; 1024 no better than 512.
+// Keys per block: QB * KB = 3072 probabilities (12 KiB of private memory: KB = 512 at QB = 6),
+// so that the per-block work (maxima, rescale factors, the outputs' reload and rescale) is
+// spread over more keys. Zen 3, QB = 6, `waft-bench-ops attention 1 T 384`, measured with one
+// sub-block, 10-12 paired rounds, median speed against KB = 128: 512 +8 % at 2,040 tokens,
+// +10 % at 510; 256 +8 % / +7 %; 1024 no better than 512.
 #define KB (3072 / QB)
 #define KSTEP (16 * KV)
+#if KB % KSTEP != 0
+#error "KB must be a multiple of the key step 16 * KV"
+#endif
 
 #if QB == 4
 #define FOR_Q(X) X(0) X(1) X(2) X(3)
@@ -133,6 +138,7 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
   const int h = get_global_id(1);
   const int b = get_global_id(2);
   if (i0 >= T) return;
+  const int nsb = min(NQ, (T - i0 + QB - 1) / QB);
   const size_t ld = 3 * (size_t)D;
   __global const store_t* rows = qkv + (size_t)b * T * ld;
   // Running maxima and sums of the work-item's NQ * QB queries, kept between key blocks.
@@ -145,7 +151,7 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
   __global const store_t* vh = vp + (size_t)(b * heads + h) * HEAD_DIM * Tp;
   // Private arrays aligned to whole vectors and written as float16 lvalues: PoCL's vstore16
   // into a float array was four 16-byte stores each.
-  float p[QB * KB] __attribute__((aligned(64)));        // probabilities, [query][key]
+  float p[QB * KB] __attribute__((aligned(64)));               // probabilities, [query][key]
   float os[NQ * QB * HEAD_DIM] __attribute__((aligned(64)));  // outputs, [query][channel]
 #define PV(off) (*(float16*)(p + (off)))
 #define OV(off) (*(float16*)(o + (off)))
@@ -164,8 +170,9 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
 
   for (int j0 = 0; j0 < T; j0 += KB) {
     const int nk = min(KB, T - j0);
-    // The block's keys and values serve the NQ sub-blocks of QB queries in turn.
-    for (int sb = 0; sb < NQ; ++sb) {
+    // The block's keys and values serve the sub-blocks of QB queries in turn (those with a
+    // query below T: the last work-item's may not all have one).
+    for (int sb = 0; sb < nsb; ++sb) {
       const float* qf = qs + sb * QB * HEAD_DIM;
       float* o = os + sb * QB * HEAD_DIM;
 #define MDECL(i) float m##i = ms[sb * QB + i], l##i = ls[sb * QB + i], alpha##i;

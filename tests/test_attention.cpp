@@ -91,9 +91,11 @@ void run_case(const Case& c, KernelStyle style, int cpu_queries = 4, int cpu_key
   test::check_close(g.read(y), ref, atol, 1e-5, label);
 }
 
+// {1, 39, 64, 1}: two CPU work-items of 24 queries, the second partial (small enough for the
+// Oclgrind run).
 const Case kCases[] = {
     {1, 1, 64, 1},  {2, 37, 128, 1},  {1, 130, 384, 1},         {1, 257, 64, 1},
-    {2, 19, 64, 4}, {1, 300, 128, 4}, {2, 35, 192, 1, 0, 0, 5},
+    {2, 19, 64, 4}, {1, 300, 128, 4}, {2, 35, 192, 1, 0, 0, 5}, {1, 39, 64, 1},
 };
 
 }  // namespace
@@ -112,8 +114,8 @@ TEST_CASE("attention: CPU-style variant, every blocking the tuner may pick") {
     CAPTURE(kv);
     CHECK(ops::valid_attention_cpu_blocking(qb, kv));
     for (const Case& c : kCases) run_case(c, KernelStyle::CPU, qb, kv);
-    // Several key blocks (KB = 3072 / QB keys: 256 to 768), the second one peaky, so that the
-    // running maxima move between blocks.
+    // Several key blocks (KB = 3072 / QB keys: 256 to 768); the second case (range 4) peaky, so
+    // that the running maxima move between blocks.
     run_case({1, 1025, 64, 1}, KernelStyle::CPU, qb, kv);
     run_case({1, 1025, 64, 4}, KernelStyle::CPU, qb, kv);
   }

@@ -148,12 +148,16 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
   node.name = name;
   node.family = "attention";
   node.kernel = "attention_cpu";
+  const int sub_blocks = kCpuQueriesPerItem / queries;
+  require(sub_blocks * queries == kCpuQueriesPerItem, "attention", name,
+          "CPU blocking " + std::to_string(queries) + " does not divide " +
+              std::to_string(kCpuQueriesPerItem) + " queries a work-item");
   node.options = "-DQB=" + std::to_string(queries) + " -DKV=" + std::to_string(key_vectors) +
-                 " -DNQ=" + std::to_string(kCpuQueriesPerItem / queries);
+                 " -DNQ=" + std::to_string(sub_blocks);
   node.args = {Arg::integer(T), Arg::integer(Tp), Arg::integer(D), Arg::integer(heads),
                Arg::in(qkv),    Arg::in(kt),      Arg::in(vp),     Arg::out(out)};
   node.local = {kCpuGroup, 1, 1};
-  node.global = {round_up(ceil_div(T, kCpuQueriesPerItem), kCpuGroup), size_t(heads), size_t(B)};
+  node.global = {round_up(ceil_div(T, queries * sub_blocks), kCpuGroup), size_t(heads), size_t(B)};
   node.flops = flops;
   g.add_node(std::move(node));
   return out;

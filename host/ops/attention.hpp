@@ -14,12 +14,12 @@ constexpr int kAttentionHeadDim = 64;
 // Returns a new tensor [b, h, w, D] with head h at channels h*64..h*64+63.
 TensorId attention(Graph& g, const std::string& name, TensorId qkv);
 
-// (queries per work-item, key vectors per step) of the CPU variant on this graph's device: the
+// (queries per sub-block, key vectors per step) of the CPU variant on this graph's device: the
 // tuning's forced pair, else the device's stored choice, else (WAFT_TUNE not off) measured now
 // among Tuning::attn_cpu_candidates() and stored, else the heuristic.
 std::pair<int, int> attention_cpu_blocking(Graph& g);
 
-// Whether the CPU variant is built for this blocking: queries per work-item 4, 6, 8 or 12 and 1
+// Whether the CPU variant is built for this blocking: queries per sub-block 4, 6, 8 or 12 and 1
 // or 2 vectors of 16 keys per step (the set kernels/attention.cl checks with #error), and the
 // rule in words for error messages.
 bool valid_attention_cpu_blocking(int queries, int key_vectors);

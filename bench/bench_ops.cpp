@@ -70,7 +70,7 @@ Options:
   --gemm-tile RxC   CPU GEMM micro-tile, R in 1..12 rows, C in {16, 32, 48, 64} columns
   --attn-block QxK  CPU attention blocking: Q in {4, 6, 8, 12} queries x K in {16, 32} keys
   --act A           gemm: the epilogue's activation, none (default), gelu or silu
-  --winograd M      conv3x3: also Winograd F(M x M, 3x3), M = 2 or 4, timed interleaved with
+  --winograd M      conv3x3: also Winograd F(M x M, 3x3), M = 2, 4 or 6, timed interleaved with
                     the direct kernel (GFLOP/s are direct-equivalent: direct FLOPs / time)
   --stride S        conv3x3: stride 1 (default) or 2 (pad 1 either way)
   --conv-px LIST    conv3x3: the direct kernel at each of these pixel blockings (2, 3, 4, 6, 8
@@ -706,7 +706,8 @@ int main(int argc, char** argv) {
         }
       } else if (a == "--winograd") {
         o.winograd = to_int(value());
-        if (o.winograd != 2 && o.winograd != 4) throw Error("--winograd expects 2 or 4");
+        if (o.winograd != 2 && o.winograd != 4 && o.winograd != 6)
+          throw Error("--winograd expects 2, 4 or 6");
       } else if (!a.empty() && a[0] == '-') {
         throw Error("unknown option '" + a + "'");
       } else {

@@ -61,11 +61,11 @@ Tuning Tuning::for_device(const DeviceInfo& info) {
   env_style("WAFT_GEMM", t.gemm);
   env_style("WAFT_CONV", t.conv);
   env_style("WAFT_ATTENTION", t.attention);
-  // WAFT_WINOGRAD=0|2|4: stride-1 3x3 convolutions direct or through F(m x m, 3x3).
+  // WAFT_WINOGRAD=0|2|4|6: stride-1 3x3 convolutions direct or through F(m x m, 3x3).
   if (const char* v = std::getenv("WAFT_WINOGRAD"); v && *v) {
     const std::string x(v);
-    if (x != "0" && x != "2" && x != "4")
-      throw Error("WAFT_WINOGRAD='" + x + "': expected 0, 2 or 4");
+    if (x != "0" && x != "2" && x != "4" && x != "6")
+      throw Error("WAFT_WINOGRAD='" + x + "': expected 0, 2, 4 or 6");
     t.conv_winograd = std::stoi(x);
   }
   return t;

@@ -46,8 +46,8 @@ struct Tuning {
   // Use conv_cpu_pixels as they are (tests and benchmarks set them) instead of the device's
   // tuned choice (ops::conv_cpu_pixels_choice), of which they are the heuristic.
   bool conv_cpu_pixels_forced = false;
-  // Stride-1 3x3 convolutions (pad 1) through Winograd F(m x m, 3x3): 0 = direct, else m (2 or
-  // 4). Chosen per device by the tuner, as direct vs Winograd is a matter of each CPU's memory
+  // Stride-1 3x3 convolutions (pad 1) through Winograd F(m x m, 3x3): 0 = direct, else m (2, 4
+  // or 6). Chosen per device by the tuner, as direct vs Winograd is a matter of each CPU's memory
   // bandwidth against its FMA throughput.
   // -1: chosen per device (ops::conv3x3_winograd_choice: measured direct vs Winograd).
   int conv_winograd = -1;

@@ -1,13 +1,14 @@
 // Stride-1, pad-1 3x3 convolution over channels-last activations by Winograd F(m x m, 3x3)
-// (Lavin & Gray 2016), m = WM = 2 or 4, one fused kernel for CPU drivers (PoCL):
+// (Lavin & Gray 2016), m = WM = 2, 4 or 6, one fused kernel for CPU drivers (PoCL):
 //
 //   Y[n, oy, ox, y_off + o] = R[n, oy, ox, r_off + o] + act(bias[o] +
 //       sum_{ky, kx, ci} X[n, oy - 1 + ky, ox - 1 + kx, x_off + ci] * w[o, ci, ky, kx])
 //
 // (zero padding outside the image), computed per m x m output tile from the (m+2)^2 input
-// patch d as  A^T [ sum_ci U[., ci, o] (.) (B^T d_ci B) ] A.  U (float whatever the storage: at
-// m = 4 its entries reach w/576, below half's normal range) = G w G^T comes transformed from
-// the host (in double, then rounded), packed in channel blocks of CN = 16*NV columns:
+// patch d as  A^T [ sum_ci U[., ci, o] (.) (B^T d_ci B) ] A.  U (float whatever the storage: its
+// entries reach w/576 at m = 4 and w/8100 at m = 6, below half's normal range) = G w G^T comes
+// transformed from the host (in double, then rounded), packed in channel blocks of CN = 16*NV
+// columns:
 // U[((cb*A2 + xi)*C16 + ci)*CN + o % CN] with xi = i*ALPHA + j the transform-domain element,
 // C16 = Cin rounded up to 16 (rows past Cin and columns past Cout are zero).
 //
@@ -18,7 +19,8 @@
 //  2. per channel block cb and per xi a register-blocked GEMM (the gemm_cpu micro-kernel: RM
 //     rows x NV *named* float16 accumulators, vload16 rows of U) into M[xi][r][CN];
 //  3. output transform of M with the fused epilogue of conv2d_into.
-// V and M stay in the core's caches (V: A2*C16*RM floats, 55 KiB at m = 4, 48 channels, RM 8;
+// V and M stay in the core's caches (V: A2*C16*RM floats, 55 KiB at m = 4, 48 channels, RM 8,
+// 72 KiB at m = 6, RM 6;
 // M: A2*RM*CN floats), so the transform-domain tensors never go to memory. The scratch is
 // __local memory with work-groups of one work-item: PoCL gives each worker thread its own
 // (ordinary, cached) local buffer and no barriers are needed.
@@ -34,12 +36,14 @@
 #define WM 4
 #endif
 
-#if WM == 4
+#if WM == 6
+#define ALPHA 8
+#elif WM == 4
 #define ALPHA 6
 #elif WM == 2
 #define ALPHA 4
 #else
-#error "WM must be 2 or 4"
+#error "WM must be 2, 4 or 6"
 #endif
 #define A2 (ALPHA * ALPHA)
 #define CN (16 * NV)
@@ -53,10 +57,52 @@ inline float16 load_ch(__global const store_t* p, int nc) {
   return vload16(0, t);
 }
 
-// 1-D transforms, in place on named vectors. B^T for F(4,3):
+// 1-D transforms, in place on named vectors, from the Toom-Cook construction on the points 0,
+// +-1, +-2 (and +-1/2 for F(6,3)) and infinity, the 1/prod(p_j - p_l) factors in G (host side:
+// host/ops/winograd.cpp). Their temporaries are prefixed (bt_, at_): the callers' named vectors
+// (d0.., e0.., m0..) come in as arguments.
+#if WM == 6
+// B^T for F(6,3), rows  [1 0 -21/4 0 21/4 0 -1 0; 0 1 1 -17/4 -17/4 1 1 0;
+//   0 -1 1 17/4 -17/4 -1 1 0; 0 1/2 1/4 -5/2 -5/4 2 1 0; 0 -1/2 1/4 5/2 -5/4 -2 1 0;
+//   0 2 4 -5/2 -5 1/2 1 0; 0 -2 4 5/2 -5 -1/2 1 0; 0 -1 0 21/4 0 -21/4 0 1]:
+// each pair of rows of +-p from its even and odd parts.
+#define BT1D(d0, d1, d2, d3, d4, d5, d6, d7)                           \
+  {                                                                    \
+    const float16 bt_u0 = fma(5.25f, d4 - d2, d0 - d6);                \
+    const float16 bt_u7 = fma(5.25f, d3 - d5, d7 - d1);                \
+    const float16 bt_e1 = fma(-4.25f, d4, d2 + d6);                    \
+    const float16 bt_o1 = fma(-4.25f, d3, d1 + d5);                    \
+    const float16 bt_e2 = fma(0.25f, d2, fma(-1.25f, d4, d6));         \
+    const float16 bt_o2 = fma(0.5f, d1, fma(-2.5f, d3, 2.0f * d5));    \
+    const float16 bt_e3 = fma(4.0f, d2, fma(-5.0f, d4, d6));           \
+    const float16 bt_o3 = fma(2.0f, d1, fma(-2.5f, d3, 0.5f * d5));    \
+    d0 = bt_u0;                                                        \
+    d1 = bt_e1 + bt_o1;                                                \
+    d2 = bt_e1 - bt_o1;                                                \
+    d3 = bt_e2 + bt_o2;                                                \
+    d4 = bt_e2 - bt_o2;                                                \
+    d5 = bt_e3 + bt_o3;                                                \
+    d6 = bt_e3 - bt_o3;                                                \
+    d7 = bt_u7;                                                        \
+  }
+// A^T = [1 1 1 1 1 1 1 0; 0 1 -1 2 -2 1/2 -1/2 0; 0 1 1 4 4 1/4 1/4 0; 0 1 -1 8 -8 1/8 -1/8 0;
+//        0 1 1 16 16 1/16 1/16 0; 0 1 -1 32 -32 1/32 -1/32 1]: 8 values -> 6.
+#define AT1D(m0, m1, m2, m3, m4, m5, m6, m7, y0, y1, y2, y3, y4, y5) \
+  {                                                                  \
+    const float16 at_s1 = m1 + m2, at_d1 = m1 - m2;                  \
+    const float16 at_s2 = m3 + m4, at_d2 = m3 - m4;                  \
+    const float16 at_s3 = m5 + m6, at_d3 = m5 - m6;                  \
+    y0 = m0 + at_s1 + at_s2 + at_s3;                                 \
+    y1 = fma(0.5f, at_d3, fma(2.0f, at_d2, at_d1));                  \
+    y2 = fma(0.25f, at_s3, fma(4.0f, at_s2, at_s1));                 \
+    y3 = fma(0.125f, at_d3, fma(8.0f, at_d2, at_d1));                \
+    y4 = fma(0.0625f, at_s3, fma(16.0f, at_s2, at_s1));              \
+    y5 = fma(0.03125f, at_d3, fma(32.0f, at_d2, at_d1)) + m7;        \
+  }
+#elif WM == 4
+// B^T for F(4,3):
 //   [4 0 -5 0 1 0; 0 -4 -4 1 1 0; 0 4 -4 -1 1 0; 0 -2 -1 2 1 0; 0 2 -1 -2 1 0; 0 4 0 -5 0 1],
 // factored (t0 = d4 - 4 d2, t1 = d3 - 4 d1, t2 = d4 - d2, t3 = 2 (d3 - d1)).
-#if WM == 4
 #define BT1D(d0, d1, d2, d3, d4, d5)                      \
   {                                                       \
     const float16 t0 = fma(-4.0f, d2, d4);                \
@@ -102,14 +148,20 @@ inline float16 load_ch(__global const store_t* p, int nc) {
   }
 #endif
 
-#if ALPHA == 6
+#if ALPHA == 8
+#define FOR_A(M_) M_(0) M_(1) M_(2) M_(3) M_(4) M_(5) M_(6) M_(7)
+#define LIST_A(p) p##0, p##1, p##2, p##3, p##4, p##5, p##6, p##7
+#elif ALPHA == 6
 #define FOR_A(M_) M_(0) M_(1) M_(2) M_(3) M_(4) M_(5)
 #define LIST_A(p) p##0, p##1, p##2, p##3, p##4, p##5
 #else
 #define FOR_A(M_) M_(0) M_(1) M_(2) M_(3)
 #define LIST_A(p) p##0, p##1, p##2, p##3
 #endif
-#if WM == 4
+#if WM == 6
+#define FOR_M(M_) M_(0) M_(1) M_(2) M_(3) M_(4) M_(5)
+#define LIST_M(p) p##0, p##1, p##2, p##3, p##4, p##5
+#elif WM == 4
 #define FOR_M(M_) M_(0) M_(1) M_(2) M_(3)
 #define LIST_M(p) p##0, p##1, p##2, p##3
 #else

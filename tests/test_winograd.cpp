@@ -1,6 +1,6 @@
-// kernels/winograd.cl (F(2x2,3x3) and F(4x4,3x3), through conv2d_into's dispatch) against a
-// plain direct convolution over PyTorch's weight layout in double, with every epilogue, odd
-// sizes, channel slices of input, output and residual, batch 2, and both micro-kernel shapes
+// kernels/winograd.cl (F(2x2,3x3), F(4x4,3x3) and F(6x6,3x3), through conv2d_into's dispatch)
+// against a plain direct convolution over PyTorch's weight layout in double, with every epilogue,
+// odd sizes, channel slices of input, output and residual, batch 2, and both micro-kernel shapes
 // (AVX-512: 8 tiles x up to 48 channels; AVX2: 6 x 16).
 //
 // Error (inputs and weights uniform in [-1, 1), measured on PoCL 3.1, AVX-512, 2026-12-15),
@@ -10,9 +10,14 @@
 //    have coefficients 0, +-1, +-1/2 only, and each product sums 48 terms instead of 432.
 //  - F(4,3) at most 1.68 (448 channels; 1.55 at 384, 1.0 to 1.2 at 48 to 192): 2.0e-4 on 34x60,
 //    48 -> 48, 6.8x the direct kernel's error (the 1/6, 1/24 of G and the 4, 5, 8 of B and A).
-// Tolerances: the direct one for F(2,3), 5 times it for F(4,3) (margins of 8 and 3).
+//  - F(6,3) (Zen 3, AVX2, 2026-12-18; F(2,3) and F(4,3) gave the figures above again) at most
+//    3.7 (384 channels; 2.0 at 192 and 448): 2.9e-4 on 34x60, 48 -> 48, 10x the direct
+//    kernel's error (the 1/90 and 32/45 of G, the 21/4 and 17/4 of B, the 32 of A).
+// Tolerances: the direct one for F(2,3), 5 times it for F(4,3), 10 times for F(6,3) (margins
+// of 8, 3 and 2.7).
 // End to end (WAFT_WINOGRAD=4, tests/test_model.cpp) the official fixtures' errors grew by up to
-// 2.6x and stayed within 53 % of their unchanged tolerances.
+// 2.6x and stayed within 53 % of their unchanged tolerances; with WAFT_WINOGRAD=6 (2026-12-18,
+// tiny-s and tiny-a) within 61 % (direct: 22 %, F(4,3): 35 %), a median 1.17x F(4,3)'s.
 #include <cmath>
 
 #include "host/ops/conv2d.hpp"
@@ -67,9 +72,10 @@ std::vector<double> conv3x3_ref(const std::vector<float>& x, int n, int h, int w
 }
 
 // The direct test's bound times the transform's error growth (measured above).
-constexpr double kTolFactor2 = 1, kTolFactor4 = 5;
+constexpr double kTolFactor2 = 1, kTolFactor4 = 5, kTolFactor6 = 10;
 double tolerance(int cin, int m) {
-  return (m == 4 ? kTolFactor4 : kTolFactor2) * 8e-6 * std::sqrt(9.0 * cin);
+  const double f = m == 6 ? kTolFactor6 : m == 4 ? kTolFactor4 : kTolFactor2;
+  return f * 8e-6 * std::sqrt(9.0 * cin);
 }
 
 // m: 0 = the direct conv2d_cpu (for the error ratio in the messages), else F(m x m, 3x3).
@@ -150,14 +156,14 @@ const Case kCases[] = {
 
 }  // namespace
 
-TEST_CASE("winograd: F(2,3) and F(4,3) against the direct convolution, every epilogue") {
-  for (int m : {2, 4})
+TEST_CASE("winograd: F(2,3), F(4,3) and F(6,3) against the direct convolution, every epilogue") {
+  for (int m : {2, 4, 6})
     for (bool narrow : {false, true})
       for (const Case& c : kCases) run_case(c, m, narrow);
 }
 
 TEST_CASE("winograd: wide inputs (448 channels: 7 tiles a run to fit the scratch at m = 4)") {
-  for (int m : {2, 4}) {
+  for (int m : {2, 4, 6}) {
     run_case({1, 9, 15, 384, 64, true, Res::Separate}, m, false);
     run_case({1, 5, 31, 448, 48, false, Res::None, ops::Act::Silu}, m, false);
   }
@@ -167,7 +173,7 @@ TEST_CASE("winograd: error against the direct kernel on a ResNet-block shape") {
   // Reported beside each other (the MESSAGE lines) for the comment at the top.
   const Case c{1, 34, 60, 48, 48, true, Res::Separate};
   const double direct = run_case(c, 0, false).max_abs;
-  for (int m : {2, 4}) {
+  for (int m : {2, 4, 6}) {
     const double wino = run_case(c, m, false).max_abs;
     MESSAGE("F(" << m << ",3) max abs err " << wino << " = " << wino / direct << " x direct");
   }
@@ -192,6 +198,19 @@ TEST_CASE("winograd: other strides and kernels keep the direct kernel") {
   CHECK(g.nodes().back().kernel == "conv2d_cpu");
   ops::conv2d(g, "wino", x, w3, 1, 1);
   CHECK(g.nodes().back().kernel == "winograd_cpu");
+}
+
+TEST_CASE("winograd: tiles a run, the fewest computed past the row's end") {
+  // (tiles_x, register limit) -> tiles a run: the limit unless one or two fewer compute fewer
+  // tiles in all (ceil(tiles_x / r) * r), the longer run on a tie.
+  CHECK(ops::winograd_run_tiles(80, 6) == 5);   // 16 runs of 5 = 80, against 14 of 6 = 84
+  CHECK(ops::winograd_run_tiles(120, 6) == 6);  // a multiple of 6
+  CHECK(ops::winograd_run_tiles(60, 8) == 6);   // 8: 64, 7: 63, 6: 60
+  CHECK(ops::winograd_run_tiles(8, 6) == 4);    // 6: 12, 5: 10, 4: 8
+  CHECK(ops::winograd_run_tiles(7, 6) == 4);    // 6: 12, 5: 10, 4: 8
+  CHECK(ops::winograd_run_tiles(3, 6) == 4);    // one run: 6, 5 or 4 tiles; no fewer than 4
+  CHECK(ops::winograd_run_tiles(10, 6) == 5);   // 6: 12, 5: 10 (4: 12)
+  CHECK(ops::winograd_run_tiles(5, 1) == 1);
 }
 
 TEST_CASE("winograd: weight transform errors are reported") {

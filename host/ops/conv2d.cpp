@@ -44,7 +44,7 @@ int tune_winograd(Graph& g) {
   std::cerr << "waft: tuning 3x3 convolutions (direct or Winograd) on " << g.device().info().name
             << " (once per device; WAFT_TUNE=off skips) ..." << std::flush;
   std::vector<int> sizes{0};  // direct first: the heuristic
-  for (int m : {4, 2})
+  for (int m : {6, 4, 2})
     if (winograd_supported(g, kTuneC, m)) sizes.push_back(m);
   std::vector<std::unique_ptr<Graph>> graphs;
   for (int m : sizes) graphs.push_back(conv3x3_graph(g.device_ptr(), m));

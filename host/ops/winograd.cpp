@@ -38,10 +38,21 @@ size_t scratch_budget(Graph& g) {
   return local ? std::min<size_t>(kScratchBudget, local) : kScratchBudget;
 }
 
-// G of F(m x m, 3x3) (alpha x 3), as in Lavin & Gray.
+// G of F(m x m, 3x3) (alpha x 3), from the Toom-Cook construction on the points of
+// kernels/winograd.cl's B^T and A^T: row j of a finite point p_j is (1, p_j, p_j^2) /
+// prod_{l != j} (p_j - p_l), the last (infinity) (0, 0, 1). F(2) and F(4) as in Lavin & Gray.
 std::vector<double> winograd_g(int m) {
   if (m == 2) return {1, 0, 0, 0.5, 0.5, 0.5, 0.5, -0.5, 0.5, 0, 0, 1};
   // clang-format off
+  if (m == 6)  // points 0, 1, -1, 2, -2, 1/2, -1/2 (row 0's sign moved into B^T's)
+    return {1,           0,            0,
+            -2.0 / 9,    -2.0 / 9,     -2.0 / 9,
+            -2.0 / 9,    2.0 / 9,      -2.0 / 9,
+            1.0 / 90,    1.0 / 45,     2.0 / 45,
+            1.0 / 90,    -1.0 / 45,    2.0 / 45,
+            32.0 / 45,   16.0 / 45,    8.0 / 45,
+            32.0 / 45,   -16.0 / 45,   8.0 / 45,
+            0,           0,            1};
   return {1.0 / 4,  0,         0,
           -1.0 / 6, -1.0 / 6,  -1.0 / 6,
           -1.0 / 6, 1.0 / 6,   -1.0 / 6,
@@ -53,15 +64,27 @@ std::vector<double> winograd_g(int m) {
 
 }  // namespace
 
+int winograd_run_tiles(int tiles_x, int max_rows) {
+  // A run always computes its RM tiles (the GEMM rows past the row's end are thrown away), so a
+  // row of tiles that is not a multiple of RM pays for the difference: the network's rows at
+  // F(6x6) are multiples of 5 (480 / 6 = 80, 40, 20, 10, 5), 4 of every 84 tiles lost at RM = 6
+  // and 4 of 24 at 120 columns. Up to two rows fewer than the register limit are considered,
+  // the fewest tiles computed winning (ties: the longer run, whose U traffic is spread wider).
+  int best = max_rows;
+  for (int r = max_rows - 1; r >= std::max(1, max_rows - 2); --r)
+    if (ceil_div(tiles_x, r) * r < ceil_div(tiles_x, best) * best) best = r;
+  return best;
+}
+
 int winograd_alpha2(int m) {
-  if (m != 2 && m != 4)
-    throw Error("winograd: F(m x m, 3x3) needs m = 2 or 4, got " + std::to_string(m));
+  if (m != 2 && m != 4 && m != 6)
+    throw Error("winograd: F(m x m, 3x3) needs m = 2, 4 or 6, got " + std::to_string(m));
   return (m + 2) * (m + 2);
 }
 
 bool winograd_supported(Graph& g, int cin, int m) {
   const Tuning& t = g.tuning();
-  if (t.conv != KernelStyle::CPU || (m != 2 && m != 4) || cin < 1) return false;
+  if (t.conv != KernelStyle::CPU || (m != 2 && m != 4 && m != 6) || cin < 1) return false;
   return scratch_bytes(winograd_alpha2(m), cin, 1, 16 * 3) <= scratch_budget(g);
 }
 
@@ -78,7 +101,7 @@ std::vector<float> winograd_transform_weight(const std::vector<float>& w, int co
     for (int ci = 0; ci < cin; ++ci) {
       const float* g = &w[(size_t(o) * cin + ci) * 9];
       // t = G g (alpha x 3), then U = t G^T (alpha x alpha), in double.
-      double t[6][3];
+      double t[8][3];
       for (int i = 0; i < alpha; ++i)
         for (int kx = 0; kx < 3; ++kx) {
           double s = 0;
@@ -123,7 +146,7 @@ void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_
               std::to_string(out_offset + Cout) + ") exceed " + os.str());
   const Shape us = g.shape(w.winograd);
   const int a2 = us.h, cn = us.c, nv = cn / 16;
-  const int m = a2 == 36 ? 4 : a2 == 16 ? 2 : 0;
+  const int m = a2 == 64 ? 6 : a2 == 36 ? 4 : a2 == 16 ? 2 : 0;
   require(m != 0 && cn % 16 == 0 && nv >= 1 && nv <= 3 && us.w == c16(Cin) &&
               us.n == ceil_div(Cout, cn),
           "winograd", name,
@@ -145,8 +168,8 @@ void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_
   while (rm > 1 && scratch_bytes(a2, Cin, rm, cn) > budget) --rm;
   require(scratch_bytes(a2, Cin, rm, cn) <= budget, "winograd", name,
           std::to_string(Cin) + " input channels need more scratch than the local memory has");
-
   const int tiles_x = ceil_div(xs.w, m), tiles_y = ceil_div(xs.h, m);
+  rm = winograd_run_tiles(tiles_x, rm);
   const int runs = ceil_div(tiles_x, rm);
   // Work-groups of one work-item (their scratch is private and stays cached), each taking
   // several runs of a tile row so that PoCL's per-group cost is spread: about 128 work-items

@@ -1,4 +1,4 @@
-// Stride-1, pad-1 3x3 convolutions by Winograd F(m x m, 3x3), m = 2 or 4 (kernels/winograd.cl):
+// Stride-1, pad-1 3x3 convolutions by Winograd F(m x m, 3x3), m = 2, 4 or 6 (kernels/winograd.cl):
 // the same contract as conv2d_into (fused bias, activation, residual, channel slices of input,
 // output and residual, any batch and size), fewer multiplications (36 per 16 outputs at m = 4
 // instead of 144) at a rounding error a few times the direct convolution's. The weights are
@@ -12,7 +12,11 @@
 
 namespace waft::ops {
 
-// Transform-domain size (m + 2)^2 of F(m x m, 3x3); throws for m other than 2 or 4.
+// Tiles a run (GEMM rows of the micro-kernel) for a row of tiles_x tiles: at most max_rows, the
+// register (and scratch) limit, and fewer where that computes fewer tiles past the row's end.
+int winograd_run_tiles(int tiles_x, int max_rows);
+
+// Transform-domain size (m + 2)^2 of F(m x m, 3x3); throws for m other than 2, 4 or 6.
 int winograd_alpha2(int m);
 // Whether F(m x m, 3x3) can take a conv with `cin` input channels on this graph's device (its
 // per-work-item scratch fits the local memory) and the graph's kernels are CPU-style.

@@ -20,10 +20,9 @@
 //     rows x NV *named* float16 accumulators, vload16 rows of U) into M[xi][r][CN];
 //  3. output transform of M with the fused epilogue of conv2d_into.
 // V and M stay in the core's caches (V: A2*C16*RM floats, 55 KiB at m = 4, 48 channels, RM 8,
-// 72 KiB at m = 6, RM 6;
-// M: A2*RM*CN floats), so the transform-domain tensors never go to memory. The scratch is
-// __local memory with work-groups of one work-item: PoCL gives each worker thread its own
-// (ordinary, cached) local buffer and no barriers are needed.
+// 72 KiB at m = 6, RM 6; M: A2*RM*CN floats), so the transform-domain tensors never go to
+// memory. The scratch is __local memory with work-groups of one work-item: PoCL gives each
+// worker thread its own (ordinary, cached) local buffer and no barriers are needed.
 // The epilogue is chosen at build time: HAS_BIAS, HAS_RES (0/1), ACT (ACT_*).
 
 #ifndef NV
@@ -58,9 +57,9 @@ inline float16 load_ch(__global const store_t* p, int nc) {
 }
 
 // 1-D transforms, in place on named vectors, from the Toom-Cook construction on the points 0,
-// +-1, +-2 (and +-1/2 for F(6,3)) and infinity, the 1/prod(p_j - p_l) factors in G (host side:
-// host/ops/winograd.cpp). Their temporaries are prefixed (bt_, at_): the callers' named vectors
-// (d0.., e0.., m0..) come in as arguments.
+// +-1 and infinity (F(2,3)), with +-2 (F(4,3)) and +-1/2 (F(6,3)), the 1/prod(p_j - p_l)
+// factors in G (host side: host/ops/winograd.cpp). Their temporaries are prefixed (bt_, at_):
+// the callers' named vectors (d0.., e0.., m0..) come in as arguments.
 #if WM == 6
 // B^T for F(6,3), rows  [1 0 -21/4 0 21/4 0 -1 0; 0 1 1 -17/4 -17/4 1 1 0;
 //   0 -1 1 17/4 -17/4 -1 1 0; 0 1/2 1/4 -5/2 -5/4 2 1 0; 0 -1/2 1/4 5/2 -5/4 -2 1 0;

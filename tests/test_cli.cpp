@@ -125,7 +125,7 @@ TEST_CASE("cli: --hierarchical with --tile matches the official result; --max-me
   test::check_close(got, ref.data, 1e-3, 0, "cli --hierarchical 0.5,1 --tile 48x64");
   // The whole tiny network at 64x96 needs about 7.5 MiB with its weights when its 3x3
   // convolutions run direct: 7 MiB forces tiles. (Winograd F(4x4) weights are 4x the direct
-  // ones, which moves the threshold: the direct kernels are pinned here.)
+  // ones, F(6x6)'s 7.1x, which moves the threshold: the direct kernels are pinned here.)
   const Result m = sh("run --weights " + T + "/model.pth --config " + T + "/config.yaml" + in +
                           " --out " + (d / "m.pfm").string() + " --max-mem 7",
                       "WAFT_WINOGRAD=0");

@@ -1,7 +1,8 @@
 // kernels/winograd.cl (F(2x2,3x3), F(4x4,3x3) and F(6x6,3x3), through conv2d_into's dispatch)
 // against a plain direct convolution over PyTorch's weight layout in double, with every epilogue,
 // odd sizes, channel slices of input, output and residual, batch 2, and both micro-kernel shapes
-// (AVX-512: 8 tiles x up to 48 channels; AVX2: 6 x 16).
+// (AVX-512: 8 tiles x up to 48 channels; AVX2: 6 x 16) at their full runs and at the shorter
+// ones of ops::winograd_run_tiles.
 //
 // Error (inputs and weights uniform in [-1, 1), measured on PoCL 3.1, AVX-512, 2026-12-15),
 // as a fraction of the direct test's tolerance 8e-6 * sqrt(9 cin) (tests/test_conv2d.cpp):
@@ -11,10 +12,12 @@
 //  - F(4,3) at most 1.68 (448 channels; 1.55 at 384, 1.0 to 1.2 at 48 to 192): 2.0e-4 on 34x60,
 //    48 -> 48, 6.8x the direct kernel's error (the 1/6, 1/24 of G and the 4, 5, 8 of B and A).
 //  - F(6,3) (Zen 3, AVX2, 2026-12-18; F(2,3) and F(4,3) gave the figures above again) at most
-//    3.7 (384 channels; 2.0 at 192 and 448): 2.9e-4 on 34x60, 48 -> 48, 10x the direct
+//    3.7 (384 channels; 3.0 at 448, 2.0 at 192): 2.9e-4 on 34x60, 48 -> 48, 10x the direct
 //    kernel's error (the 1/90 and 32/45 of G, the 21/4 and 17/4 of B, the 32 of A).
+//  - The 448-channel case moved from 5x31 to 5x28 pixels (full runs of 7 tiles at m = 4) that
+//    day: its inputs with it, and F(4,3)'s error there to 3.1.
 // Tolerances: the direct one for F(2,3), 5 times it for F(4,3), 10 times for F(6,3) (margins
-// of 8, 3 and 2.7).
+// of 8, 1.6 and 2.7).
 // End to end (WAFT_WINOGRAD=4, tests/test_model.cpp) the official fixtures' errors grew by up to
 // 2.6x and stayed within 53 % of their unchanged tolerances; with WAFT_WINOGRAD=6 (2026-12-18,
 // tiny-s and tiny-a) within 61 % (direct: 22 %, F(4,3): 35 %), a median 1.17x F(4,3)'s.
@@ -139,8 +142,11 @@ test::Diff run_case(const Case& c, int m, bool narrow) {
 }
 
 const Case kCases[] = {
-    // Sizes that are and are not multiples of 2 and 4, down to one pixel.
+    // Sizes that are and are not multiples of 2, 4 and 6, down to one pixel.
     {1, 13, 17, 48, 48},
+    // Rows of 8 and 6 tiles at m = 6: runs of 8 (AVX-512) and 6 (AVX2) tiles, the limits.
+    {1, 13, 48, 48, 48},
+    {1, 9, 36, 48, 48, true, Res::Separate},
     {1, 16, 24, 48, 48, false},
     {1, 1, 1, 4, 1},
     {1, 2, 3, 5, 7},
@@ -162,10 +168,13 @@ TEST_CASE("winograd: F(2,3), F(4,3) and F(6,3) against the direct convolution, e
       for (const Case& c : kCases) run_case(c, m, narrow);
 }
 
-TEST_CASE("winograd: wide inputs (448 channels: 7 tiles a run to fit the scratch at m = 4)") {
+TEST_CASE(
+    "winograd: wide inputs (448 channels: 7 tiles a run at m = 4, 4 at m = 6, for the scratch)") {
   for (int m : {2, 4, 6}) {
     run_case({1, 9, 15, 384, 64, true, Res::Separate}, m, false);
-    run_case({1, 5, 31, 448, 48, false, Res::None, ops::Act::Silu}, m, false);
+    // 28 columns: 7 tiles at m = 4, a full run of the 7 the scratch allows (m = 6: 5 tiles, 4
+    // allowed, runs of 3).
+    run_case({1, 5, 28, 448, 48, false, Res::None, ops::Act::Silu}, m, false);
   }
 }
 
@@ -201,15 +210,15 @@ TEST_CASE("winograd: other strides and kernels keep the direct kernel") {
 }
 
 TEST_CASE("winograd: tiles a run, the fewest computed past the row's end") {
-  // (tiles_x, register limit) -> tiles a run: the limit unless one or two fewer compute fewer
-  // tiles in all (ceil(tiles_x / r) * r), the longer run on a tie.
+  // (tiles_x, register limit) -> tiles a run: the limit unless a run down to 3/4 of it
+  // computes fewer tiles in all (ceil(tiles_x / r) * r), the longer run on a tie.
   CHECK(ops::winograd_run_tiles(80, 6) == 5);   // 16 runs of 5 = 80, against 14 of 6 = 84
   CHECK(ops::winograd_run_tiles(120, 6) == 6);  // a multiple of 6
   CHECK(ops::winograd_run_tiles(60, 8) == 6);   // 8: 64, 7: 63, 6: 60
-  CHECK(ops::winograd_run_tiles(8, 6) == 4);    // 6: 12, 5: 10, 4: 8
-  CHECK(ops::winograd_run_tiles(7, 6) == 4);    // 6: 12, 5: 10, 4: 8
-  CHECK(ops::winograd_run_tiles(3, 6) == 4);    // one run: 6, 5 or 4 tiles; no fewer than 4
-  CHECK(ops::winograd_run_tiles(10, 6) == 5);   // 6: 12, 5: 10 (4: 12)
+  CHECK(ops::winograd_run_tiles(8, 6) == 5);    // 6: 12, 5: 10 (4 would give 8: below 3/4)
+  CHECK(ops::winograd_run_tiles(3, 6) == 5);    // one run: 6 or 5 tiles
+  CHECK(ops::winograd_run_tiles(10, 4) == 4);   // 4: 12, 3: 12, a tie
+  CHECK(ops::winograd_run_tiles(7, 3) == 3);    // 3/4 of 3 rounds up to 3: no choice
   CHECK(ops::winograd_run_tiles(5, 1) == 1);
 }
 

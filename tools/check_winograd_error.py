@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Float32 error of Winograd F(m x m, 3x3) against the float64 direct convolution.
 
-For choosing a transform size (kernels/winograd.cl has F(2x2) and F(4x4)): the matrices are
+For choosing a transform size (kernels/winograd.cl has F(2x2), F(4x4) and F(6x6)): the matrices are
 built here from the interpolation points (A^T and G from the points, B^T solved from the 1-D
 identity sum_i A^T[j,i] G[i,k] B^T[i,l] = [l == j + k]), G's divisions on the host side as the
 engine does (U = G w G^T in float64, then rounded), the rest in float32. The inputs are

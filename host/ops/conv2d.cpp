@@ -49,7 +49,14 @@ int tune_winograd(Graph& g) {
   std::vector<std::unique_ptr<Graph>> graphs;
   for (int m : sizes) graphs.push_back(conv3x3_graph(g.device_ptr(), m));
   std::vector<double> ms = tuner_race_ms(graphs, 5, 5, 0);
-  const size_t pick = tuner_confirmed_pick(graphs, ms, kTuneMargin);
+  size_t pick = tuner_confirmed_pick(graphs, ms, kTuneMargin);
+  // F(6x6) holds 64/36 of F(4x4)'s transformed weights (845 against 670 MiB for DAv2S-4): it
+  // has to beat F(4x4) by the margin too, else F(4x4) stands (when it beats direct).
+  const auto f4 = std::find(sizes.begin(), sizes.end(), 4);
+  if (sizes[pick] == 6 && f4 != sizes.end()) {
+    const size_t i4 = size_t(f4 - sizes.begin());
+    if (!(ms[pick] < kTuneMargin * ms[i4])) pick = ms[i4] < kTuneMargin * ms[0] ? i4 : 0;
+  }
   const double direct_ms = ms[0];
   const int best = sizes[pick];
   const double best_ms = ms[pick];
@@ -165,7 +172,7 @@ int conv3x3_winograd_choice(Graph& g) {
   if (tu.conv != KernelStyle::CPU || tune_mode() == TuneMode::Off) return 0;
   if (auto v = g.device().tuning_db().find("winograd", kWinogradKey)) {
     const int m = v->value("m", 0);
-    if (m == 0 || m == 2 || m == 4) return m;
+    if (m == 0 || m == 2 || m == 4 || m == 6) return m;
   }
   return tune_winograd(g);
 }

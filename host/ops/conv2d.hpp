@@ -37,7 +37,7 @@ constexpr size_t kConvCpuGroup = 8;
 // Columns of the packed weight: cout rounded up to the widest channel block conv2d_vectors may
 // pick for it (a multiple of every block it may pick, so the width depends on cout alone).
 int conv2d_ldw(int cout);
-// Stride-1 3x3 convolutions direct (0) or through Winograd F(m x m, 3x3) (m = 2, 4) on this
+// Stride-1 3x3 convolutions direct (0) or through Winograd F(m x m, 3x3) (m = 2, 4, 6) on this
 // graph's device: Tuning::conv_winograd when set (>= 0: tests, WAFT_WINOGRAD), else the device's
 // stored choice, else (WAFT_TUNE not off, CPU-style kernels) measured now and stored, else 0.
 int conv3x3_winograd_choice(Graph& g);

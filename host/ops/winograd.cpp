@@ -68,10 +68,11 @@ int winograd_run_tiles(int tiles_x, int max_rows) {
   // A run always computes its RM tiles (the GEMM rows past the row's end are thrown away), so a
   // row of tiles that is not a multiple of RM pays for the difference: the network's rows at
   // F(6x6) are multiples of 5 (480 / 6 = 80, 40, 20, 10, 5), 4 of every 84 tiles lost at RM = 6
-  // and 4 of 24 at 120 columns. Up to two rows fewer than the register limit are considered,
-  // the fewest tiles computed winning (ties: the longer run, whose U traffic is spread wider).
+  // and 4 of 24 at 120 columns. Runs down to three quarters of the limit are considered, the
+  // fewest tiles computed winning (ties: the longer run). No shorter: each run reads all of U
+  // again (kScratchBudget's figures), and the limit may already be the scratch budget's.
   int best = max_rows;
-  for (int r = max_rows - 1; r >= std::max(1, max_rows - 2); --r)
+  for (int r = max_rows - 1; r >= std::max(1, (3 * max_rows + 3) / 4); --r)
     if (ceil_div(tiles_x, r) * r < ceil_div(tiles_x, best) * best) best = r;
   return best;
 }

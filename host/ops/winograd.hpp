@@ -1,9 +1,10 @@
 // Stride-1, pad-1 3x3 convolutions by Winograd F(m x m, 3x3), m = 2, 4 or 6 (kernels/winograd.cl):
 // the same contract as conv2d_into (fused bias, activation, residual, channel slices of input,
 // output and residual, any batch and size), fewer multiplications (36 per 16 outputs at m = 4
-// instead of 144) at a rounding error a few times the direct convolution's. The weights are
-// transformed once at load time (U = G w G^T, in double). conv2d_into routes here when the
-// graph's Tuning::conv_winograd asked upload_conv2d for the transformed weights.
+// and 64 per 36 at m = 6, instead of 144 and 324) at a rounding error a few times the direct
+// convolution's. The weights are transformed once at load time (U = G w G^T, in double).
+// conv2d_into routes here when the graph's Tuning::conv_winograd asked upload_conv2d for the
+// transformed weights.
 #pragma once
 
 #include <vector>
@@ -13,7 +14,8 @@
 namespace waft::ops {
 
 // Tiles a run (GEMM rows of the micro-kernel) for a row of tiles_x tiles: at most max_rows, the
-// register (and scratch) limit, and fewer where that computes fewer tiles past the row's end.
+// register (and scratch) limit, and down to 3/4 of it where that computes fewer tiles past the
+// row's end.
 int winograd_run_tiles(int tiles_x, int max_rows);
 
 // Transform-domain size (m + 2)^2 of F(m x m, 3x3); throws for m other than 2, 4 or 6.

@@ -30,6 +30,7 @@
 #include "host/ops/resize.hpp"
 #include "host/ops/softmax.hpp"
 #include "host/ops/warp.hpp"
+#include "host/ops/winograd.hpp"
 #include "host/peak.hpp"
 #if defined(__x86_64__) || defined(__i386__)
 #include <immintrin.h>
@@ -706,8 +707,7 @@ int main(int argc, char** argv) {
         }
       } else if (a == "--winograd") {
         o.winograd = to_int(value());
-        if (o.winograd != 2 && o.winograd != 4 && o.winograd != 6)
-          throw Error("--winograd expects 2, 4 or 6");
+        if (!ops::winograd_size_valid(o.winograd)) throw Error("--winograd expects 2, 4 or 6");
       } else if (!a.empty() && a[0] == '-') {
         throw Error("unknown option '" + a + "'");
       } else {

@@ -172,7 +172,7 @@ int conv3x3_winograd_choice(Graph& g) {
   if (tu.conv != KernelStyle::CPU || tune_mode() == TuneMode::Off) return 0;
   if (auto v = g.device().tuning_db().find("winograd", kWinogradKey)) {
     const int m = v->value("m", 0);
-    if (m == 0 || m == 2 || m == 4 || m == 6) return m;
+    if (m == 0 || winograd_size_valid(m)) return m;
   }
   return tune_winograd(g);
 }

@@ -77,15 +77,19 @@ int winograd_run_tiles(int tiles_x, int max_rows) {
   return best;
 }
 
+bool winograd_size_valid(int m) {
+  return m == 2 || m == 4 || m == 6;
+}
+
 int winograd_alpha2(int m) {
-  if (m != 2 && m != 4 && m != 6)
+  if (!winograd_size_valid(m))
     throw Error("winograd: F(m x m, 3x3) needs m = 2, 4 or 6, got " + std::to_string(m));
   return (m + 2) * (m + 2);
 }
 
 bool winograd_supported(Graph& g, int cin, int m) {
   const Tuning& t = g.tuning();
-  if (t.conv != KernelStyle::CPU || (m != 2 && m != 4 && m != 6) || cin < 1) return false;
+  if (t.conv != KernelStyle::CPU || !winograd_size_valid(m) || cin < 1) return false;
   return scratch_bytes(winograd_alpha2(m), cin, 1, 16 * 3) <= scratch_budget(g);
 }
 

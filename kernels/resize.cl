@@ -31,37 +31,68 @@ inline void src_align_corners(int d, int in, int out, int* i0, float* l) {
   *l = (float)(num - q * (out - 1)) / (float)(out - 1);
 }
 
-// bilinear_cpu's work-items are (ox, oy, n), without a flat index's integer divisions.
+// bilinear_cpu: a work-item per run of BILINEAR_RUN output pixels of a row, (run, oy, n). The
+// row's source rows and weight are computed once, and the columns' exact positions are stepped
+// (quotient and remainder of ox * (Wi - 1) by Wo - 1, advanced by those of Wi - 1) without a
+// division: two integer divisions a pixel made the 3-channel image resize (the encoder's first
+// layer, 2 x 544x960 -> 476x840) run at 11 % of the copy bandwidth on a Zen 3.
+#define BILINEAR_RUN 8
 __kernel void bilinear_cpu(__global const store_t* x, int N, int Hi, int Wi, int C,
                            __global store_t* y, int Ho, int Wo, int y_off, int y_ld) {
-  const int ox = get_global_id(0), oy = get_global_id(1), n = get_global_id(2);
-  if (ox >= Wo || oy >= Ho || n >= N) return;
-  const int p = (n * Ho + oy) * Wo + ox;
-  int y0, x0;
-  float ly, lx;
+  const int ox0 = get_global_id(0) * BILINEAR_RUN, oy = get_global_id(1), n = get_global_id(2);
+  if (ox0 >= Wo || oy >= Ho || n >= N) return;
+  int y0;
+  float ly;
   src_align_corners(oy, Hi, Ho, &y0, &ly);
-  src_align_corners(ox, Wi, Wo, &x0, &lx);
-  const int y1 = min(y0 + 1, Hi - 1), x1 = min(x0 + 1, Wi - 1);
+  const int y1 = min(y0 + 1, Hi - 1);
+  // Column position of ox0 and the step per output column (all zero when Wo or Wi is 1, as
+  // src_align_corners).
+  const int den = Wo > 1 && Wi > 1 ? Wo - 1 : 1;
+  const int span = Wo > 1 && Wi > 1 ? Wi - 1 : 0;
+  int q = ox0 * span / den;
+  int r = ox0 * span - q * den;
+  const int dq = span / den, dr = span - dq * den;
   __global const store_t* base = x + (size_t)n * Hi * Wi * C;
-  __global const store_t* p00 = base + ((size_t)y0 * Wi + x0) * C;
-  __global const store_t* p01 = base + ((size_t)y0 * Wi + x1) * C;
-  __global const store_t* p10 = base + ((size_t)y1 * Wi + x0) * C;
-  __global const store_t* p11 = base + ((size_t)y1 * Wi + x1) * C;
-  const float w00 = (1.f - ly) * (1.f - lx), w01 = (1.f - ly) * lx;
-  const float w10 = ly * (1.f - lx), w11 = ly * lx;
-  __global store_t* d = y + (size_t)p * y_ld + y_off;
-  int c = 0;
-  for (; c + 16 <= C; c += 16)
-    storev16(w00 * loadv16(0, p00 + c) + w01 * loadv16(0, p01 + c) + w10 * loadv16(0, p10 + c) +
-                 w11 * loadv16(0, p11 + c),
-             0, d + c);
-  for (; c + 4 <= C; c += 4)
-    storev4(w00 * loadv4(0, p00 + c) + w01 * loadv4(0, p01 + c) + w10 * loadv4(0, p10 + c) +
-                w11 * loadv4(0, p11 + c),
-            0, d + c);
-  for (; c < C; ++c)
-    store1(d, c,
-           w00 * load1(p00, c) + w01 * load1(p01, c) + w10 * load1(p10, c) + w11 * load1(p11, c));
+  __global const store_t* row0 = base + (size_t)y0 * Wi * C;
+  __global const store_t* row1 = base + (size_t)y1 * Wi * C;
+  const int end = min(ox0 + BILINEAR_RUN, Wo);
+  for (int ox = ox0; ox < end; ++ox) {
+    const int x0 = q, x1 = min(q + 1, Wi - 1);
+    const float lx = (float)r / (float)den;
+    __global const store_t* p00 = row0 + (size_t)x0 * C;
+    __global const store_t* p01 = row0 + (size_t)x1 * C;
+    __global const store_t* p10 = row1 + (size_t)x0 * C;
+    __global const store_t* p11 = row1 + (size_t)x1 * C;
+    const float w00 = (1.f - ly) * (1.f - lx), w01 = (1.f - ly) * lx;
+    const float w10 = ly * (1.f - lx), w11 = ly * lx;
+    __global store_t* d = y + ((size_t)(n * Ho + oy) * Wo + ox) * y_ld + y_off;
+#define BILINEAR_TAP1(c) \
+  (w00 * load1(p00, c) + w01 * load1(p01, c) + w10 * load1(p10, c) + w11 * load1(p11, c))
+    if (C == 3) {  // the image: straight-line code, where the channel loop's tail ran 3 times
+      const float r0 = BILINEAR_TAP1(0), r1 = BILINEAR_TAP1(1), r2 = BILINEAR_TAP1(2);
+      store1(d, 0, r0);
+      store1(d, 1, r1);
+      store1(d, 2, r2);
+    } else {
+    int c = 0;
+    for (; c + 16 <= C; c += 16)
+      storev16(w00 * loadv16(0, p00 + c) + w01 * loadv16(0, p01 + c) +
+                   w10 * loadv16(0, p10 + c) + w11 * loadv16(0, p11 + c),
+               0, d + c);
+    for (; c + 4 <= C; c += 4)
+      storev4(w00 * loadv4(0, p00 + c) + w01 * loadv4(0, p01 + c) + w10 * loadv4(0, p10 + c) +
+                  w11 * loadv4(0, p11 + c),
+              0, d + c);
+    for (; c < C; ++c) store1(d, c, BILINEAR_TAP1(c));
+    }
+#undef BILINEAR_TAP1
+    q += dq;
+    r += dr;
+    if (r >= den) {
+      r -= den;
+      ++q;
+    }
+  }
 }
 
 __kernel void bilinear_gpu(__global const store_t* x, int N, int Hi, int Wi, int C,

@@ -54,6 +54,21 @@ inline float range_max(__global const store_t* x, int n) {
 RANGE_SUM_EXP(range_sum_exp, 0)
 RANGE_SUM_EXP(range_sum_exp_weighted, 1)
 
+// One pixel's softmax_pick and soft_argmax results (the per-pixel kernels, and the *_cpu
+// kernels' last, partial block).
+inline float pick_pixel(__global const store_t* xp, int n, int pick) {
+  const float m = range_max(xp, n);
+  float unused;
+  const float s = range_sum_exp(xp, n, m, &unused);
+  return exp_poly(load1(xp, pick) - m) / s;
+}
+inline float soft_argmax_pixel(__global const store_t* xp, int n, float step) {
+  const float m = range_max(xp, n);
+  float t;
+  const float s = range_sum_exp_weighted(xp, n, m, &t);
+  return t / s * step;
+}
+
 __kernel void softmax_range(__global const store_t* x, int x_off, int x_ld, int n,
                             __global store_t* y, int y_off, int y_ld, int pixels) {
   const int p = get_global_id(0);
@@ -73,11 +88,7 @@ __kernel void softmax_pick(__global const store_t* x, int x_off, int x_ld, int n
                            __global store_t* y, int y_off, int y_ld, int pixels) {
   const int p = get_global_id(0);
   if (p >= pixels) return;
-  __global const store_t* xp = x + (size_t)p * x_ld + x_off;
-  const float m = range_max(xp, n);
-  float unused;
-  const float s = range_sum_exp(xp, n, m, &unused);
-  store1(y, (size_t)p * y_ld + y_off, exp_poly(load1(xp, pick) - m) / s);
+  store1(y, (size_t)p * y_ld + y_off, pick_pixel(x + (size_t)p * x_ld + x_off, n, pick));
 }
 
 // softmax_pick_cpu: the same contract as softmax_pick for CPU drivers, 16 pixels a work-item
@@ -93,18 +104,34 @@ inline float16 gather16(__global const store_t* x, size_t ld) {
                    load1(x, 13 * ld), load1(x, 14 * ld), load1(x, 15 * ld));
 }
 
+// The 16 pixels' results, one float each, ld apart.
+inline void scatter16(float16 r, __global store_t* yp, int ld) {
+  store1(yp, 0, r.s0);
+  store1(yp, ld, r.s1);
+  store1(yp, 2 * ld, r.s2);
+  store1(yp, 3 * ld, r.s3);
+  store1(yp, 4 * ld, r.s4);
+  store1(yp, 5 * ld, r.s5);
+  store1(yp, 6 * ld, r.s6);
+  store1(yp, 7 * ld, r.s7);
+  store1(yp, 8 * ld, r.s8);
+  store1(yp, 9 * ld, r.s9);
+  store1(yp, 10 * ld, r.sa);
+  store1(yp, 11 * ld, r.sb);
+  store1(yp, 12 * ld, r.sc);
+  store1(yp, 13 * ld, r.sd);
+  store1(yp, 14 * ld, r.se);
+  store1(yp, 15 * ld, r.sf);
+}
+
 __kernel void softmax_pick_cpu(__global const store_t* x, int x_off, int x_ld, int n, int pick,
                                __global store_t* y, int y_off, int y_ld, int pixels) {
   const int p0 = get_global_id(0) * PICK_PIXELS;
   if (p0 >= pixels) return;
   __global const store_t* xp = x + (size_t)p0 * x_ld + x_off;
   if (p0 + PICK_PIXELS > pixels) {
-    for (int p = p0; p < pixels; ++p, xp += x_ld) {
-      const float m = range_max(xp, n);
-      float unused;
-      const float s = range_sum_exp(xp, n, m, &unused);
-      store1(y, (size_t)p * y_ld + y_off, exp_poly(load1(xp, pick) - m) / s);
-    }
+    for (int p = p0; p < pixels; ++p, xp += x_ld)
+      store1(y, (size_t)p * y_ld + y_off, pick_pixel(xp, n, pick));
     return;
   }
   float16 m = gather16(xp, x_ld);
@@ -117,31 +144,49 @@ __kernel void softmax_pick_cpu(__global const store_t* x, int x_off, int x_ld, i
   }
   const float16 r = picked / s;
   __global store_t* yp = y + (size_t)p0 * y_ld + y_off;
-  store1(yp, 0, r.s0);
-  store1(yp, y_ld, r.s1);
-  store1(yp, 2 * y_ld, r.s2);
-  store1(yp, 3 * y_ld, r.s3);
-  store1(yp, 4 * y_ld, r.s4);
-  store1(yp, 5 * y_ld, r.s5);
-  store1(yp, 6 * y_ld, r.s6);
-  store1(yp, 7 * y_ld, r.s7);
-  store1(yp, 8 * y_ld, r.s8);
-  store1(yp, 9 * y_ld, r.s9);
-  store1(yp, 10 * y_ld, r.sa);
-  store1(yp, 11 * y_ld, r.sb);
-  store1(yp, 12 * y_ld, r.sc);
-  store1(yp, 13 * y_ld, r.sd);
-  store1(yp, 14 * y_ld, r.se);
-  store1(yp, 15 * y_ld, r.sf);
+  scatter16(r, yp, y_ld);
 }
 
 __kernel void soft_argmax(__global const store_t* x, int x_off, int x_ld, int n, float step,
                           __global store_t* y, int y_off, int y_ld, int pixels) {
   const int p = get_global_id(0);
   if (p >= pixels) return;
-  __global const store_t* xp = x + (size_t)p * x_ld + x_off;
-  const float m = range_max(xp, n);
-  float t;
-  const float s = range_sum_exp_weighted(xp, n, m, &t);
-  store1(y, (size_t)p * y_ld + y_off, t / s * step);
+  store1(y, (size_t)p * y_ld + y_off, soft_argmax_pixel(x + (size_t)p * x_ld + x_off, n, step));
+}
+
+// soft_argmax_cpu: soft_argmax's contract for CPU drivers, 16 pixels a work-item vectorised
+// across the pixels like softmax_pick_cpu: bin j of the 16 pixels is gathered into one float16
+// (kept in a private array for the second pass, up to SOFT_ARGMAX_KEPT bins; more are gathered
+// again), so that every exponential fills its lanes and no horizontal reduction remains. Per
+// pixel, the 41 bins were two float16, two float4 and one scalar exponential plus three
+// horizontal sums and a maximum: 6 GB/s, 20 % of the copy bandwidth on a Zen 3 (waft-bench-ops
+// memory). The last, partial block takes soft_argmax's per-pixel path.
+#define SOFT_ARGMAX_KEPT 64
+__kernel void soft_argmax_cpu(__global const store_t* x, int x_off, int x_ld, int n, float step,
+                              __global store_t* y, int y_off, int y_ld, int pixels) {
+  const int p0 = get_global_id(0) * PICK_PIXELS;
+  if (p0 >= pixels) return;
+  __global const store_t* xp = x + (size_t)p0 * x_ld + x_off;
+  if (p0 + PICK_PIXELS > pixels) {
+    for (int p = p0; p < pixels; ++p, xp += x_ld)
+      store1(y, (size_t)p * y_ld + y_off, soft_argmax_pixel(xp, n, step));
+    return;
+  }
+  float16 kept[SOFT_ARGMAX_KEPT];
+  float16 m = (float16)(-INFINITY);
+  for (int j = 0; j < n; ++j) {
+    const float16 v = gather16(xp + j, x_ld);
+    if (j < SOFT_ARGMAX_KEPT) kept[j] = v;
+    m = fmax(m, v);
+  }
+  float16 s = (float16)(0.0f), t = (float16)(0.0f);
+  for (int j = 0; j < n; ++j) {
+    const float16 v = j < SOFT_ARGMAX_KEPT ? kept[j] : gather16(xp + j, x_ld);
+    const float16 e = exp16_poly(v - m);
+    s += e;
+    t = fma(e, (float16)((float)j), t);
+  }
+  const float16 r = t / s * step;
+  __global store_t* yp = y + (size_t)p0 * y_ld + y_off;
+  scatter16(r, yp, y_ld);
 }

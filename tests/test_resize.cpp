@@ -88,6 +88,8 @@ TEST_CASE("resize: bilinear align_corners=True, shapes and edges, both variants"
       {{1, 1, 10, 48}, 3, 19},    // a single input row enlarged
       {{2, 6, 4, 3}, 1, 1},       // out == 1: src = 0
       {{1, 32, 48, 48}, 14, 21},  // one moderately sized case
+      {{1, 3, 1, 2}, 4, 9},       // a single input column enlarged (no column step)
+      {{1, 2, 120, 3}, 2, 105},   // 120 -> 105 as 960 -> 840: runs of 8 stepping past whole columns
   };
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
     for (const Case& k : cases) {

@@ -117,3 +117,32 @@ TEST_CASE("softmax: soft-argmax over 41 bins and the uncertainty pick") {
         test::check_close(g.read(u1), ru1, 1e-6, 1e-5, "softmax pick 3 of [5,9)" + tag);
       }
 }
+
+TEST_CASE("softmax: soft-argmax over more bins than soft_argmax_cpu keeps between its passes") {
+  // SOFT_ARGMAX_KEPT = 64 in kernels/softmax.cl: bins past it are gathered again in the second
+  // pass. 80 bins over channels [3, 83) of 86; 35 pixels: two whole blocks of 16 and a cut one.
+  const int bins = 80;
+  const Shape s{1, 5, 7, 86};
+  for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
+    for (const Logits& lg : kRanges) {
+      Graph g(test::device(), test::graph_options());
+      Tuning tu = g.tuning();
+      tu.conv = st;
+      g.set_tuning(tu);
+      const TensorId x = g.input("x", s);
+      const TensorId d = ops::soft_argmax(g, "disp", x, 2.5f, {3, bins});
+      g.mark_output(d);
+      const auto xv = test::random_vector(s.numel(), 65, lg.lo, lg.hi);
+      test::run_graph(g, {{x, xv}});
+      std::vector<float> rd(s.pixels());
+      for (size_t p = 0; p < s.pixels(); ++p) {
+        const auto e = softmax_ref(xv, p, s.c, 3, bins);
+        double acc = 0;
+        for (int j = 0; j < bins; ++j) acc += e[j] * j * 2.5;
+        rd[p] = float(acc);
+      }
+      test::check_close(
+          g.read(d), rd, 2e-5, 2e-6,
+          std::string("soft-argmax 80 bins ") + style_name(st) + " logits " + lg.what);
+    }
+}

@@ -9,7 +9,8 @@ namespace waft::ops {
 namespace {
 
 constexpr size_t kGroup = 64;     // fixed: PoCL compiles one work-group function per local size
-constexpr size_t kRowGroup = 16;  // bilinear_cpu: pixels of a row per work-group
+constexpr size_t kRowGroup = 16;  // bilinear_cpu: runs of a row per work-group
+constexpr int kBilinearRun = 8;   // BILINEAR_RUN in kernels/resize.cl: output pixels a work-item
 
 // Resolves a PixelGrid against a tensor's shape and checks that it fits.
 PixelGrid resolve(PixelGrid v, const Shape& s, const std::string& name, const std::string& what) {
@@ -56,7 +57,7 @@ void resize_bilinear_into(Graph& g, const std::string& name, TensorId x, TensorI
                Arg::integer(os.c)};
   const size_t pixels = size_t(os.n) * os.h * os.w;
   if (cpu) {
-    row_launch(node, size_t(os.w), size_t(os.h), size_t(os.n), kRowGroup);
+    row_launch(node, size_t(ceil_div(os.w, kBilinearRun)), size_t(os.h), size_t(os.n), kRowGroup);
   } else {
     node.global = {round_up(pixels * xs.c, kGroup)};
     node.local = {kGroup};

@@ -6,8 +6,9 @@ namespace waft::ops {
 
 namespace {
 
-constexpr size_t kGroup = 64;    // fixed: PoCL compiles one work-group function per local size
-constexpr int kPickPixels = 16;  // PICK_PIXELS in kernels/softmax.cl
+constexpr size_t kGroup = 64;  // fixed: PoCL compiles one work-group function per local size
+constexpr int kPickPixels =
+    16;  // PICK_PIXELS in kernels/softmax.cl (softmax_pick_cpu, soft_argmax_cpu)
 
 // The common part of the three kernels: validated shapes and the node skeleton.
 NodeDesc reduction_node(Graph& g, const std::string& name, const char* op, const char* kernel,
@@ -104,6 +105,10 @@ void soft_argmax_into(Graph& g, const std::string& name, TensorId logits, Channe
   NodeDesc node =
       reduction_node(g, name, "soft_argmax", "soft_argmax", logits, r, count, out, out_channel, 1);
   const Shape xs = g.shape(logits);
+  if (g.tuning().conv == KernelStyle::CPU) {  // 16 pixels a work-item (kernels/softmax.cl)
+    node.kernel = "soft_argmax_cpu";
+    node.global = {round_up(size_t(ceil_div(int(xs.pixels()), kPickPixels)), kGroup)};
+  }
   node.args = {Arg::in(logits),
                Arg::integer(r.offset),
                Arg::integer(xs.c),

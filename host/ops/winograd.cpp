@@ -77,10 +77,6 @@ int winograd_run_tiles(int tiles_x, int max_rows) {
   return best;
 }
 
-bool winograd_size_valid(int m) {
-  return m == 2 || m == 4 || m == 6;
-}
-
 int winograd_alpha2(int m) {
   if (!winograd_size_valid(m))
     throw Error("winograd: F(m x m, 3x3) needs m = 2, 4 or 6, got " + std::to_string(m));
@@ -102,25 +98,40 @@ std::vector<float> winograd_transform_weight(const std::vector<float>& w, int co
   const std::vector<double> G = winograd_g(m);
   const size_t cn = 16 * nv, k16 = c16(cin), blocks = ceil_div(cout, int(cn));
   std::vector<float> u(blocks * a2 * k16 * cn, 0.f);
-  for (int o = 0; o < cout; ++o)
+  // Per (block of cn outputs, input channel): the block's cn kernels side by side, so that every
+  // step below is a loop over contiguous outputs (vectorised) and U is written in its own order.
+  // (Output by output, the scattered writes and scalar double steps made this transform most of
+  // a graph build: DAv2S-4 at 544x960 with F(6x6), 723 ms against 138 ms without Winograd.) The
+  // arithmetic and its order per value are as before: t = G g, then U = t G^T, in double.
+  std::vector<double> gb(9 * cn), t(size_t(alpha) * 3 * cn);
+  for (size_t blk = 0; blk < blocks; ++blk) {
+    const int o0 = int(blk * cn), no = std::min(int(cn), cout - o0);
     for (int ci = 0; ci < cin; ++ci) {
-      const float* g = &w[(size_t(o) * cin + ci) * 9];
-      // t = G g (alpha x 3), then U = t G^T (alpha x alpha), in double.
-      double t[8][3];
+      std::fill(gb.begin(), gb.end(), 0.0);
+      for (int o = 0; o < no; ++o) {
+        const float* g = &w[(size_t(o0 + o) * cin + ci) * 9];
+        for (int k = 0; k < 9; ++k) gb[k * cn + o] = g[k];
+      }
+      // t[i][kx][o] = sum_ky G[i][ky] g[ky][kx][o]
       for (int i = 0; i < alpha; ++i)
         for (int kx = 0; kx < 3; ++kx) {
-          double s = 0;
-          for (int ky = 0; ky < 3; ++ky) s += G[i * 3 + ky] * g[ky * 3 + kx];
-          t[i][kx] = s;
+          double* ti = &t[(size_t(i) * 3 + kx) * cn];
+          const double g0 = G[i * 3], g1 = G[i * 3 + 1], g2 = G[i * 3 + 2];
+          const double *r0 = &gb[kx * cn], *r1 = &gb[(3 + kx) * cn], *r2 = &gb[(6 + kx) * cn];
+          for (size_t o = 0; o < cn; ++o) ti[o] = ((0.0 + g0 * r0[o]) + g1 * r1[o]) + g2 * r2[o];
         }
+      // U[i][j][o] = sum_kx t[i][kx][o] G[j][kx]
       for (int i = 0; i < alpha; ++i)
         for (int j = 0; j < alpha; ++j) {
-          double s = 0;
-          for (int kx = 0; kx < 3; ++kx) s += t[i][kx] * G[j * 3 + kx];
-          const size_t xi = size_t(i) * alpha + j;
-          u[((o / cn * a2 + xi) * k16 + ci) * cn + o % cn] = static_cast<float>(s);
+          const double h0 = G[j * 3], h1 = G[j * 3 + 1], h2 = G[j * 3 + 2];
+          const double* t0 = &t[(size_t(i) * 3) * cn];
+          const double *t1 = t0 + cn, *t2 = t0 + 2 * cn;
+          float* dst = &u[((blk * a2 + size_t(i) * alpha + j) * k16 + ci) * cn];
+          for (size_t o = 0; o < cn; ++o)
+            dst[o] = static_cast<float>(((0.0 + t0[o] * h0) + t1[o] * h1) + t2[o] * h2);
         }
     }
+  }
   return u;
 }
 

@@ -545,6 +545,13 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
     g.mark_output(ops::resize_bilinear(g, "up", x, H, W));
     fill(g, x, -1, 1, 6);
   });
+  // The encoder's first layer: the padded pair (3 channels, at twice this map) resized to the
+  // 14/16 grid, 2H x 2W -> 14(2H/16) x 14(2W/16).
+  add_case("bilinear 2 x " + full + "x3 -> 14/16", [&](Graph& g) {
+    const TensorId x = g.input("x", Shape{2, 2 * H, 2 * W, 3});
+    g.mark_output(ops::resize_bilinear(g, "resize14", x, 14 * (2 * H / 16), 14 * (2 * W / 16)));
+    fill(g, x, -2, 2, 16);
+  });
   add_case("copy3d 2 x " + map + "x" + std::to_string(C) + " -> side by side", [&](Graph& g) {
     const TensorId x = g.input("x", Shape{2, H, W, C});
     const TensorId y = g.tensor("y", Shape{1, H, W, 2 * C});
@@ -563,7 +570,7 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
         dv[size_t(y) * W + x] = 5.f + 30.f * x / W + std::sin(0.1f * (x + y));
     g.write(d, dv);
   });
-  for (int cc : {1, 41})
+  for (int cc : {1, 4, 41})
     add_case("convex_upsample " + map + "x" + std::to_string(cc) + " -> " + full, [&](Graph& g) {
       const TensorId x = g.input("x", Shape{1, H, W, cc}), m = g.input("m", Shape{1, H, W, 36});
       g.mark_output(ops::convex_upsample(g, "up", x, m, {0.25f, 1.f}));
@@ -707,7 +714,7 @@ int main(int argc, char** argv) {
         }
       } else if (a == "--winograd") {
         o.winograd = to_int(value());
-        if (!ops::winograd_size_valid(o.winograd)) throw Error("--winograd expects 2, 4 or 6");
+        if (!winograd_size_valid(o.winograd)) throw Error("--winograd expects 2, 4 or 6");
       } else if (!a.empty() && a[0] == '-') {
         throw Error("unknown option '" + a + "'");
       } else {

@@ -64,11 +64,15 @@ Tuning Tuning::for_device(const DeviceInfo& info) {
   // WAFT_WINOGRAD=0|2|4|6: stride-1 3x3 convolutions direct or through F(m x m, 3x3).
   if (const char* v = std::getenv("WAFT_WINOGRAD"); v && *v) {
     const std::string x(v);
-    if (x != "0" && x != "2" && x != "4" && x != "6")
+    if (x.size() != 1 || (x != "0" && !winograd_size_valid(x[0] - '0')))
       throw Error("WAFT_WINOGRAD='" + x + "': expected 0, 2, 4 or 6");
-    t.conv_winograd = std::stoi(x);
+    t.conv_winograd = x[0] - '0';
   }
   return t;
+}
+
+bool winograd_size_valid(int m) {
+  return m == 2 || m == 4 || m == 6;
 }
 
 std::string GemmTile::str() const {

@@ -27,6 +27,10 @@ struct GemmTile {
   }
 };
 
+// Whether kernels/winograd.cl has F(m x m, 3x3): m = 2, 4 or 6 (the one list of them: the
+// WAFT_WINOGRAD setting, the ops' support checks, the stored choice and waft-bench-ops use it).
+bool winograd_size_valid(int m);
+
 struct Tuning {
   // GEMM, 1x1 convolutions and everything built on the same micro-kernel.
   KernelStyle gemm = KernelStyle::CPU;

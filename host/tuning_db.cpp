@@ -63,7 +63,19 @@ std::string describe_choice(const nlohmann::json& v) {
                   v.value("heuristic", std::string("?")).c_str(), v.value("heuristic_ms", 0.0));
   else
     buf[0] = 0;
-  return what + buf;
+  what += buf;
+  // The other candidates' times, where the tuner kept them (the Winograd entry).
+  if (v.contains("candidates_ms") && v.at("candidates_ms").is_object()) {
+    std::string all;
+    for (auto it = v.at("candidates_ms").begin(); it != v.at("candidates_ms").end(); ++it) {
+      if (!it.value().is_number()) continue;
+      std::snprintf(buf, sizeof buf, "%s%s %.3g ms", all.empty() ? "" : ", ", it.key().c_str(),
+                    it.value().get<double>());
+      all += buf;
+    }
+    if (!all.empty()) what += " [measured: " + all + "]";
+  }
+  return what;
 }
 
 std::string device_hardware(const DeviceInfo& info) {

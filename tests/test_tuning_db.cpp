@@ -68,3 +68,25 @@ TEST_CASE("tuning db: choices stored on one machine are not found on another of 
   CHECK_FALSE(zen1.find("gemm", "n=1152 k=384").has_value());
   fs::remove_all(dir);
 }
+
+TEST_CASE("tuning db: a choice's description lists every candidate's time the tuner kept") {
+  // The Winograd tuner's entry (host/ops/conv2d.cpp tune_winograd): choice, its time, the
+  // heuristic's, and every candidate's under candidates_ms.
+  const nlohmann::json w = {
+      {"m", 6},
+      {"choice", "F(6x6,3x3)"},
+      {"ms", 2.5},
+      {"heuristic", "direct"},
+      {"heuristic_ms", 7.25},
+      {"candidates_ms", {{"direct", 7.25}, {"F(6x6,3x3)", 2.5}, {"F(4x4,3x3)", 2.75}}}};
+  CHECK(describe_choice(w) ==
+        "F(6x6,3x3) (2.5 ms; heuristic direct 7.25 ms) [measured: F(4x4,3x3) 2.75 ms, "
+        "F(6x6,3x3) 2.5 ms, direct 7.25 ms]");
+  // Entries without it (the GEMM's, and Winograd entries stored before) as before.
+  const nlohmann::json gm = {
+      {"rows", 6}, {"col_vectors", 1}, {"ms", 9.5}, {"heuristic", "6x16"}, {"heuristic_ms", 9.5}};
+  CHECK(describe_choice(gm) == "6x16 (9.5 ms; heuristic 6x16 9.5 ms)");
+  nlohmann::json old = w;
+  old.erase("candidates_ms");
+  CHECK(describe_choice(old) == "F(6x6,3x3) (2.5 ms; heuristic direct 7.25 ms)");
+}

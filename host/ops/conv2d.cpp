@@ -62,16 +62,28 @@ int tune_winograd(Graph& g) {
   const double best_ms = ms[pick];
   const double secs =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  const std::string choice =
-      best ? "F(" + std::to_string(best) + "x" + std::to_string(best) + ",3x3)" : "direct";
-  std::cerr << " " << choice << " (" << best_ms << " ms; direct " << direct_ms << " ms; " << secs
-            << " s)\n";
+  const auto name = [](int m) {
+    return m ? "F(" + std::to_string(m) + "x" + std::to_string(m) + ",3x3)" : std::string("direct");
+  };
+  const std::string choice = name(best);
+  // Every candidate's time is kept beside the choice (F(6x6) against F(4x4) as well as direct),
+  // so that a table entry shows by how much the choice passed the others.
+  nlohmann::json all = nlohmann::json::object();
+  std::string others;
+  for (size_t i = 0; i < sizes.size(); ++i) {
+    all[name(sizes[i])] = ms[i];
+    if (i != pick && sizes[i] != 0)
+      others += "; " + name(sizes[i]) + " " + std::to_string(ms[i]) + " ms";
+  }
+  std::cerr << " " << choice << " (" << best_ms << " ms; direct " << direct_ms << " ms" << others
+            << "; " << secs << " s)\n";
   db.store("winograd", kWinogradKey,
            {{"m", best},
             {"choice", choice},
             {"ms", best_ms},
             {"heuristic", "direct"},
-            {"heuristic_ms", direct_ms}});
+            {"heuristic_ms", direct_ms},
+            {"candidates_ms", all}});
   return best;
 }
 

@@ -12,11 +12,12 @@
 // applied along columns first and then along rows. The integer index is limited to in - 1 and the
 // fraction to [0, 1] (PyTorch's guard, inactive for the pos-embed ratios).
 //
-// Variants: *_cpu: a work-item per output pixel, vectorised over channels (float16, float4, then
-// scalars); *_gpu: a work-item per output element, channel fastest (neighbouring work-items read
-// and write neighbouring addresses). Outputs are written at channel offset y_off of a tensor
-// with y_ld channels; the bicubic kernels also take a pixel offset and a per-batch pixel stride
-// on both sides (a grid stored inside a token sequence).
+// Variants: *_cpu: a work-item per output pixel (bilinear_cpu: per run of 8 pixels of a row),
+// vectorised over channels (float16, float4, then scalars); *_gpu: a work-item per output
+// element, channel fastest (neighbouring work-items read and write neighbouring addresses).
+// Outputs are written at channel offset y_off of a tensor with y_ld channels; the bicubic kernels
+// also take a pixel offset and a per-batch pixel stride on both sides (a grid stored inside a
+// token sequence).
 
 // Exact align_corners=True source position of output index d: index i0 and fraction l.
 inline void src_align_corners(int d, int in, int out, int* i0, float* l) {
@@ -74,16 +75,16 @@ __kernel void bilinear_cpu(__global const store_t* x, int N, int Hi, int Wi, int
       store1(d, 1, r1);
       store1(d, 2, r2);
     } else {
-    int c = 0;
-    for (; c + 16 <= C; c += 16)
-      storev16(w00 * loadv16(0, p00 + c) + w01 * loadv16(0, p01 + c) +
-                   w10 * loadv16(0, p10 + c) + w11 * loadv16(0, p11 + c),
-               0, d + c);
-    for (; c + 4 <= C; c += 4)
-      storev4(w00 * loadv4(0, p00 + c) + w01 * loadv4(0, p01 + c) + w10 * loadv4(0, p10 + c) +
-                  w11 * loadv4(0, p11 + c),
-              0, d + c);
-    for (; c < C; ++c) store1(d, c, BILINEAR_TAP1(c));
+      int c = 0;
+      for (; c + 16 <= C; c += 16)
+        storev16(w00 * loadv16(0, p00 + c) + w01 * loadv16(0, p01 + c) +
+                     w10 * loadv16(0, p10 + c) + w11 * loadv16(0, p11 + c),
+                 0, d + c);
+      for (; c + 4 <= C; c += 4)
+        storev4(w00 * loadv4(0, p00 + c) + w01 * loadv4(0, p01 + c) +
+                    w10 * loadv4(0, p10 + c) + w11 * loadv4(0, p11 + c),
+                0, d + c);
+      for (; c < C; ++c) store1(d, c, BILINEAR_TAP1(c));
     }
 #undef BILINEAR_TAP1
     q += dq;

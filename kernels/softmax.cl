@@ -5,11 +5,11 @@
 //    output: softmax over info[0:2], channel 0);
 //  - soft_argmax:   y[p, y_off] = sum_j softmax(...)[j] * j * step (the classification step's
 //    disparity, step = (MAX_DISP/2)/(bins-1)).
-// One work-item per pixel; the range is walked in float16 and float4 chunks with a scalar tail
-// (41 bins = 2 x 16 + 2 x 4 + 1), so that exp runs vectorised on CPU drivers (PoCL's scalar exp
-// in a per-work-item loop cost ~7 ns each); exp is exp*_poly (kernels/common.cl), without the
-// special cases of PoCL's. The same kernels serve GPUs: the ranges are short and each pixel's
-// values share cache lines.
+// One work-item per pixel (the *_cpu variants below: 16 pixels); the range is walked in float16
+// and float4 chunks with a scalar tail (41 bins = 2 x 16 + 2 x 4 + 1), so that exp runs
+// vectorised on CPU drivers (PoCL's scalar exp in a per-work-item loop cost ~7 ns each); exp is
+// exp*_poly (kernels/common.cl), without the special cases of PoCL's. The same kernels serve
+// GPUs: the ranges are short and each pixel's values share cache lines.
 
 inline float range_max(__global const store_t* x, int n) {
   float16 m16 = (float16)(-INFINITY);

@@ -109,21 +109,28 @@ TEST_CASE("resize: bilinear align_corners=True, shapes and edges, both variants"
 }
 
 TEST_CASE("resize: bilinear into a channel offset keeps the other channels") {
-  for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled}) {
-    Graph g(test::device(), test::graph_options());
-    set_style(g, st);
-    const Shape in{2, 7, 5, 19};
-    const TensorId x = g.input("x", in);
-    const TensorId out = g.input("out", Shape{2, 13, 9, 40});
-    g.mark_output(out);
-    ops::resize_bilinear_into(g, "up", x, out, 17);
-    const auto xv = test::random_vector(in.numel(), 32);
-    auto ref = test::random_vector(g.shape(out).numel(), 33);
-    test::run_graph(g, {{x, xv}, {out, ref}});
-    bilinear_ref(xv, in, 13, 9, ref, 17, 40);
-    test::check_close(g.read(out), ref, 2e-6, 1e-6,
-                      std::string("bilinear into offset 17 of 40 ") + style_name(st));
-  }
+  // 19 channels at 17 of 40; 3 (bilinear_cpu's image path) at 3 of 6, as the encoder's resize
+  // writes the pair side by side.
+  struct Case {
+    int c, off, ld;
+  };
+  for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
+    for (const Case& k : {Case{19, 17, 40}, Case{3, 3, 6}}) {
+      Graph g(test::device(), test::graph_options());
+      set_style(g, st);
+      const Shape in{2, 7, 5, k.c};
+      const TensorId x = g.input("x", in);
+      const TensorId out = g.input("out", Shape{2, 13, 9, k.ld});
+      g.mark_output(out);
+      ops::resize_bilinear_into(g, "up", x, out, k.off);
+      const auto xv = test::random_vector(in.numel(), 32);
+      auto ref = test::random_vector(g.shape(out).numel(), 33);
+      test::run_graph(g, {{x, xv}, {out, ref}});
+      bilinear_ref(xv, in, 13, 9, ref, k.off, k.ld);
+      test::check_close(g.read(out), ref, 2e-6, 1e-6,
+                        "bilinear into offset " + std::to_string(k.off) + " of " +
+                            std::to_string(k.ld) + " " + style_name(st));
+    }
 }
 
 TEST_CASE("resize: bicubic pos-embed (37x37 -> h x w, ratio 37/(h+0.1)), both variants") {
@@ -171,4 +178,13 @@ TEST_CASE("resize: bicubic between grids stored inside token sequences") {
     test::check_close(g.read(out), ref, 3e-6, 1e-6,
                       std::string("bicubic token grids ") + style_name(st));
   }
+}
+
+TEST_CASE("resize: bilinear refuses sizes whose exact positions overflow the kernel's int") {
+  // out_w * (in_w - 1) = 50001 * 49999 > 2^31: an error naming the node, before any launch.
+  Graph g(test::device(), test::graph_options());
+  const TensorId x = g.input("x", Shape{1, 1, 50000, 1});
+  CHECK_THROWS_WITH_AS(ops::resize_bilinear(g, "wide", x, 1, 50001),
+                       doctest::Contains("too large for the kernel's integer positions"), Error);
+  CHECK_NOTHROW(ops::resize_bilinear(g, "fits", x, 1, 40000));
 }

@@ -82,8 +82,8 @@ TEST_CASE("softmax: in place") {
 TEST_CASE("softmax: soft-argmax over 41 bins and the uncertainty pick") {
   const int bins = 41;
   const float step = ops::soft_argmax_step(800.0 / 2, bins);  // MAX_DISP/2 at half resolution
-  // Both variants of softmax_pick: 1, 126 and 527 pixels, the CPU one's blocks of 16 whole and
-  // cut.
+  // Both variants of soft_argmax and softmax_pick: 1, 126 and 527 pixels, the CPU ones' blocks of
+  // 16 whole and cut.
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
     for (const Logits& lg : kRanges)
       for (Shape s : {Shape{1, 1, 1, bins}, Shape{2, 9, 7, bins}, Shape{1, 17, 31, bins}}) {
@@ -130,16 +130,19 @@ TEST_CASE("softmax: soft-argmax over more bins than soft_argmax_cpu keeps betwee
       tu.conv = st;
       g.set_tuning(tu);
       const TensorId x = g.input("x", s);
-      const TensorId d = ops::soft_argmax(g, "disp", x, 2.5f, {3, bins});
+      // Into channel 1 of a 3-channel tensor: the results land ld = 3 apart, the other channels
+      // keep their values.
+      const TensorId d = g.input("d", Shape{s.n, s.h, s.w, 3});
+      ops::soft_argmax_into(g, "disp", x, {3, bins}, 2.5f, d, 1);
       g.mark_output(d);
       const auto xv = test::random_vector(s.numel(), 65, lg.lo, lg.hi);
-      test::run_graph(g, {{x, xv}});
-      std::vector<float> rd(s.pixels());
+      auto rd = test::random_vector(s.pixels() * 3, 66);
+      test::run_graph(g, {{x, xv}, {d, rd}});
       for (size_t p = 0; p < s.pixels(); ++p) {
         const auto e = softmax_ref(xv, p, s.c, 3, bins);
         double acc = 0;
         for (int j = 0; j < bins; ++j) acc += e[j] * j * 2.5;
-        rd[p] = float(acc);
+        rd[p * 3 + 1] = float(acc);
       }
       test::check_close(
           g.read(d), rd, 2e-5, 2e-6,

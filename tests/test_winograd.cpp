@@ -22,6 +22,7 @@
 // 2.6x and stayed within 53 % of their unchanged tolerances; with WAFT_WINOGRAD=6 (2026-12-18,
 // tiny-s and tiny-a) within 61 % (direct: 22 %, F(4,3): 35 %), a median 1.17x F(4,3)'s.
 #include <cmath>
+#include <cstring>
 
 #include "host/ops/conv2d.hpp"
 #include "host/ops/winograd.hpp"
@@ -225,4 +226,37 @@ TEST_CASE("winograd: tiles a run, the fewest computed past the row's end") {
 TEST_CASE("winograd: weight transform errors are reported") {
   CHECK_THROWS_AS(ops::winograd_alpha2(3), Error);
   CHECK_THROWS_AS(ops::winograd_transform_weight(std::vector<float>(10), 2, 2, 4, 1), Error);
+}
+
+TEST_CASE("winograd: weight transform against U = G g G^T element by element, with its packing") {
+  // The plain definition, one kernel at a time, in double and in the transform's order (t = G g,
+  // then U = t G^T, each sum from 0 in index order), so the packed values must match bit for
+  // bit; every other entry (input channels past cin, outputs past cout) must be zero.
+  for (int m : {2, 4, 6})
+    for (int nv : {1, 2, 3})
+      for (auto [cout, cin] : {std::pair{48, 48}, std::pair{37, 5}, std::pair{1, 17}}) {
+        const int alpha = m + 2, a2 = alpha * alpha, cn = 16 * nv, k16 = (cin + 15) / 16 * 16;
+        const int blocks = (cout + cn - 1) / cn;
+        const auto w = test::random_vector(size_t(cout) * cin * 9, 70 + m * 3 + nv);
+        const std::vector<float> u = ops::winograd_transform_weight(w, cout, cin, m, nv);
+        REQUIRE(u.size() == size_t(blocks) * a2 * k16 * cn);
+        const std::vector<double> G = ops::winograd_g(m);
+        std::vector<float> ref(u.size(), 0.f);
+        for (int o = 0; o < cout; ++o)
+          for (int ci = 0; ci < cin; ++ci) {
+            const float* g = &w[(size_t(o) * cin + ci) * 9];
+            for (int i = 0; i < alpha; ++i)
+              for (int j = 0; j < alpha; ++j) {
+                double uij = 0;
+                for (int kx = 0; kx < 3; ++kx) {
+                  double t = 0;
+                  for (int ky = 0; ky < 3; ++ky) t += G[i * 3 + ky] * g[ky * 3 + kx];
+                  uij += t * G[j * 3 + kx];
+                }
+                ref[((size_t(o / cn) * a2 + i * alpha + j) * k16 + ci) * cn + o % cn] = float(uij);
+              }
+          }
+        INFO("m=" << m << " nv=" << nv << " cout=" << cout << " cin=" << cin);
+        CHECK(std::memcmp(u.data(), ref.data(), u.size() * sizeof(float)) == 0);
+      }
 }

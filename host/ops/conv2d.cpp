@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <iostream>
+#include <sstream>
 
 #include "host/ops/winograd.hpp"
 
@@ -69,14 +70,13 @@ int tune_winograd(Graph& g) {
   // Every candidate's time is kept beside the choice (F(6x6) against F(4x4) as well as direct),
   // so that a table entry shows by how much the choice passed the others.
   nlohmann::json all = nlohmann::json::object();
-  std::string others;
+  std::ostringstream others;  // formatted as the other times on the line
   for (size_t i = 0; i < sizes.size(); ++i) {
     all[name(sizes[i])] = ms[i];
-    if (i != pick && sizes[i] != 0)
-      others += "; " + name(sizes[i]) + " " + std::to_string(ms[i]) + " ms";
+    if (i != pick && sizes[i] != 0) others << "; " << name(sizes[i]) << " " << ms[i] << " ms";
   }
-  std::cerr << " " << choice << " (" << best_ms << " ms; direct " << direct_ms << " ms" << others
-            << "; " << secs << " s)\n";
+  std::cerr << " " << choice << " (" << best_ms << " ms; direct " << direct_ms << " ms"
+            << others.str() << "; " << secs << " s)\n";
   db.store("winograd", kWinogradKey,
            {{"m", best},
             {"choice", choice},

@@ -1,6 +1,7 @@
 #include "host/ops/resize.hpp"
 
 #include <algorithm>
+#include <climits>
 
 #include "host/ops/channels.hpp"
 
@@ -46,6 +47,11 @@ void resize_bilinear_into(Graph& g, const std::string& name, TensorId x, TensorI
               std::to_string(out_channel_offset + xs.c) + ") exceed output " + os.str());
   require(x != out, "resize_bilinear", name, "cannot resize in place");
   require_int_range(std::max(xs.numel(), os.numel()), "resize_bilinear", name);
+  // The exact source positions multiply an output index by the input extent less one in int.
+  require(static_cast<long long>(os.h) * std::max(xs.h - 1, 0) <= INT_MAX &&
+              static_cast<long long>(os.w) * std::max(xs.w - 1, 0) <= INT_MAX,
+          "resize_bilinear", name,
+          xs.str() + " -> " + os.str() + " is too large for the kernel's integer positions");
   const bool cpu = g.tuning().conv == KernelStyle::CPU;
   NodeDesc node;
   node.name = name;

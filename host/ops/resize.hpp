@@ -1,5 +1,6 @@
 // Resampling of channels-last maps (kernels/resize.cl). The variant follows Tuning::conv (CPU: a
-// work-item per output pixel, vectorised over channels; Tiled/GPU: a work-item per element).
+// work-item per output pixel or, bilinear, per run of 8 pixels of a row, vectorised over
+// channels; Tiled/GPU: a work-item per element).
 #pragma once
 
 #include "host/ops/op_util.hpp"

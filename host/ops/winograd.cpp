@@ -38,6 +38,8 @@ size_t scratch_budget(Graph& g) {
   return local ? std::min<size_t>(kScratchBudget, local) : kScratchBudget;
 }
 
+}  // namespace
+
 // G of F(m x m, 3x3) (alpha x 3), from the Toom-Cook construction on the points of
 // kernels/winograd.cl's B^T and A^T: row j of a finite point p_j is (1, p_j, p_j^2) /
 // prod_{l != j} (p_j - p_l), the last (infinity) (0, 0, 1). F(2) and F(4) as in Lavin & Gray.
@@ -61,8 +63,6 @@ std::vector<double> winograd_g(int m) {
           0,        0,         1};
   // clang-format on
 }
-
-}  // namespace
 
 int winograd_run_tiles(int tiles_x, int max_rows) {
   // A run always computes its RM tiles (the GEMM rows past the row's end are thrown away), so a

@@ -26,6 +26,9 @@ int winograd_alpha2(int m);
 // per-work-item scratch fits the local memory) and the graph's kernels are CPU-style.
 bool winograd_supported(Graph& g, int cin, int m);
 
+// G of F(m x m, 3x3), alpha x 3 row-major (alpha = m + 2), in double.
+std::vector<double> winograd_g(int m);
+
 // PyTorch [cout, cin, 3, 3] -> U = G w G^T (computed in double, rounded once), packed for the
 // kernel: element (xi, ci, o) at ((o / cn * alpha2 + xi) * c16 + ci) * cn + o % cn with
 // cn = 16 * nv and c16 = cin rounded up to 16; zero rows past cin, zero columns past cout.

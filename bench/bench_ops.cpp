@@ -30,7 +30,6 @@
 #include "host/ops/resize.hpp"
 #include "host/ops/softmax.hpp"
 #include "host/ops/warp.hpp"
-#include "host/ops/winograd.hpp"
 #include "host/peak.hpp"
 #if defined(__x86_64__) || defined(__i386__)
 #include <immintrin.h>

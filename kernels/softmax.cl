@@ -104,6 +104,19 @@ inline float16 gather16(__global const store_t* x, size_t ld) {
                    load1(x, 13 * ld), load1(x, 14 * ld), load1(x, 15 * ld));
 }
 
+// The *_cpu kernels' head: the work-item's PICK_PIXELS pixels start at p0 (xp: their first
+// logit); the last, partial block goes pixel by pixel through PER_PIXEL (an expression of xp)
+// and returns.
+#define PIXEL_BLOCK_HEAD(PER_PIXEL)                                        \
+  const int p0 = get_global_id(0) * PICK_PIXELS;                          \
+  if (p0 >= pixels) return;                                               \
+  __global const store_t* xp = x + (size_t)p0 * x_ld + x_off;             \
+  if (p0 + PICK_PIXELS > pixels) {                                        \
+    for (int p = p0; p < pixels; ++p, xp += x_ld)                         \
+      store1(y, (size_t)p * y_ld + y_off, PER_PIXEL);                     \
+    return;                                                               \
+  }
+
 // The 16 pixels' results, one float each, ld apart.
 inline void scatter16(float16 r, __global store_t* yp, int ld) {
   store1(yp, 0, r.s0);
@@ -126,14 +139,7 @@ inline void scatter16(float16 r, __global store_t* yp, int ld) {
 
 __kernel void softmax_pick_cpu(__global const store_t* x, int x_off, int x_ld, int n, int pick,
                                __global store_t* y, int y_off, int y_ld, int pixels) {
-  const int p0 = get_global_id(0) * PICK_PIXELS;
-  if (p0 >= pixels) return;
-  __global const store_t* xp = x + (size_t)p0 * x_ld + x_off;
-  if (p0 + PICK_PIXELS > pixels) {
-    for (int p = p0; p < pixels; ++p, xp += x_ld)
-      store1(y, (size_t)p * y_ld + y_off, pick_pixel(xp, n, pick));
-    return;
-  }
+  PIXEL_BLOCK_HEAD(pick_pixel(xp, n, pick))
   float16 m = gather16(xp, x_ld);
   for (int j = 1; j < n; ++j) m = fmax(m, gather16(xp + j, x_ld));
   float16 s = (float16)(0.0f), picked = (float16)(0.0f);
@@ -164,14 +170,7 @@ __kernel void soft_argmax(__global const store_t* x, int x_off, int x_ld, int n,
 #define SOFT_ARGMAX_KEPT 64
 __kernel void soft_argmax_cpu(__global const store_t* x, int x_off, int x_ld, int n, float step,
                               __global store_t* y, int y_off, int y_ld, int pixels) {
-  const int p0 = get_global_id(0) * PICK_PIXELS;
-  if (p0 >= pixels) return;
-  __global const store_t* xp = x + (size_t)p0 * x_ld + x_off;
-  if (p0 + PICK_PIXELS > pixels) {
-    for (int p = p0; p < pixels; ++p, xp += x_ld)
-      store1(y, (size_t)p * y_ld + y_off, soft_argmax_pixel(xp, n, step));
-    return;
-  }
+  PIXEL_BLOCK_HEAD(soft_argmax_pixel(xp, n, step))
   float16 kept[SOFT_ARGMAX_KEPT];
   float16 m = (float16)(-INFINITY);
   for (int j = 0; j < n; ++j) {

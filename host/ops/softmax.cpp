@@ -7,8 +7,8 @@ namespace waft::ops {
 namespace {
 
 constexpr size_t kGroup = 64;  // fixed: PoCL compiles one work-group function per local size
-constexpr int kPickPixels =
-    16;  // PICK_PIXELS in kernels/softmax.cl (softmax_pick_cpu, soft_argmax_cpu)
+// PICK_PIXELS in kernels/softmax.cl: pixels a work-item of softmax_pick_cpu and soft_argmax_cpu.
+constexpr int kPickPixels = 16;
 
 // The common part of the three kernels: validated shapes and the node skeleton.
 NodeDesc reduction_node(Graph& g, const std::string& name, const char* op, const char* kernel,
@@ -27,6 +27,13 @@ NodeDesc reduction_node(Graph& g, const std::string& name, const char* op, const
   node.global = {round_up(xs.pixels(), kGroup)};
   node.local = {kGroup};
   return node;
+}
+
+// On CPU-style devices, the *_cpu variant: kPickPixels pixels a work-item.
+void use_pixel_blocks(Graph& g, NodeDesc& node, const char* cpu_kernel, size_t pixels) {
+  if (g.tuning().conv != KernelStyle::CPU) return;
+  node.kernel = cpu_kernel;
+  node.global = {round_up(size_t(ceil_div(int(pixels), kPickPixels)), kGroup)};
 }
 
 }  // namespace
@@ -72,10 +79,7 @@ TensorId softmax_pick(Graph& g, const std::string& name, TensorId x, ChannelRang
           "picked channel " + std::to_string(pick) + " outside the " + std::to_string(count) +
               "-channel range");
   const Shape xs = g.shape(x);
-  if (g.tuning().conv == KernelStyle::CPU) {  // 16 pixels a work-item (kernels/softmax.cl)
-    node.kernel = "softmax_pick_cpu";
-    node.global = {round_up(size_t(ceil_div(int(xs.pixels()), kPickPixels)), kGroup)};
-  }
+  use_pixel_blocks(g, node, "softmax_pick_cpu", xs.pixels());
   node.args = {Arg::in(x),          Arg::integer(r.offset), Arg::integer(xs.c),
                Arg::integer(count), Arg::integer(pick),     Arg::out(y),
                Arg::integer(0),     Arg::integer(1),        Arg::integer(int(xs.pixels()))};
@@ -105,10 +109,7 @@ void soft_argmax_into(Graph& g, const std::string& name, TensorId logits, Channe
   NodeDesc node =
       reduction_node(g, name, "soft_argmax", "soft_argmax", logits, r, count, out, out_channel, 1);
   const Shape xs = g.shape(logits);
-  if (g.tuning().conv == KernelStyle::CPU) {  // 16 pixels a work-item (kernels/softmax.cl)
-    node.kernel = "soft_argmax_cpu";
-    node.global = {round_up(size_t(ceil_div(int(xs.pixels()), kPickPixels)), kGroup)};
-  }
+  use_pixel_blocks(g, node, "soft_argmax_cpu", xs.pixels());
   node.args = {Arg::in(logits),
                Arg::integer(r.offset),
                Arg::integer(xs.c),

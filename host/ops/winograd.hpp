@@ -18,8 +18,6 @@ namespace waft::ops {
 // row's end.
 int winograd_run_tiles(int tiles_x, int max_rows);
 
-// winograd_size_valid(m) (host/tuning.hpp): whether kernels/winograd.cl has F(m x m, 3x3).
-
 // Transform-domain size (m + 2)^2 of F(m x m, 3x3); throws for m other than 2, 4 or 6.
 int winograd_alpha2(int m);
 // Whether F(m x m, 3x3) can take a conv with `cin` input channels on this graph's device (its

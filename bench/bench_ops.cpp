@@ -576,6 +576,20 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
       fill(g, x, -1, 1, 10);
       fill(g, m, -8, 8, 11);
     });
+  // The iterations' disparity (x2) and info upsampled with one mask, one launch on CPUs.
+  add_case("convex_upsample pair " + map + "x1 + x4 -> " + full, [&](Graph& g) {
+    const TensorId d = g.input("d", Shape{1, H, W, 1}), info = g.input("info", Shape{1, H, W, 4});
+    const TensorId m = g.input("m", Shape{1, H, W, 36});
+    const TensorId d_up = g.tensor("d_up", Shape{1, 2 * H, 2 * W, 1});
+    const TensorId info_up = g.tensor("info_up", Shape{1, 2 * H, 2 * W, 4});
+    g.mark_output(d_up);
+    g.mark_output(info_up);
+    ops::convex_upsample_shared(g, "up", m, 0, 0.25f,
+                                {{d, {}, d_up, 0, 2.f}, {info, {}, info_up, 0, 1.f}});
+    fill(g, d, 0, 100, 10);
+    fill(g, info, -1, 1, 10);
+    fill(g, m, -8, 8, 11);
+  });
   add_case("crop " + full + "x1 by 8 px", [&](Graph& g) {
     const TensorId x = g.input("x", Shape{1, 2 * H, 2 * W, 1});
     g.mark_output(ops::crop(g, "crop", x, 4, 4, 2 * H - 8, 2 * W - 8));
@@ -713,7 +727,8 @@ int main(int argc, char** argv) {
         }
       } else if (a == "--winograd") {
         o.winograd = to_int(value());
-        if (!winograd_size_valid(o.winograd)) throw Error("--winograd expects 2, 4 or 6");
+        if (!winograd_size_valid(o.winograd))
+          throw Error("--winograd expects " + winograd_sizes_text());
       } else if (!a.empty() && a[0] == '-') {
         throw Error("unknown option '" + a + "'");
       } else {

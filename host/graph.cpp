@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <functional>
 #include <numeric>
 
 #include "host/half.hpp"
@@ -259,26 +260,35 @@ void Graph::plan_memory() {
     plan_.sum_bytes += align_up(t.bytes(), align);
   }
   plan_.tensors = static_cast<int>(planned.size());
-  // Greedy by size (largest first): each tensor takes the lowest offset that does not overlap
-  // any already placed tensor whose lifetime intersects its own.
-  std::sort(planned.begin(), planned.end(), [&](TensorId a, TensorId b) {
-    return tensors_[a].bytes() != tensors_[b].bytes() ? tensors_[a].bytes() > tensors_[b].bytes()
-                                                      : a < b;
-  });
-  std::vector<TensorId> placed;
-  size_t next_private = 0;
-  for (TensorId id : planned) {
-    TensorDesc& t = tensors_[id];
-    const size_t size = align_up(t.bytes(), align);
-    if (!options_.reuse_memory) {
-      t.offset = next_private;
-      next_private += size;
-    } else {
-      std::vector<std::pair<size_t, size_t>> busy;  // [begin, end) byte ranges in use
+  if (!options_.reuse_memory) {
+    size_t next = 0;
+    for (TensorId id : planned) {
+      tensors_[id].offset = next;
+      next += align_up(tensors_[id].bytes(), align);
+    }
+    plan_.peak_bytes = next;
+    return;
+  }
+  // Greedy placement: in a given order, each tensor takes the lowest offset that does not
+  // overlap any already placed tensor whose lifetime intersects its own. No order is best for
+  // every graph (largest first had been the only one: removing two unread 85 MB tensors from
+  // DAv2S-4 at 544x960 made its arena 4 MiB larger), so a few are tried and the smallest arena
+  // kept; each placement is quadratic in the tensors, a few ms for the network's thousands.
+  // DAv2S-4 arenas, largest first / longest-lived first / bytes x lifetime (2026-12-18): 274 /
+  // 251 / 263 MiB at 544x960, 68 / 62 / 65 at 272x480, 1099 / 1006 / 1055 at 1088x1920 (in the
+  // order the graph runs: 298, 74, 1195, not kept).
+  auto place = [&](const std::vector<TensorId>& order, std::vector<size_t>& offsets) {
+    std::vector<TensorId> placed;
+    std::vector<std::pair<size_t, size_t>> busy;  // [begin, end) byte ranges in use
+    size_t peak = 0;
+    for (TensorId id : order) {
+      const TensorDesc& t = tensors_[id];
+      const size_t size = align_up(t.bytes(), align);
+      busy.clear();
       for (TensorId o : placed) {
         const TensorDesc& u = tensors_[o];
         if (u.first_use <= t.last_use && t.first_use <= u.last_use)
-          busy.emplace_back(u.offset, u.offset + align_up(u.bytes(), align));
+          busy.emplace_back(offsets[o], offsets[o] + align_up(u.bytes(), align));
       }
       std::sort(busy.begin(), busy.end());
       size_t candidate = 0;
@@ -286,11 +296,45 @@ void Graph::plan_memory() {
         if (candidate + size <= b) break;
         candidate = std::max(candidate, e);
       }
-      t.offset = candidate;
+      offsets[id] = candidate;
+      placed.push_back(id);
+      peak = std::max(peak, candidate + size);
     }
-    placed.push_back(id);
-    plan_.peak_bytes = std::max(plan_.peak_bytes, t.offset + size);
+    return peak;
+  };
+  auto bytes_of = [&](TensorId a) { return tensors_[a].bytes(); };
+  auto span_of = [&](TensorId a) { return tensors_[a].last_use - tensors_[a].first_use; };
+  using Less = std::function<bool(TensorId, TensorId)>;
+  const Less orders[] = {
+      // largest first
+      [&](TensorId a, TensorId b) {
+        return bytes_of(a) != bytes_of(b) ? bytes_of(a) > bytes_of(b) : a < b;
+      },
+      // longest-lived first, then largest
+      [&](TensorId a, TensorId b) {
+        if (span_of(a) != span_of(b)) return span_of(a) > span_of(b);
+        return bytes_of(a) != bytes_of(b) ? bytes_of(a) > bytes_of(b) : a < b;
+      },
+      // most bytes x lifetime first
+      [&](TensorId a, TensorId b) {
+        const double ka = double(bytes_of(a)) * (span_of(a) + 1);
+        const double kb = double(bytes_of(b)) * (span_of(b) + 1);
+        return ka != kb ? ka > kb : a < b;
+      },
+  };
+  std::vector<size_t> offsets(tensors_.size()), best_offsets;
+  size_t best = 0;
+  for (const Less& less : orders) {
+    std::vector<TensorId> order = planned;
+    std::sort(order.begin(), order.end(), less);
+    const size_t peak = place(order, offsets);
+    if (best_offsets.empty() || peak < best) {
+      best = peak;
+      best_offsets = offsets;
+    }
   }
+  for (TensorId id : planned) tensors_[id].offset = best_offsets[id];
+  plan_.peak_bytes = best;
 }
 
 void Graph::compile() {

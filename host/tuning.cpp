@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdlib>
+#include <iterator>
 #include <sstream>
 
 #include "host/device.hpp"
@@ -65,14 +66,24 @@ Tuning Tuning::for_device(const DeviceInfo& info) {
   if (const char* v = std::getenv("WAFT_WINOGRAD"); v && *v) {
     const std::string x(v);
     if (x.size() != 1 || (x != "0" && !winograd_size_valid(x[0] - '0')))
-      throw Error("WAFT_WINOGRAD='" + x + "': expected 0, 2, 4 or 6");
+      throw Error("WAFT_WINOGRAD='" + x + "': expected 0 (direct), " + winograd_sizes_text());
     t.conv_winograd = x[0] - '0';
   }
   return t;
 }
 
 bool winograd_size_valid(int m) {
-  return m == 2 || m == 4 || m == 6;
+  for (int v : kWinogradSizes)
+    if (v == m) return true;
+  return false;
+}
+
+std::string winograd_sizes_text() {
+  std::string s;
+  const size_t n = std::size(kWinogradSizes);
+  for (size_t i = 0; i < n; ++i)
+    s += (i == 0 ? "" : i + 1 == n ? " or " : ", ") + std::to_string(kWinogradSizes[i]);
+  return s;
 }
 
 std::string GemmTile::str() const {

@@ -27,9 +27,12 @@ struct GemmTile {
   }
 };
 
-// Whether kernels/winograd.cl has F(m x m, 3x3): m = 2, 4 or 6 (the one list of them: the
+// The transform sizes m of kernels/winograd.cl's F(m x m, 3x3): the one list of them (the
 // WAFT_WINOGRAD setting, the ops' support checks, the stored choice and waft-bench-ops use it).
+inline constexpr int kWinogradSizes[] = {2, 4, 6};
 bool winograd_size_valid(int m);
+// The list as words for messages: "2, 4 or 6".
+std::string winograd_sizes_text();
 
 struct Tuning {
   // GEMM, 1x1 convolutions and everything built on the same micro-kernel.

@@ -10,7 +10,8 @@
 //  - convex_upsample_cpu: a work-item per low-resolution pixel. The 36 weights are computed once
 //    (max-subtracted softmaxes, the four sub-pixels' side by side in float16), then each channel
 //    chunk (float16, float4) of the nine neighbours is loaded once and blended into the four
-//    outputs; single channels blend the four sub-pixels at once in the weights' layout.
+//    outputs; single channels blend the four sub-pixels at once in the weights' layout. With
+//    -DPAIR=1 the same weights also blend a second input into a second output.
 //  - convex_upsample_gpu: a work-item per output element, channel fastest; each recomputes its
 //    sub-pixel's nine-way softmax (the mask values are shared by neighbouring work-items and hit
 //    the cache).
@@ -20,29 +21,15 @@
       int m_ld, int N, int H, int W, float scale, float mult, __global store_t *y, int y_off,     \
       int y_ld
 
-__kernel void convex_upsample_cpu(CONVEX_ARGS) {
-  // Grid (column, row, image): no divisions of a flat index.
-  const int xx = get_global_id(0), yy = get_global_id(1), n = get_global_id(2);
-  if (xx >= W) return;
-  const size_t p = ((size_t)n * H + yy) * W + xx;
-  __global const store_t* mp = mask + p * m_ld + m_off;
-
-  // Mask channel 4k + s holds neighbour k, sub-pixel s = 2a + b: the 36 logits are two float16
-  // (neighbours 0-3 and 4-7, four sub-pixels each) and a float4 (neighbour 8), and the four
-  // nine-way softmaxes run on those: the sub-pixels' maxima by folding the halves, 2 x 16 + 4
-  // exponentials where nine float4 ones (a third of the lanes of an AVX2 register pair each)
-  // made the 1-channel disparity upsampling run at 14 % of the copy bandwidth (Zen 3).
-  const float16 la = scale * loadv16(0, mp), lb = scale * loadv16(0, mp + 16);
-  const float4 lc = scale * loadv4(0, mp + 32);
-  const float8 ma8 = fmax(la.lo, la.hi), mb8 = fmax(lb.lo, lb.hi);
-  const float4 mx = fmax(fmax(fmax(ma8.lo, ma8.hi), fmax(mb8.lo, mb8.hi)), lc);
-  const float16 mx16 = (float16)(mx, mx, mx, mx);
-  const float16 ea = exp16_poly(la - mx16), eb = exp16_poly(lb - mx16);
-  const float4 ec = exp4_poly(lc - mx);
-  // The sum in the same order as before: ((w0 + w1) + (w2 + w3)) + ((w4 + w5) + (w6 + w7)) + w8.
-  const float4 norm = mult / ((((ea.s0123 + ea.s4567) + (ea.s89ab + ea.scdef)) +
-                               ((eb.s0123 + eb.s4567) + (eb.s89ab + eb.scdef))) +
-                              ec);
+// One target of convex_upsample_cpu: channels [x_off, x_off + C) of x blended with the nine
+// neighbours' unnormalised weights ea, eb, ec (the sub-pixels side by side, see below) over their
+// sums den, times mult, into channel y_off of y. always_inline: PoCL left it a call, its float16
+// arguments passed through the stack (the 1-channel case 3.9 ms against 3.2 inline, Zen 3).
+__attribute__((always_inline)) inline void convex_blend_cpu(
+    float16 ea, float16 eb, float4 ec, float4 den, float mult, int n, int yy, int xx, int H, int W,
+    __global const store_t* x, int x_off, int x_ld, int C, __global store_t* y, int y_off,
+    int y_ld) {
+  const float4 norm = mult / den;
   float4 w0 = ea.s0123, w1 = ea.s4567, w2 = ea.s89ab, w3 = ea.scdef;
   float4 w4 = eb.s0123, w5 = eb.s4567, w6 = eb.s89ab, w7 = eb.scdef, w8 = ec;
 
@@ -66,6 +53,7 @@ __kernel void convex_upsample_cpu(CONVEX_ARGS) {
   NB(0, ya, xa)
   NB(1, ya, xx)
   NB(2, ya, xb) NB(3, yy, xa) NB(4, yy, xx) NB(5, yy, xb) NB(6, yb, xa) NB(7, yb, xx) NB(8, yb, xb)
+#undef NB
 
       const size_t row = (size_t)2 * W * y_ld;  // one output row
   __global store_t* d0 = y + (((size_t)n * 2 * H + 2 * yy) * 2 * W + 2 * xx) * y_ld + y_off;
@@ -95,6 +83,8 @@ __kernel void convex_upsample_cpu(CONVEX_ARGS) {
   int c = 0;
   for (; c + 16 <= C; c += 16) CONVEX_BLEND(float16, loadv16, storev16)
   for (; c + 4 <= C; c += 4) CONVEX_BLEND(float4, loadv4, storev4)
+#undef CONVEX_BLEND
+#undef TAP
   // Single channels (the disparity, C = 1, and the tails): the weights stay in the softmaxes'
   // layout (neighbour-major, the four sub-pixels side by side), each neighbour's value is
   // repeated over its four lanes, and two float16 products plus a fold give the four outputs,
@@ -112,6 +102,50 @@ __kernel void convex_upsample_cpu(CONVEX_ARGS) {
     store1(d2, c, o.s2);
     store1(d3, c, o.s3);
   }
+}
+
+// With -DPAIR=1 a second target shares the mask's weights: the iterations' disparity (1 channel,
+// times 2) and info (4 channels) are upsampled with the same mask, whose 36 exponentials were
+// most of each of the two launches (Zen 3: 1 channel 3.2 ms, 4 channels 4.0 ms at 544x960).
+#ifndef PAIR
+#define PAIR 0
+#endif
+#if PAIR
+#define CONVEX_PAIR_ARGS                                                                  \
+  , __global const store_t *x2, int x2_off, int x2_ld, int C2, float mult2, __global store_t *y2, \
+      int y2_off, int y2_ld
+#else
+#define CONVEX_PAIR_ARGS
+#endif
+
+__kernel void convex_upsample_cpu(CONVEX_ARGS CONVEX_PAIR_ARGS) {
+  // Grid (column, row, image): no divisions of a flat index.
+  const int xx = get_global_id(0), yy = get_global_id(1), n = get_global_id(2);
+  if (xx >= W) return;
+  const size_t p = ((size_t)n * H + yy) * W + xx;
+  __global const store_t* mp = mask + p * m_ld + m_off;
+
+  // Mask channel 4k + s holds neighbour k, sub-pixel s = 2a + b: the 36 logits are two float16
+  // (neighbours 0-3 and 4-7, four sub-pixels each) and a float4 (neighbour 8), and the four
+  // nine-way softmaxes run on those: the sub-pixels' maxima by folding the halves, 2 x 16 + 4
+  // exponentials where nine float4 ones (a third of the lanes of an AVX2 register pair each)
+  // made the 1-channel disparity upsampling run at 14 % of the copy bandwidth (Zen 3).
+  const float16 la = scale * loadv16(0, mp), lb = scale * loadv16(0, mp + 16);
+  const float4 lc = scale * loadv4(0, mp + 32);
+  const float8 ma8 = fmax(la.lo, la.hi), mb8 = fmax(lb.lo, lb.hi);
+  const float4 mx = fmax(fmax(fmax(ma8.lo, ma8.hi), fmax(mb8.lo, mb8.hi)), lc);
+  const float16 mx16 = (float16)(mx, mx, mx, mx);
+  const float16 ea = exp16_poly(la - mx16), eb = exp16_poly(lb - mx16);
+  const float4 ec = exp4_poly(lc - mx);
+  // The sum in the same order as before: ((w0 + w1) + (w2 + w3)) + ((w4 + w5) + (w6 + w7)) + w8.
+  const float4 den = (((ea.s0123 + ea.s4567) + (ea.s89ab + ea.scdef)) +
+                      ((eb.s0123 + eb.s4567) + (eb.s89ab + eb.scdef))) +
+                     ec;
+  convex_blend_cpu(ea, eb, ec, den, mult, n, yy, xx, H, W, x, x_off, x_ld, C, y, y_off, y_ld);
+#if PAIR
+  convex_blend_cpu(ea, eb, ec, den, mult2, n, yy, xx, H, W, x2, x2_off, x2_ld, C2, y2, y2_off,
+                   y2_ld);
+#endif
 }
 
 __kernel void convex_upsample_gpu(CONVEX_ARGS) {

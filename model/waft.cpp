@@ -414,9 +414,14 @@ void WaftBuilder::build() {
     const TensorId bins = mlp("prop_bins_head", prop_hidden);
     name("prop_mask_raw", prop_mask);
     name("prop_bins_logits", bins);
-    const TensorId init_up = ops::convex_upsample(g_, "init.up", bins, prop_mask, {0.25f, 1.f});
-    o_.init_ = ops::unpad(g_, "init", init_up, pad);
-    if (o_.options_.read_init_logits) g_.mark_output(o_.init_);
+    // The full-resolution logits (bins x H x W: 85 MB at 544x960) are read only when asked for
+    // or when there is no iteration (the disparity is then their soft-argmax): otherwise their
+    // convex upsampling and crop, some 13 ms at 544x960 on 2 Zen 3 cores, went unread.
+    if (o_.options_.read_init_logits || c_.iters == 0) {
+      const TensorId init_up = ops::convex_upsample(g_, "init.up", bins, prop_mask, {0.25f, 1.f});
+      o_.init_ = ops::unpad(g_, "init", init_up, pad);
+      if (o_.options_.read_init_logits) g_.mark_output(o_.init_);
+    }
     d = ops::soft_argmax(g_, "disp_soft_argmax", bins,
                          ops::soft_argmax_step(c_.max_disp / 2, c_.bins));
     name("disp_soft_argmax", d);
@@ -446,8 +451,13 @@ void WaftBuilder::build() {
     name(it + "_delta_disp", delta);
     name(it + "_mask_raw", mask);
     d = ops::add(g_, it + ".disp", d, delta);
-    const TensorId disp_up = ops::convex_upsample(g_, it + ".disp_up", d, mask, {0.25f, 2.f});
-    const TensorId info_up = ops::convex_upsample(g_, it + ".info_up", info, mask, {0.25f, 1.f});
+    // ConvexUp(2d, mask) and ConvexUp(info, mask): one launch, the mask's softmaxes once.
+    const Shape low = g_.shape(d);
+    const TensorId disp_up = g_.tensor(it + ".disp_up", Shape{1, 2 * low.h, 2 * low.w, 1});
+    const TensorId info_up =
+        g_.tensor(it + ".info_up", Shape{1, 2 * low.h, 2 * low.w, g_.shape(info).c});
+    ops::convex_upsample_shared(g_, it + ".up", mask, 0, 0.25f,
+                                {{d, {}, disp_up, 0, 2.f}, {info, {}, info_up, 0, 1.f}});
     o_.iter_disp_.push_back(ops::unpad(g_, "delta_disp_preds_" + std::to_string(t), disp_up, pad));
     o_.iter_info_.push_back(ops::unpad(g_, "delta_info_preds_" + std::to_string(t), info_up, pad));
     // Uncertainty: the weight of the first mixture component, softmax over info[0:2].

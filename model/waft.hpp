@@ -123,6 +123,7 @@ class WaftGraph {
   TensorId right_input() const { return right_; }
   TensorId disp_init_input() const { return disp_init_; }
   TensorId disparity() const { return disparity_; }
+  // kNoTensor unless read_init_logits or no iteration (the logits are not computed otherwise).
   TensorId init_logits() const { return init_; }
   const std::vector<TensorId>& iter_disparity() const { return iter_disp_; }
   const std::vector<TensorId>& iter_info() const { return iter_info_; }

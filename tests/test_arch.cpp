@@ -54,6 +54,27 @@ TEST_CASE("arch: a DAv2S-4-sized network with random weights runs and gives fini
   REQUIRE(out.disparity.size() == size_t(32 * 48));
   CHECK(out.iter_disparity.size() == 3);
   for (float v : out.disparity) REQUIRE(std::isfinite(v));
+  // The planner on the whole network: no two arena tensors whose lifetimes meet share bytes
+  // (the planner tries several placement orders and keeps the smallest arena).
+  const Graph& g = graph.graph();
+  std::vector<TensorId> arena;
+  for (TensorId t = 0; t < g.tensor_count(); ++t)
+    if (!g.desc(t).is_external && g.desc(t).view_of == kNoTensor) arena.push_back(t);
+  int overlaps = 0, shared = 0;
+  for (size_t i = 0; i < arena.size(); ++i)
+    for (size_t j = i + 1; j < arena.size(); ++j) {
+      if (!g.share_memory(arena[i], arena[j])) continue;
+      ++shared;
+      const TensorDesc &a = g.desc(arena[i]), &b = g.desc(arena[j]);
+      if (!(a.last_use < b.first_use || b.last_use < a.first_use)) {
+        ++overlaps;
+        if (overlaps <= 5)
+          FAIL_CHECK(a.name << " [" << a.first_use << "," << a.last_use << "] shares bytes with "
+                            << b.name << " [" << b.first_use << "," << b.last_use << "]");
+      }
+    }
+  CHECK(overlaps == 0);
+  CHECK(shared > 0);
   MESSAGE("DAv2S-4 at 32x48: " << graph.graph().nodes().size() << " kernels, peak "
                                << graph.graph().memory_plan().peak_bytes << " B of "
                                << graph.graph().memory_plan().sum_bytes << " B");

@@ -123,11 +123,12 @@ TEST_CASE("cli: --hierarchical with --tile matches the official result; --max-me
   const auto got = read_pfm((d / "h.pfm").string(), h, w);
   const NpyArray ref = read_npy(T + "/in_64x96/tiled_h0.5-1.0_t48x64_f64.npy");
   test::check_close(got, ref.data, 1e-3, 0, "cli --hierarchical 0.5,1 --tile 48x64");
-  // The whole tiny network at 64x96 needs about 7.5 MiB with its weights when its 3x3
-  // convolutions run direct: 7 MiB forces tiles. (Winograd F(4x4) weights are 4x the direct
-  // ones, F(6x6)'s 7.1x, which moves the threshold: the direct kernels are pinned here.)
+  // The whole tiny network at 64x96 needs between 6 and 7 MiB with its weights when its 3x3
+  // convolutions run direct (7.5 MiB while the unread full-resolution logits were computed):
+  // 6 MiB forces tiles. (Winograd F(4x4) weights are 4x the direct ones, F(6x6)'s 7.1x, which
+  // moves the threshold: the direct kernels are pinned here.)
   const Result m = sh("run --weights " + T + "/model.pth --config " + T + "/config.yaml" + in +
-                          " --out " + (d / "m.pfm").string() + " --max-mem 7",
+                          " --out " + (d / "m.pfm").string() + " --max-mem 6",
                       "WAFT_WINOGRAD=0");
   REQUIRE_MESSAGE(m.rc == 0, m.output);
   CHECK_MESSAGE(m.output.find("tiles (--tile to choose)") != std::string::npos, m.output);

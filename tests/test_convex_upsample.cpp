@@ -1,5 +1,6 @@
 // kernels/convex_upsample.cl (both variants) against a plain-loop reference in double.
 #include <algorithm>
+#include <array>
 #include <cmath>
 
 #include "host/ops/convex_upsample.hpp"
@@ -113,4 +114,58 @@ TEST_CASE("convex_upsample: channel ranges of fused tensors, into a channel offs
     test::check_close(g.read(out), ref, 1e-6, 1e-6,
                       std::string("convex_upsample slices ") + style_name(st));
   }
+}
+
+TEST_CASE(
+    "convex_upsample_shared: two targets with one mask (the iterations' disparity and info)") {
+  // Target 0: 1 channel times 2 into its own tensor; target 1: channels [1, 5) of a 6-channel
+  // tensor into channels [3, 7) of a 9-channel output whose other channels keep their values.
+  // Both styles (CPU: one PAIR launch; GPU style: one launch per target), borders included.
+  for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
+    for (const auto& [N, H, W] : {std::array<int, 3>{1, 1, 1}, {2, 5, 7}, {1, 9, 19}}) {
+      Graph g(test::device(), test::graph_options());
+      set_style(g, st);
+      const TensorId d = g.input("d", Shape{N, H, W, 1});
+      const TensorId info = g.input("info", Shape{N, H, W, 6});
+      const TensorId m = g.input("mask", Shape{N, H, W, 40});
+      const TensorId d_up = g.tensor("d_up", Shape{N, 2 * H, 2 * W, 1});
+      const TensorId info_up = g.input("info_up", Shape{N, 2 * H, 2 * W, 9});
+      g.mark_output(d_up);
+      g.mark_output(info_up);
+      ops::convex_upsample_shared(g, "up", m, 4, 0.25f,
+                                  {{d, {}, d_up, 0, 2.f}, {info, {1, 4}, info_up, 3, 1.f}});
+      CHECK(g.nodes().size() == (st == KernelStyle::CPU ? 1u : 2u));
+      const auto dv = test::random_vector(size_t(N) * H * W, 81, 0.f, 100.f);
+      const auto iv = test::random_vector(size_t(N) * H * W * 6, 82, -3.f, 3.f);
+      const auto mv = test::random_vector(size_t(N) * H * W * 40, 83, -8.f, 8.f);
+      auto info_ref = test::random_vector(size_t(N) * 4 * H * W * 9, 84);
+      test::run_graph(g, {{d, dv}, {info, iv}, {m, mv}, {info_up, info_ref}});
+      std::vector<float> d_ref(size_t(N) * 4 * H * W);
+      convex_ref(dv, 0, 1, 1, mv, 4, 40, N, H, W, 0.25, 2.0, d_ref, 0, 1);
+      convex_ref(iv, 1, 6, 4, mv, 4, 40, N, H, W, 0.25, 1.0, info_ref, 3, 9);
+      const std::string what = std::string("convex_upsample_shared ") + style_name(st) + " " +
+                               std::to_string(N) + "x" + std::to_string(H) + "x" +
+                               std::to_string(W);
+      test::check_close(g.read(d_up), d_ref, 1e-6 * 2 * 100, 1e-6, what + " disparity");
+      test::check_close(g.read(info_up), info_ref, 1e-6 * 3, 1e-6, what + " info");
+    }
+}
+
+TEST_CASE("convex_upsample_shared: refuses overlapping outputs and more than two targets") {
+  Graph g(test::device(), test::graph_options());
+  const TensorId a = g.input("a", Shape{1, 3, 4, 2});
+  const TensorId m = g.input("mask", Shape{1, 3, 4, 36});
+  const TensorId out = g.tensor("out", Shape{1, 6, 8, 3});
+  CHECK_THROWS_WITH_AS(ops::convex_upsample_shared(g, "up", m, 0, 0.25f,
+                                                   {{a, {}, out, 0, 1.f}, {a, {}, out, 1, 1.f}}),
+                       doctest::Contains("the two targets write the same output channels"), Error);
+  CHECK_THROWS_WITH_AS(
+      ops::convex_upsample_shared(
+          g, "up", m, 0, 0.25f,
+          {{a, {0, 1}, out, 0, 1.f}, {a, {0, 1}, out, 1, 1.f}, {a, {0, 1}, out, 2, 1.f}}),
+      doctest::Contains("one or two targets"), Error);
+  CHECK_THROWS_WITH_AS(ops::convex_upsample_shared(
+                           g, "up", m, 0, 0.25f, {{a, {}, out, 0, 1.f}, {out, {0, 1}, a, 0, 1.f}}),
+                       doctest::Contains("in place"), Error);
+  CHECK(g.nodes().empty());
 }

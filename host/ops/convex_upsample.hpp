@@ -29,4 +29,21 @@ void convex_upsample_into(Graph& g, const std::string& name, TensorId x, Channel
                           TensorId mask, int mask_offset, TensorId out, int out_channel_offset,
                           ConvexUpsample p = {});
 
+// One input of convex_upsample_shared: channels `xr` of x, times `multiplier`, into channels
+// [out_offset, out_offset + count) of out [N, 2H, 2W, >= count].
+struct ConvexTarget {
+  TensorId x = kNoTensor;
+  ChannelRange xr;
+  TensorId out = kNoTensor;
+  int out_offset = 0;
+  float multiplier = 1.f;
+};
+
+// One or two inputs upsampled with the same mask (the iterations' disparity and info): on CPU
+// devices one launch computes the mask's softmaxes once for both (kernels/convex_upsample.cl,
+// PAIR); the per-element GPU kernel takes one launch per target ("<name>.<i>"). Each output as
+// convex_upsample_into's with that target's multiplier and the shared mask_scale.
+void convex_upsample_shared(Graph& g, const std::string& name, TensorId mask, int mask_offset,
+                            float mask_scale, const std::vector<ConvexTarget>& targets);
+
 }  // namespace waft::ops

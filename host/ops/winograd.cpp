@@ -79,7 +79,8 @@ int winograd_run_tiles(int tiles_x, int max_rows) {
 
 int winograd_alpha2(int m) {
   if (!winograd_size_valid(m))
-    throw Error("winograd: F(m x m, 3x3) needs m = 2, 4 or 6, got " + std::to_string(m));
+    throw Error("winograd: F(m x m, 3x3) needs m = " + winograd_sizes_text() + ", got " +
+                std::to_string(m));
   return (m + 2) * (m + 2);
 }
 

@@ -20,6 +20,7 @@
 #include "host/ops/attention.hpp"
 #include "host/ops/channels.hpp"
 #include "host/ops/conv2d.hpp"
+#include "host/ops/conv_transpose.hpp"
 #include "host/ops/convex_upsample.hpp"
 #include "host/ops/eltwise.hpp"
 #include "host/ops/gemm.hpp"
@@ -29,6 +30,7 @@
 #include "host/ops/layout.hpp"
 #include "host/ops/resize.hpp"
 #include "host/ops/softmax.hpp"
+#include "host/ops/upconv.hpp"
 #include "host/ops/warp.hpp"
 #include "host/peak.hpp"
 #if defined(__x86_64__) || defined(__i386__)
@@ -52,6 +54,9 @@ Usage:
   waft-bench-ops conv3x3 H W CIN COUT [options]  3x3 convolution (pad 1) over a 1xHxWxCIN map
   waft-bench-ops attention B T D [options]   flash attention, heads of 64, over a [B, T, 3D] qkv
   waft-bench-ops suite [options]             the shapes recorded in bench/RESULTS.md
+  waft-bench-ops upconv H W C F S            a transposed conv (k = stride = S, C -> C) on an
+                                             H x W token grid, then a 3x3 conv to F channels:
+                                             the two ops against ops::upconv3x3, interleaved
   waft-bench-ops peak [options]              FP32 FMA throughput and copy bandwidth of the device
                                              (kernels/peak.cl), beside a native FMA loop and
                                              memcpy on the host's cores; stores them in the cache
@@ -234,6 +239,75 @@ void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, co
       for (size_t j = 0; j < ref.size(); ++j)
         diff = std::max(diff, double(std::fabs(ref[j] - b[j])));
       std::printf(", %.2fx, max |diff| %.2g", ms0 / ms, diff);
+    }
+  }
+  std::printf("\n");
+}
+
+// The DPT's resize layer and scratch conv: ConvTranspose2d(k = s = S) then a 3x3 conv (no bias)
+// on a token grid H x W (C -> C -> F channels), as the two ops (the 3x3 conv by the device's
+// Winograd choice) and as ops::upconv3x3, timed interleaved. GFLOP/s count the two ops'
+// arithmetic for both.
+void bench_upconv(std::shared_ptr<Device> dev, int H, int W, int C, int F, int S,
+                  const Options& o) {
+  std::vector<float> xv(size_t(H) * W * C), wt(size_t(C) * C * S * S), bt(C), w3(size_t(F) * C * 9);
+  for (size_t i = 0; i < xv.size(); ++i) xv[i] = float((i * 7919) % 1000) * 1e-3f - 0.5f;
+  for (size_t i = 0; i < wt.size(); ++i) wt[i] = (float((i * 104729) % 1000) * 1e-3f - 0.5f) * 0.1f;
+  for (size_t i = 0; i < bt.size(); ++i) bt[i] = float(i % 7) * 0.01f;
+  for (size_t i = 0; i < w3.size(); ++i) w3[i] = (float((i * 7727) % 1000) * 1e-3f - 0.5f) * 0.1f;
+  struct Path {
+    std::string label;
+    std::unique_ptr<Graph> g;
+    TensorId y;
+    std::vector<double> ms;
+  };
+  std::vector<Path> paths;
+  for (bool fused : {false, true}) {
+    Path p{fused ? "upconv3x3" : "conv_transpose + conv3x3",
+           std::make_unique<Graph>(dev),
+           kNoTensor,
+           {}};
+    apply_style(*p.g, o);
+    const TensorId x = p.g->input("x", Shape{1, H, W, C});
+    if (fused) {
+      p.y =
+          ops::upconv3x3(*p.g, "up", x, ops::upload_upconv3x3(*p.g, "up", wt, bt, w3, C, C, F, S));
+    } else {
+      const auto tw = ops::upload_conv_transpose(*p.g, "t", wt, bt, C, C, S);
+      const auto cw = ops::upload_conv2d(*p.g, "c", w3, {}, F, C, 3, 1, 1);
+      p.y = ops::conv2d(*p.g, "c", ops::conv_transpose(*p.g, "t", x, tw), cw, 1, 1);
+    }
+    p.g->mark_output(p.y);
+    p.g->compile();
+    p.g->write(x, xv);
+    p.g->run();
+    paths.push_back(std::move(p));
+  }
+  for (int r = 0; r < o.repeat; ++r)
+    for (auto& p : paths) {
+      p.g->run();
+      double ms = 0;
+      for (const auto& t : p.g->node_timings()) ms += t.ms;
+      p.ms.push_back(ms);
+    }
+  const double pixels = double(H) * S * W * S;
+  const double flop = 2.0 * pixels * C * C + 2.0 * pixels * 9.0 * C * F;
+  const double ms0 = median(paths[0].ms);
+  const auto ref = paths[0].g->read(paths[0].y);
+  std::printf("upconv %dx%d tokens, %d -> %d -> %d, s = %d (%s):", H, W, C, C, F, S,
+              style_name(paths[0].g->tuning().conv));
+  for (size_t i = 0; i < paths.size(); ++i) {
+    const double ms = median(paths[i].ms);
+    std::printf("%s %s %.3f ms, %.1f GFLOP/s", i ? " |" : "", paths[i].label.c_str(), ms,
+                flop / ms * 1e-6);
+    if (i > 0) {
+      const auto b = paths[i].g->read(paths[i].y);
+      double diff = 0, peak = 0;
+      for (size_t j = 0; j < ref.size(); ++j) {
+        diff = std::max(diff, double(std::fabs(ref[j] - b[j])));
+        peak = std::max(peak, double(std::fabs(ref[j])));
+      }
+      std::printf(", %.2fx, max |diff| %.2g of max |y| %.2g", ms0 / ms, diff, peak);
     }
   }
   std::printf("\n");
@@ -753,6 +827,9 @@ int main(int argc, char** argv) {
       bench_conv3x3(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), to_int(pos[4]), o);
     } else if (pos[0] == "peak" && pos.size() == 1) {
       return bench_peak(dev, o.repeat);
+    } else if (pos[0] == "upconv" && pos.size() == 6) {
+      bench_upconv(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), to_int(pos[4]),
+                   to_int(pos[5]), o);
     } else if (pos[0] == "memory" && (pos.size() == 1 || pos.size() == 4)) {
       return bench_memory(dev, pos.size() == 4 ? to_int(pos[1]) : 136,
                           pos.size() == 4 ? to_int(pos[2]) : 240,

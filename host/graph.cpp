@@ -160,6 +160,15 @@ TensorId Graph::constant(const std::string& name, Shape shape, const std::vector
   return external(name, shape, std::move(buf), dtype);
 }
 
+TensorId Graph::constant(const std::string& name, Shape shape,
+                         const std::function<std::vector<float>()>& make, DType dtype) {
+  if (options_.constants) {
+    if (cl::Buffer b = options_.constants->find(name, shape); b())
+      return external(name, shape, b, dtype);
+  }
+  return constant(name, shape, make(), dtype);
+}
+
 TensorId Graph::view(const std::string& name, TensorId base, Shape shape, size_t byte_offset) {
   TensorId root = base;
   while (tensors_.at(check(root)).view_of != kNoTensor) {

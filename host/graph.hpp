@@ -4,6 +4,7 @@
 // arguments and work sizes; run() only enqueues. Per-node timing comes from OpenCL events.
 #pragma once
 
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -149,6 +150,10 @@ class Graph {
   TensorId constant(const std::string& name, Shape shape, const std::vector<float>& data);
   TensorId constant(const std::string& name, Shape shape, const std::vector<float>& data,
                     DType dtype);
+  // The same, with the data made by `make` only when the pool lacks the constant (weight
+  // transforms that cost more than a lookup: a second graph of the model skips them).
+  TensorId constant(const std::string& name, Shape shape,
+                    const std::function<std::vector<float>()>& make, DType dtype);
   // A tensor of another shape over bytes [byte_offset, byte_offset + shape bytes) of `base`
   // (a reshape, or one image of a batch). Its uses keep `base` alive. byte_offset must be a
   // multiple of the device's sub-buffer alignment (checked at compile()).

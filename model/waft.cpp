@@ -16,6 +16,7 @@
 #include "host/ops/layout.hpp"
 #include "host/ops/resize.hpp"
 #include "host/ops/softmax.hpp"
+#include "host/ops/upconv.hpp"
 #include "host/ops/warp.hpp"
 
 namespace waft {
@@ -212,35 +213,56 @@ class WaftBuilder {
 
   // ProjFeats(lvl = -3): per level a 1x1 conv, then a transposed conv (k = s = 8, 4, 2) or, at
   // the last level, a 1x1 conv.
-  std::vector<TensorId> proj_feats(const std::string& p, const std::vector<TensorId>& feats,
-                                   const std::vector<int>& out_c) {
-    std::vector<TensorId> out;
+  // ProjFeats' output at one level: the 1x1 projection x, and the resize layer (a transposed
+  // convolution with kernel = stride = k, or a 1x1 conv at k = 1) still to apply, by name.
+  struct ProjLevel {
+    TensorId x = kNoTensor;
+    int k = 1;
+    std::string resize;
+  };
+  std::vector<ProjLevel> proj_feats(const std::string& p, const std::vector<TensorId>& feats,
+                                    const std::vector<int>& out_c) {
+    std::vector<ProjLevel> out;
     const int levels = static_cast<int>(feats.size());
     for (int i = 0; i < levels; ++i) {
       const std::string pi = p + ".projects." + std::to_string(i);
-      const std::string ri = p + ".resize_layers." + std::to_string(i);
       const int oc = out_c[i];
       const TensorId x = ops::linear(g_, pi, feats[i], linear_w(pi, g_.shape(feats[i]).c, oc));
-      const int k = 1 << (levels - 1 - i);
-      if (k > 1) {
-        const auto w = ops::upload_conv_transpose(g_, ri, values(ri + ".weight", {oc, oc, k, k}),
-                                                  values(ri + ".bias", {oc}), oc, oc, k);
-        out.push_back(ops::conv_transpose(g_, ri, x, w));
-      } else {
-        out.push_back(ops::linear(g_, ri, x, linear_w(ri, oc, oc)));
-      }
+      out.push_back({x, 1 << (levels - 1 - i), p + ".resize_layers." + std::to_string(i)});
     }
     return out;
   }
 
-  // UpsampleFeats: 3x3 scratch convs to F channels, then fusion from coarse to fine.
-  TensorId upsample_feats(const std::string& p, const std::vector<TensorId>& maps, int F,
+  // UpsampleFeats: 3x3 scratch convs to F channels, then fusion from coarse to fine. The
+  // resize layers of ProjFeats come first: on CPU-style devices each transposed convolution and
+  // the scratch conv after it run as one map (ops::upconv3x3: nothing between them, and most
+  // output pixels then read a single token).
+  TensorId upsample_feats(const std::string& p, const std::vector<ProjLevel>& maps, int F,
                           TensorId out = kNoTensor, int out_offset = 0) {
     const int levels = static_cast<int>(maps.size());
     std::vector<TensorId> s(levels);
     for (int i = 0; i < levels; ++i) {
       const std::string si = p + ".scratch." + std::to_string(i);
-      s[i] = ops::conv2d(g_, si, maps[i], conv_w(si, g_.shape(maps[i]).c, F, 3, false, 1, 1), 1, 1);
+      const ProjLevel& m = maps[i];
+      const std::string& ri = m.resize;
+      const int oc = g_.shape(m.x).c;
+      if (m.k > 1 && g_.tuning().conv == KernelStyle::CPU) {
+        const auto w = ops::upload_upconv3x3(g_, si, values(ri + ".weight", {oc, oc, m.k, m.k}),
+                                             values(ri + ".bias", {oc}),
+                                             values(si + ".weight", {F, oc, 3, 3}), oc, oc, F, m.k);
+        s[i] = ops::upconv3x3(g_, si, m.x, w);
+        continue;
+      }
+      TensorId r;
+      if (m.k > 1) {
+        const auto w =
+            ops::upload_conv_transpose(g_, ri, values(ri + ".weight", {oc, oc, m.k, m.k}),
+                                       values(ri + ".bias", {oc}), oc, oc, m.k);
+        r = ops::conv_transpose(g_, ri, m.x, w);
+      } else {
+        r = ops::linear(g_, ri, m.x, linear_w(ri, oc, oc));
+      }
+      s[i] = ops::conv2d(g_, si, r, conv_w(si, oc, F, 3, false, 1, 1), 1, 1);
     }
     TensorId y = kNoTensor;
     for (int i = levels - 1; i >= 0; --i) {

@@ -97,7 +97,7 @@ mkdir -p "$WAFT_CACHE_DIR" "$POCL_CACHE_DIR"
 export WAFT_TEST_SMALL=1
 unset WAFT_DEVICE WAFT_GEMM WAFT_CONV WAFT_ATTENTION
 # Every kernel family's test file (tests/test_<family>.cpp) and the device-limit checks.
-KERNELS="gemm*,conv2d*,conv_transpose*,attention*,layernorm*,instancenorm*,resize*,warp*,softmax*,convex_upsample*,channels*,image*,layout*,tiling*,eltwise*,device limits*"
+KERNELS="gemm*,conv2d*,conv_transpose*,upconv*,attention*,layernorm*,instancenorm*,resize*,warp*,softmax*,convex_upsample*,channels*,image*,layout*,tiling*,eltwise*,device limits*"
 LOGS="$BUILD/oclgrind"
 mkdir -p "$LOGS"
 failed=0

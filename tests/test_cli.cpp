@@ -123,15 +123,26 @@ TEST_CASE("cli: --hierarchical with --tile matches the official result; --max-me
   const auto got = read_pfm((d / "h.pfm").string(), h, w);
   const NpyArray ref = read_npy(T + "/in_64x96/tiled_h0.5-1.0_t48x64_f64.npy");
   test::check_close(got, ref.data, 1e-3, 0, "cli --hierarchical 0.5,1 --tile 48x64");
-  // The whole tiny network at 64x96 needs between 6 and 7 MiB with its weights when its 3x3
-  // convolutions run direct (7.5 MiB while the unread full-resolution logits were computed):
-  // 6 MiB forces tiles. (Winograd F(4x4) weights are 4x the direct ones, F(6x6)'s 7.1x, which
-  // moves the threshold: the direct kernels are pinned here.)
-  const Result m = sh("run --weights " + T + "/model.pth --config " + T + "/config.yaml" + in +
-                          " --out " + (d / "m.pfm").string() + " --max-mem 6",
-                      "WAFT_WINOGRAD=0");
-  REQUIRE_MESSAGE(m.rc == 0, m.output);
-  CHECK_MESSAGE(m.output.find("tiles (--tile to choose)") != std::string::npos, m.output);
+  // A --max-mem below what the whole input needs but above the weights makes the CLI tile. The
+  // tiny network at 64x96 needs some 7-8 MiB with its weights, and the threshold moves with the
+  // packed weights' sizes (they follow the vector width, and Winograd's are 4-7x the direct
+  // ones: the direct kernels are pinned here) and the activation plan, so the budget is found
+  // by stepping down from 12 MiB: the first budget that does not fit the whole input must run
+  // in tiles, and one must be found before the weights alone no longer fit.
+  bool tiled = false;
+  std::string last;
+  for (double mib = 12; mib >= 3 && !tiled; mib -= 0.5) {
+    const Result m =
+        sh("run --weights " + T + "/model.pth --config " + T + "/config.yaml" + in + " --out " +
+               (d / "m.pfm").string() + " --max-mem " + std::to_string(mib),
+           "WAFT_WINOGRAD=0");
+    last = m.output;
+    if (m.output.find("not even a 32x32 tile fits") != std::string::npos) break;
+    REQUIRE_MESSAGE(m.rc == 0, m.output);
+    tiled = m.output.find("tiles (--tile to choose)") != std::string::npos;
+    if (tiled) MESSAGE("--max-mem " << mib << " tiles: " << m.output);
+  }
+  CHECK_MESSAGE(tiled, last);
   fs::remove_all(d);
 }
 

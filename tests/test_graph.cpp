@@ -177,6 +177,32 @@ TEST_CASE("graph: a constant pool shares weight buffers between graphs of differ
   for (int j = 0; j < 16; ++j) CHECK(outs[0][j] == outs[1][16 * 8 + j]);
 }
 
+TEST_CASE("graph: a lazy constant is made once per pool, and every time without one") {
+  auto pool = std::make_shared<ConstantPool>();
+  GraphOptions shared;
+  shared.constants = pool;
+  int made = 0;
+  auto make = [&] {
+    ++made;
+    return std::vector<float>{1.f, 2.f, 3.f};
+  };
+  for (int k = 0; k < 3; ++k) {
+    Graph g(test::device(), shared);
+    const TensorId c = g.constant("c", Shape{1, 1, 1, 3}, make, DType::F32);
+    g.compile();
+    CHECK(g.read(c) == std::vector<float>{1.f, 2.f, 3.f});
+  }
+  CHECK(made == 1);
+  for (int k = 0; k < 2; ++k) {
+    Graph g(test::device());
+    g.constant("c", Shape{1, 1, 1, 3}, make, DType::F32);
+  }
+  CHECK(made == 3);
+  Graph g(test::device());
+  CHECK_THROWS_WITH_AS(g.constant("c", Shape{1, 1, 1, 4}, make, DType::F32),
+                       doctest::Contains("'c' has 3 values for shape"), Error);
+}
+
 TEST_CASE("graph: views reshape and slice batches, and keep their base alive") {
   Graph g(test::device(), test::graph_options());
   const Shape s{2, 3, 4, 8};  // one image = 96 floats = 384 bytes, a multiple of PoCL's alignment

@@ -140,9 +140,11 @@ TensorId upload_winograd_weight(Graph& g, const std::string& name, const std::ve
                                 int cout, int cin, int m) {
   const int nv = winograd_vectors(g.tuning(), cout), cn = 16 * nv;
   // Float whatever the storage (kernels/winograd.cl: U's entries go below half's normal range).
-  return g.constant(name + ".winograd" + std::to_string(m),
-                    Shape{ceil_div(cout, cn), winograd_alpha2(m), c16(cin), cn},
-                    winograd_transform_weight(w, cout, cin, m, nv), DType::F32);
+  // Transformed only when the graph's constant pool lacks it (a model's later graphs).
+  return g.constant(
+      name + ".winograd" + std::to_string(m),
+      Shape{ceil_div(cout, cn), winograd_alpha2(m), c16(cin), cn},
+      [&] { return winograd_transform_weight(w, cout, cin, m, nv); }, DType::F32);
 }
 
 void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_offset,

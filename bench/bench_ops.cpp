@@ -174,6 +174,49 @@ void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options&
   std::printf("\n");
 }
 
+// One variant of a kernel comparison: its own graph on the same data, output y, device times.
+struct Path {
+  std::string label;
+  std::unique_ptr<Graph> g;
+  TensorId y = kNoTensor;
+  std::vector<double> ms;
+};
+
+// Runs every path once per round, `repeat` rounds (interleaved, so that other load falls on all
+// alike); a run's time is the sum of its nodes'.
+void time_paths(std::vector<Path>& paths, int repeat) {
+  for (int r = 0; r < repeat; ++r)
+    for (auto& p : paths) {
+      p.g->run();
+      double ms = 0;
+      for (const auto& t : p.g->node_timings()) ms += t.ms;
+      p.ms.push_back(ms);
+    }
+}
+
+// " label ms, GFLOP/s" per path (flop: the arithmetic counted for all), then each later path's
+// speed against the first and its largest difference from the first's output (and the largest
+// |output|, with_peak).
+void print_paths(const std::vector<Path>& paths, double flop, bool with_peak) {
+  const double ms0 = median(paths[0].ms);
+  const auto ref = paths[0].g->read(paths[0].y);
+  for (size_t i = 0; i < paths.size(); ++i) {
+    const double ms = median(paths[i].ms);
+    std::printf("%s %s %.3f ms, %.1f GFLOP/s", i ? " |" : "", paths[i].label.c_str(), ms,
+                flop / ms * 1e-6);
+    if (i == 0) continue;
+    const auto b = paths[i].g->read(paths[i].y);
+    double diff = 0, peak = 0;
+    for (size_t j = 0; j < ref.size(); ++j) {
+      diff = std::max(diff, double(std::fabs(ref[j] - b[j])));
+      peak = std::max(peak, double(std::fabs(ref[j])));
+    }
+    std::printf(", %.2fx, max |diff| %.2g", ms0 / ms, diff);
+    if (with_peak) std::printf(" of max |y| %.2g", peak);
+  }
+  std::printf("\n");
+}
+
 // With --winograd M, the direct kernel and F(M x M, 3x3) on the same data; with --conv-px, the
 // direct kernel at each pixel blocking. All paths are timed interleaved in one run; GFLOP/s are
 // direct-equivalent (the direct convolution's FLOPs over the time).
@@ -183,12 +226,6 @@ void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, co
   std::vector<float> xv(size_t(H) * W * CI), wv(size_t(CO) * CI * 9);
   for (size_t i = 0; i < xv.size(); ++i) xv[i] = float((i * 7919) % 1000) * 1e-3f - 0.5f;
   for (size_t i = 0; i < wv.size(); ++i) wv[i] = (float((i * 104729) % 1000) * 1e-3f - 0.5f) * 0.1f;
-  struct Path {
-    std::string label;
-    std::unique_ptr<Graph> g;
-    TensorId y;
-    std::vector<double> ms;
-  };
   std::vector<Path> paths;
   // (Winograd m, pixels a work-item; 0: the device's)
   std::vector<std::pair<int, int>> variants;
@@ -219,29 +256,10 @@ void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, co
     p.g->run();
     paths.push_back(std::move(p));
   }
-  for (int r = 0; r < o.repeat; ++r)
-    for (auto& p : paths) {
-      p.g->run();
-      p.ms.push_back(p.g->node_timings().at(0).ms);
-    }
-  const double flop = 2.0 * Ho * Wo * CO * CI * 9;
-  const double ms0 = median(paths[0].ms);
-  const auto ref = paths[0].g->read(paths[0].y);
+  time_paths(paths, o.repeat);
   std::printf("conv3x3 %dx%d %d->%d stride %d (%s):", H, W, CI, CO, S,
               style_name(paths[0].g->tuning().conv));
-  for (size_t i = 0; i < paths.size(); ++i) {
-    const double ms = median(paths[i].ms);
-    std::printf("%s %s %.3f ms, %.1f GFLOP/s", i ? " |" : "", paths[i].label.c_str(), ms,
-                flop / ms * 1e-6);
-    if (i > 0) {
-      const auto b = paths[i].g->read(paths[i].y);
-      double diff = 0;
-      for (size_t j = 0; j < ref.size(); ++j)
-        diff = std::max(diff, double(std::fabs(ref[j] - b[j])));
-      std::printf(", %.2fx, max |diff| %.2g", ms0 / ms, diff);
-    }
-  }
-  std::printf("\n");
+  print_paths(paths, 2.0 * Ho * Wo * CO * CI * 9, false);
 }
 
 // The DPT's resize layer and scratch conv: ConvTranspose2d(k = s = S) then a 3x3 conv (no bias)
@@ -255,12 +273,6 @@ void bench_upconv(std::shared_ptr<Device> dev, int H, int W, int C, int F, int S
   for (size_t i = 0; i < wt.size(); ++i) wt[i] = (float((i * 104729) % 1000) * 1e-3f - 0.5f) * 0.1f;
   for (size_t i = 0; i < bt.size(); ++i) bt[i] = float(i % 7) * 0.01f;
   for (size_t i = 0; i < w3.size(); ++i) w3[i] = (float((i * 7727) % 1000) * 1e-3f - 0.5f) * 0.1f;
-  struct Path {
-    std::string label;
-    std::unique_ptr<Graph> g;
-    TensorId y;
-    std::vector<double> ms;
-  };
   std::vector<Path> paths;
   for (bool fused : {false, true}) {
     Path p{fused ? "upconv3x3" : "conv_transpose + conv3x3",
@@ -283,34 +295,11 @@ void bench_upconv(std::shared_ptr<Device> dev, int H, int W, int C, int F, int S
     p.g->run();
     paths.push_back(std::move(p));
   }
-  for (int r = 0; r < o.repeat; ++r)
-    for (auto& p : paths) {
-      p.g->run();
-      double ms = 0;
-      for (const auto& t : p.g->node_timings()) ms += t.ms;
-      p.ms.push_back(ms);
-    }
+  time_paths(paths, o.repeat);
   const double pixels = double(H) * S * W * S;
-  const double flop = 2.0 * pixels * C * C + 2.0 * pixels * 9.0 * C * F;
-  const double ms0 = median(paths[0].ms);
-  const auto ref = paths[0].g->read(paths[0].y);
   std::printf("upconv %dx%d tokens, %d -> %d -> %d, s = %d (%s):", H, W, C, C, F, S,
               style_name(paths[0].g->tuning().conv));
-  for (size_t i = 0; i < paths.size(); ++i) {
-    const double ms = median(paths[i].ms);
-    std::printf("%s %s %.3f ms, %.1f GFLOP/s", i ? " |" : "", paths[i].label.c_str(), ms,
-                flop / ms * 1e-6);
-    if (i > 0) {
-      const auto b = paths[i].g->read(paths[i].y);
-      double diff = 0, peak = 0;
-      for (size_t j = 0; j < ref.size(); ++j) {
-        diff = std::max(diff, double(std::fabs(ref[j] - b[j])));
-        peak = std::max(peak, double(std::fabs(ref[j])));
-      }
-      std::printf(", %.2fx, max |diff| %.2g of max |y| %.2g", ms0 / ms, diff, peak);
-    }
-  }
-  std::printf("\n");
+  print_paths(paths, 2.0 * pixels * C * C + 2.0 * pixels * 9.0 * C * F, true);
 }
 
 void bench_attention(std::shared_ptr<Device> dev, int B, int T, int D, const Options& o) {

@@ -115,11 +115,14 @@ class WaftBuilder {
   }
   int64_t dim0(const std::string& n) { return m_.weight(n).shape.at(0); }
   // A Linear or 1x1 Conv2d: weight [out, in] or [out, in, 1, 1], bias [out].
-  ops::LinearWeights linear_w(const std::string& p, int in, int out, bool bias = true) {
-    const HostTensor& w = m_.weight(p + ".weight");
+  static void require_linear(const std::string& p, const HostTensor& w, int in, int out) {
     if (w.numel() != size_t(in) * out || w.shape.at(0) != out)
       throw Error("tensor '" + p + ".weight' has shape " + w.shape_str() + ", expected (" +
                   std::to_string(out) + ", " + std::to_string(in) + "[, 1, 1])");
+  }
+  ops::LinearWeights linear_w(const std::string& p, int in, int out, bool bias = true) {
+    const HostTensor& w = m_.weight(p + ".weight");
+    require_linear(p, w, in, out);
     return ops::upload_linear(g_, p, w.data,
                               bias ? values(p + ".bias", {out}) : std::vector<float>{}, out, in);
   }
@@ -213,8 +216,9 @@ class WaftBuilder {
 
   // ProjFeats(lvl = -3): per level a 1x1 conv, then a transposed conv (k = s = 8, 4, 2) or, at
   // the last level, a 1x1 conv.
-  // ProjFeats' output at one level: the 1x1 projection x, and the resize layer (a transposed
-  // convolution with kernel = stride = k, or a 1x1 conv at k = 1) still to apply, by name.
+  // ProjFeats' output at one level: the 1x1 projection x, and the resize layer still to apply,
+  // by name: a transposed convolution with kernel = stride = k (k = 1: none, the coarsest
+  // level's 1x1 resize conv is composed into its projection).
   struct ProjLevel {
     TensorId x = kNoTensor;
     int k = 1;
@@ -226,9 +230,40 @@ class WaftBuilder {
     const int levels = static_cast<int>(feats.size());
     for (int i = 0; i < levels; ++i) {
       const std::string pi = p + ".projects." + std::to_string(i);
-      const int oc = out_c[i];
-      const TensorId x = ops::linear(g_, pi, feats[i], linear_w(pi, g_.shape(feats[i]).c, oc));
-      out.push_back({x, 1 << (levels - 1 - i), p + ".resize_layers." + std::to_string(i)});
+      const std::string ri = p + ".resize_layers." + std::to_string(i);
+      const int oc = out_c[i], in = g_.shape(feats[i]).c, k = 1 << (levels - 1 - i);
+      if (k == 1) {
+        // The coarsest level's 1x1 projection and 1x1 resize conv, two linear maps in a row,
+        // as one: W = Wr Wp, b = Wr bp + br (in double at load time).
+        const HostTensor &wp = m_.weight(pi + ".weight"), &wr = m_.weight(ri + ".weight");
+        require_linear(pi, wp, in, oc);
+        require_linear(ri, wr, oc, oc);
+        const std::vector<float>&bp = values(pi + ".bias", {oc}), &br = values(ri + ".bias", {oc});
+        const auto w = ops::upload_linear(
+            g_, pi + "+resize",
+            [&](std::vector<float>& wv, std::vector<float>& bv) {
+              wv.assign(size_t(oc) * in, 0.f);
+              bv.assign(oc, 0.f);
+              std::vector<double> row(in);
+              for (int o = 0; o < oc; ++o) {
+                std::fill(row.begin(), row.end(), 0.0);
+                double b = br[o];
+                for (int m = 0; m < oc; ++m) {
+                  const double r = wr.data[size_t(o) * oc + m];
+                  const float* pm = &wp.data[size_t(m) * in];
+                  for (int c = 0; c < in; ++c) row[c] += r * pm[c];
+                  b += r * bp[m];
+                }
+                for (int c = 0; c < in; ++c) wv[size_t(o) * in + c] = static_cast<float>(row[c]);
+                bv[o] = static_cast<float>(b);
+              }
+            },
+            true, oc, in);
+        out.push_back({ops::linear(g_, pi, feats[i], w), 1, ""});
+        continue;
+      }
+      const TensorId x = ops::linear(g_, pi, feats[i], linear_w(pi, in, oc));
+      out.push_back({x, k, ri});
     }
     return out;
   }
@@ -253,14 +288,12 @@ class WaftBuilder {
         s[i] = ops::upconv3x3(g_, si, m.x, w);
         continue;
       }
-      TensorId r;
+      TensorId r = m.x;  // k = 1: the resize conv is in the projection already
       if (m.k > 1) {
         const auto w =
             ops::upload_conv_transpose(g_, ri, values(ri + ".weight", {oc, oc, m.k, m.k}),
                                        values(ri + ".bias", {oc}), oc, oc, m.k);
         r = ops::conv_transpose(g_, ri, m.x, w);
-      } else {
-        r = ops::linear(g_, ri, m.x, linear_w(ri, oc, oc));
       }
       s[i] = ops::conv2d(g_, si, r, conv_w(si, oc, F, 3, false, 1, 1), 1, 1);
     }

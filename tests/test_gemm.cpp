@@ -250,3 +250,47 @@ TEST_CASE("gemm: the tuners' pick keeps the heuristic unless a candidate beats i
   CHECK(ops::tuner_pick({10.0, 8.5, 9.4}, 0.9) == 1);
   CHECK(ops::tuner_pick({10.0, 9.4}, 0.9) == 0);
 }
+
+TEST_CASE("gemm: derived weights upload once per pool and compute as the eager upload") {
+  auto pool = std::make_shared<ConstantPool>();
+  GraphOptions o = test::graph_options();
+  o.constants = pool;
+  const int in = 20, out = 24, rows = 7;
+  const auto wv = test::random_vector(size_t(out) * in, 91);
+  const auto bv = test::random_vector(size_t(out), 92);
+  const auto xv = test::random_vector(size_t(rows) * in, 93);
+  int made = 0;
+  std::vector<float> lazy;
+  for (int k = 0; k < 2; ++k) {
+    Graph g(test::device(), o);
+    const TensorId x = g.input("x", Shape{1, 1, rows, in});
+    const auto w = ops::upload_linear(
+        g, "fc",
+        [&](std::vector<float>& w_out_in, std::vector<float>& bias) {
+          ++made;
+          w_out_in = wv;
+          bias = bv;
+        },
+        true, out, in);
+    const TensorId y = ops::linear(g, "fc", x, w);
+    g.mark_output(y);
+    test::run_graph(g, {{x, xv}});
+    lazy = g.read(y);
+  }
+  CHECK(made == 1);
+  Graph g(test::device(), test::graph_options());
+  const TensorId x = g.input("x", Shape{1, 1, rows, in});
+  const TensorId y = ops::linear(g, "fc", x, ops::upload_linear(g, "fc", wv, bv, out, in));
+  g.mark_output(y);
+  test::run_graph(g, {{x, xv}});
+  CHECK(g.read(y) == lazy);
+  Graph bad(test::device(), test::graph_options());
+  CHECK_THROWS_WITH_AS(ops::upload_linear(
+                           bad, "fc",
+                           [&](std::vector<float>& w_out_in, std::vector<float>& bias) {
+                             w_out_in = wv;
+                             bias.clear();
+                           },
+                           true, out, in),
+                       doctest::Contains("upload_linear 'fc': derived weight"), Error);
+}

@@ -131,24 +131,71 @@ std::vector<float> pack_channel_vector(const std::vector<float>& v, int out) {
   return p;
 }
 
-LinearWeights upload_linear(Graph& g, const std::string& name, const std::vector<float>& w_out_in,
-                            const std::vector<float>& bias, int out, int in) {
+namespace {
+
+// Both upload_linear forms: `weight` and `bias` give the PyTorch-layout data when a constant is
+// made (only when the pool lacks it).
+LinearWeights upload_linear_from(Graph& g, const std::string& name,
+                                 const std::function<const std::vector<float>&()>& weight,
+                                 const std::function<const std::vector<float>&()>& bias,
+                                 bool has_bias, int out, int in) {
   LinearWeights lw;
   lw.in = in;
   lw.out = out;
   if (g.tuning().gemm == KernelStyle::CPU) {
     lw.tile = gemm_cpu_tile(g, out, in);
     lw.panel = 16 * lw.tile.col_vectors;
-    lw.w = g.constant(name + ".weight", Shape{1, ceil_div(out, lw.panel), in, lw.panel},
-                      pack_linear_panels(w_out_in, out, in, lw.panel));
+    const int panel = lw.panel;
+    lw.w = g.constant(
+        name + ".weight", Shape{1, ceil_div(out, panel), in, panel},
+        [&] { return pack_linear_panels(weight(), out, in, panel); }, g.storage());
   } else {
-    lw.w = g.constant(name + ".weight", Shape{1, 1, in, gemm_ldb(out)},
-                      pack_linear_weight(w_out_in, out, in));
+    lw.w = g.constant(
+        name + ".weight", Shape{1, 1, in, gemm_ldb(out)},
+        [&] { return pack_linear_weight(weight(), out, in); }, g.storage());
   }
-  if (!bias.empty())
-    lw.bias =
-        g.constant(name + ".bias", Shape{1, 1, 1, gemm_ldb(out)}, pack_channel_vector(bias, out));
+  if (has_bias)
+    lw.bias = g.constant(
+        name + ".bias", Shape{1, 1, 1, gemm_ldb(out)},
+        [&] { return pack_channel_vector(bias(), out); }, g.storage());
   return lw;
+}
+
+}  // namespace
+
+LinearWeights upload_linear(Graph& g, const std::string& name, const std::vector<float>& w_out_in,
+                            const std::vector<float>& bias, int out, int in) {
+  return upload_linear_from(
+      g, name, [&]() -> const std::vector<float>& { return w_out_in; },
+      [&]() -> const std::vector<float>& { return bias; }, !bias.empty(), out, in);
+}
+
+LinearWeights upload_linear(
+    Graph& g, const std::string& name,
+    const std::function<void(std::vector<float>& w_out_in, std::vector<float>& bias)>& make,
+    bool has_bias, int out, int in) {
+  std::vector<float> w, b;
+  bool made = false;
+  auto ensure = [&] {
+    if (made) return;
+    make(w, b);
+    made = true;
+    if (w.size() != size_t(out) * in || b.size() != (has_bias ? size_t(out) : 0))
+      throw Error("upload_linear '" + name + "': derived weight of " + std::to_string(w.size()) +
+                  " values and bias of " + std::to_string(b.size()) + " for [" +
+                  std::to_string(out) + ", " + std::to_string(in) + "]");
+  };
+  return upload_linear_from(
+      g, name,
+      [&]() -> const std::vector<float>& {
+        ensure();
+        return w;
+      },
+      [&]() -> const std::vector<float>& {
+        ensure();
+        return b;
+      },
+      has_bias, out, in);
 }
 
 void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, const LinearWeights& w,

@@ -4,6 +4,7 @@
 // from the graph's Tuning.
 #pragma once
 
+#include <functional>
 #include <vector>
 
 #include "host/ops/op_util.hpp"
@@ -45,6 +46,14 @@ GemmTile gemm_cpu_tile(Graph& g, int n, int k);
 // PyTorch-layout weight and optional bias.
 LinearWeights upload_linear(Graph& g, const std::string& name, const std::vector<float>& w_out_in,
                             const std::vector<float>& bias, int out, int in);
+
+// The same for weights derived at load time (two linear layers composed): `make` fills the
+// PyTorch-layout weight [out, in] and the bias (empty: none, which has_bias must say), and is
+// called only when the graph's constant pool lacks them (a model's later graphs skip it).
+LinearWeights upload_linear(
+    Graph& g, const std::string& name,
+    const std::function<void(std::vector<float>& w_out_in, std::vector<float>& bias)>& make,
+    bool has_bias, int out, int in);
 
 struct GemmEpilogue {
   Act act = Act::None;

@@ -124,7 +124,7 @@ step() {  # step NAME LIMIT_S LOG COMMAND...: runs COMMAND with a time limit, re
   STEPS+=("$name	$status	$secs	$log")
 }
 
-KERNEL_TESTS="gemm*,conv2d*,conv_transpose*,attention*,layernorm*,instancenorm*,resize*,warp*,softmax*,convex_upsample*,channels*,image*,layout*,tiling*,eltwise*,device limits*"
+KERNEL_TESTS="gemm*,conv2d*,conv_transpose*,upconv*,attention*,layernorm*,instancenorm*,resize*,warp*,softmax*,convex_upsample*,channels*,image*,layout*,tiling*,eltwise*,device limits*"
 step devices 30 devices.txt "${WRAP[@]}" "$BUILD/waft-stereo" devices
 step kernel_tests 200 kernel_tests.txt "${WRAP[@]}" "$BUILD/waft-tests" --test-case="$KERNEL_TESTS"
 step kernel_tests_f16 70 kernel_tests_f16.txt env WAFT_TEST_STORAGE=f16 "${WRAP[@]}" \

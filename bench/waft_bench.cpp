@@ -101,7 +101,8 @@ bool memory_bound(const std::string& family, double flops, double bytes, const P
   static const std::set<std::string> memory = {
       "instancenorm", "layernorm", "eltwise", "channels", "softmax",        "resize",
       "image",        "layout",    "warp",    "tiling",   "convex_upsample"};
-  static const std::set<std::string> compute = {"gemm", "conv2d", "attention", "conv_transpose"};
+  static const std::set<std::string> compute = {"gemm",           "conv2d",   "attention",
+                                                "conv_transpose", "winograd", "upconv"};
   if (memory.count(family)) return true;
   if (compute.count(family)) return false;
   return bytes > 0 && p.gbps > 0 && flops / bytes < p.gflops / p.gbps;
@@ -376,12 +377,13 @@ int main(int argc, char** argv) {
                             {"example", v.example}});
       }
     }
-    // No kernel that does its FLOPs (Winograd's are counted as the direct convolution's, so it
-    // may) can beat the FMA peak: a family above it means the cached peak was measured while
-    // other work ran (seen: 142 GFLOP/s stored for a 412 GFLOP/s device).
+    // No kernel that does its FLOPs can beat the FMA peak: a family above it means the cached
+    // peak was measured while other work ran (seen: 142 GFLOP/s stored for a 412 GFLOP/s
+    // device). Winograd's FLOPs are counted as the direct convolution's and upconv's as the two
+    // convolutions it replaces, so those two may.
     std::string peak_suspect;
     for (const auto& [ms, f] : fams) {
-      if (f == "winograd" || ms <= 0 || peak.gflops <= 0) continue;
+      if (f == "winograd" || f == "upconv" || ms <= 0 || peak.gflops <= 0) continue;
       if (!memory_bound(f, fam_flops[f], fam_bytes[f], peak) &&
           fam_flops[f] / (ms * 1e6) > 1.05 * peak.gflops)
         peak_suspect += (peak_suspect.empty() ? "" : ", ") + f;

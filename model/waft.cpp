@@ -215,10 +215,9 @@ class WaftBuilder {
   }
 
   // ProjFeats(lvl = -3): per level a 1x1 conv, then a transposed conv (k = s = 8, 4, 2) or, at
-  // the last level, a 1x1 conv.
-  // ProjFeats' output at one level: the 1x1 projection x, and the resize layer still to apply,
-  // by name: a transposed convolution with kernel = stride = k (k = 1: none, the coarsest
-  // level's 1x1 resize conv is composed into its projection).
+  // the last level, a 1x1 conv. Its output at one level: the 1x1 projection x, and the resize
+  // layer still to apply, by name: a transposed convolution with kernel = stride = k (k = 1:
+  // none, the coarsest level's 1x1 resize conv is composed into its projection).
   struct ProjLevel {
     TensorId x = kNoTensor;
     int k = 1;
@@ -270,8 +269,8 @@ class WaftBuilder {
 
   // UpsampleFeats: 3x3 scratch convs to F channels, then fusion from coarse to fine. The
   // resize layers of ProjFeats come first: on CPU-style devices each transposed convolution and
-  // the scratch conv after it run as one map (ops::upconv3x3: nothing between them, and most
-  // output pixels then read a single token).
+  // the scratch conv after it run as one map (ops::upconv3x3: nothing between them; an output
+  // pixel reads 1, 2 or 4 tokens, 1.56 on average at k = 8, 2.25 at 4, 4 at 2).
   TensorId upsample_feats(const std::string& p, const std::vector<ProjLevel>& maps, int F,
                           TensorId out = kNoTensor, int out_offset = 0) {
     const int levels = static_cast<int>(maps.size());

@@ -71,7 +71,7 @@ tests_side_by_side() {  # tests_side_by_side FILTER...
 # The GEMM's tests (about half of the compile time) beside all the others.
 export WAFT_TEST_STORAGE=f16
 stage "kernels in half storage" tests_side_by_side 'gemm*' \
-  'conv2d*,conv_transpose*,attention*,winograd*,layernorm*,instancenorm*,resize*,warp*,softmax*,convex_upsample*,channels*,image*,layout*,tiling*,eltwise*'
+  'conv2d*,conv_transpose*,upconv*,attention*,winograd*,layernorm*,instancenorm*,resize*,warp*,softmax*,convex_upsample*,channels*,image*,layout*,tiling*,eltwise*'
 unset WAFT_TEST_STORAGE
 if [ "$QUICK" = "1" ]; then exit 0; fi
 stage "python package" scripts/test_python.sh  # wheel, fresh venv, pytest with the Dask test

@@ -127,8 +127,8 @@ TEST_CASE("cli: --hierarchical with --tile matches the official result; --max-me
   // tiny network at 64x96 needs some 7-8 MiB with its weights, and the threshold moves with the
   // packed weights' sizes (they follow the vector width, and Winograd's are 4-7x the direct
   // ones: the direct kernels are pinned here) and the activation plan, so the budget is found
-  // by stepping down from 12 MiB: the first budget that does not fit the whole input must run
-  // in tiles, and one must be found before the weights alone no longer fit.
+  // by stepping down from 12 MiB in 0.5 MiB steps: every budget that runs whole must succeed,
+  // and one must run in tiles before the weights alone no longer fit.
   bool tiled = false;
   std::string last;
   for (double mib = 12; mib >= 3 && !tiled; mib -= 0.5) {

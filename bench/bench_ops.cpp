@@ -182,6 +182,15 @@ struct Path {
   std::vector<double> ms;
 };
 
+// Finishes a path's graph (y marked, compiled, x written, one warm-up run) and adds it.
+void add_path(std::vector<Path>& paths, Path p, TensorId x, const std::vector<float>& xv) {
+  p.g->mark_output(p.y);
+  p.g->compile();
+  p.g->write(x, xv);
+  p.g->run();
+  paths.push_back(std::move(p));
+}
+
 // Runs every path once per round, `repeat` rounds (interleaved, so that other load falls on all
 // alike); a run's time is the sum of its nodes'.
 void time_paths(std::vector<Path>& paths, int repeat) {
@@ -250,11 +259,7 @@ void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, co
     const TensorId x = p.g->input("x", Shape{1, H, W, CI});
     const auto w = ops::upload_conv2d(*p.g, "w", wv, std::vector<float>(CO, 0.f), CO, CI, 3, S, 1);
     p.y = ops::conv2d(*p.g, "conv", x, w, S, 1);
-    p.g->mark_output(p.y);
-    p.g->compile();
-    p.g->write(x, xv);
-    p.g->run();
-    paths.push_back(std::move(p));
+    add_path(paths, std::move(p), x, xv);
   }
   time_paths(paths, o.repeat);
   std::printf("conv3x3 %dx%d %d->%d stride %d (%s):", H, W, CI, CO, S,
@@ -289,11 +294,7 @@ void bench_upconv(std::shared_ptr<Device> dev, int H, int W, int C, int F, int S
       const auto cw = ops::upload_conv2d(*p.g, "c", w3, {}, F, C, 3, 1, 1);
       p.y = ops::conv2d(*p.g, "c", ops::conv_transpose(*p.g, "t", x, tw), cw, 1, 1);
     }
-    p.g->mark_output(p.y);
-    p.g->compile();
-    p.g->write(x, xv);
-    p.g->run();
-    paths.push_back(std::move(p));
+    add_path(paths, std::move(p), x, xv);
   }
   time_paths(paths, o.repeat);
   const double pixels = double(H) * S * W * S;

@@ -615,6 +615,18 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
     g.mark_output(ops::resize_bilinear(g, "resize14", x, 14 * (2 * H / 16), 14 * (2 * W / 16)));
     fill(g, x, -2, 2, 16);
   });
+  // The encoder's input: both images (RGB 0..255, at twice this map) normalised into one batch.
+  add_case("normalize_pad 2 x " + full + "x3 -> batch", [&](Graph& g) {
+    const Shape img{1, 2 * H, 2 * W, 3};
+    const TensorId l = g.input("left", img), r = g.input("right", img);
+    const ops::Padding pad = ops::pad_to_multiple(img.h, img.w);
+    const TensorId batch = g.tensor("batch", Shape{2, pad.padded_h(img.h), pad.padded_w(img.w), 3});
+    ops::normalize_pad_into(g, "normalize.left", l, pad, batch, 0, 2);
+    ops::normalize_pad_into(g, "normalize.right", r, pad, batch, 1, 2);
+    g.mark_output(batch);
+    fill(g, l, 0, 255, 17);
+    fill(g, r, 0, 255, 18);
+  });
   add_case("copy3d 2 x " + map + "x" + std::to_string(C) + " -> side by side", [&](Graph& g) {
     const TensorId x = g.input("x", Shape{2, H, W, C});
     const TensorId y = g.tensor("y", Shape{1, H, W, 2 * C});

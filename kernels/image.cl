@@ -5,29 +5,83 @@
 //    Image n goes to batch item n * b_stride + b_off (left and right images interleaved into
 //    one encoder batch without a copy). Same rounding as PyTorch: a division by 255, then a
 //    difference and a division by std.
+//    normalize_pad_cpu: the same for CPU drivers, a work-item per run of 16 output pixels of
+//    a row (below).
 //  - window_*: out[n, oy, ox, c] = in[n, oy + dy, ox + dx, c] where that lies inside the input,
 //    else 0: a crop (dy, dx = top, left >= 0) or a zero-pad (dy, dx = -top, -left), or both.
 //    window_cpu: a work-item per run of 16 output pixels of a row (below); window_gpu: a
 //    work-item per element, channel fastest.
 
-__kernel void normalize_pad(__global const store_t* rgb, int N, int H, int W, __global store_t* y,
-                            int Hp, int Wp, int top, int left, int b_off, int b_stride) {
-  const int p = get_global_id(0);
-  if (p >= N * Hp * Wp) return;
-  const int ox = p % Wp, t = p / Wp, oy = t % Hp, n = t / Hp;
-  const int iy = oy - top, ix = ox - left;
-  __global store_t* d = y + (((size_t)(n * b_stride + b_off) * Hp + oy) * Wp + ox) * 3;
-  if (iy < 0 || iy >= H || ix < 0 || ix >= W) {
+#define NORM_MEAN0 0.485f
+#define NORM_MEAN1 0.456f
+#define NORM_MEAN2 0.406f
+#define NORM_SD0 0.229f
+#define NORM_SD1 0.224f
+#define NORM_SD2 0.225f
+
+// One output pixel d: the input pixel s normalised, or zeros (s == 0: padding).
+inline void normalize_pixel(__global const store_t* s, __global store_t* d) {
+  if (!s) {
     store1(d, 0, 0.f);
     store1(d, 1, 0.f);
     store1(d, 2, 0.f);
     return;
   }
-  __global const store_t* s = rgb + (((size_t)n * H + iy) * W + ix) * 3;
-  store1(d, 0, (load1(s, 0) / 255.f - 0.485f) / 0.229f);
-  store1(d, 1, (load1(s, 1) / 255.f - 0.456f) / 0.224f);
-  store1(d, 2, (load1(s, 2) / 255.f - 0.406f) / 0.225f);
+  store1(d, 0, (load1(s, 0) / 255.f - NORM_MEAN0) / NORM_SD0);
+  store1(d, 1, (load1(s, 1) / 255.f - NORM_MEAN1) / NORM_SD1);
+  store1(d, 2, (load1(s, 2) / 255.f - NORM_MEAN2) / NORM_SD2);
 }
+
+#define NORMALIZE_PAD_ARGS                                                                 \
+  __global const store_t *rgb, int N, int H, int W, __global store_t *y, int Hp, int Wp, int top, \
+      int left, int b_off, int b_stride
+
+__kernel void normalize_pad(NORMALIZE_PAD_ARGS) {
+  const int p = get_global_id(0);
+  if (p >= N * Hp * Wp) return;
+  const int ox = p % Wp, t = p / Wp, oy = t % Hp, n = t / Hp;
+  const int iy = oy - top, ix = ox - left;
+  __global store_t* d = y + (((size_t)(n * b_stride + b_off) * Hp + oy) * Wp + ox) * 3;
+  const bool inside = iy >= 0 && iy < H && ix >= 0 && ix < W;
+  normalize_pixel(inside ? rgb + (((size_t)n * H + iy) * W + ix) * 3 : 0, d);
+}
+
+// normalize_pad_cpu: a work-item per run of NORM_RUN output pixels of one row, (run, oy, n). A
+// run inside the image is 48 contiguous values on both sides: three float16 whose lanes cycle
+// through the channels, starting at channel 0, 1 and 2 (16 = 1 mod 3), normalised against
+// constant vectors in the same order of operations (a division by 255, a difference, a
+// division). Runs that meet the padding go pixel by pixel. A work-item per pixel spent its time
+// in the flat index's divisions and scalar code: 5.7 GB/s, 17 % of the copy bandwidth, for
+// 544x960 on a Zen 3.
+#define NORM_RUN 16
+#define NORM_CYCLE(a, b, c) (float16)(a, b, c, a, b, c, a, b, c, a, b, c, a, b, c, a)
+__kernel void normalize_pad_cpu(NORMALIZE_PAD_ARGS) {
+  const int ox0 = get_global_id(0) * NORM_RUN, oy = get_global_id(1), n = get_global_id(2);
+  if (ox0 >= Wp || oy >= Hp || n >= N) return;
+  const int iy = oy - top, ix0 = ox0 - left;
+  __global store_t* d = y + (((size_t)(n * b_stride + b_off) * Hp + oy) * Wp + ox0) * 3;
+  const bool row_inside = iy >= 0 && iy < H;
+  __global const store_t* s = rgb + ((size_t)n * H + (row_inside ? iy : 0)) * W * 3;
+  if (row_inside && ox0 + NORM_RUN <= Wp && ix0 >= 0 && ix0 + NORM_RUN <= W) {
+    s += ix0 * 3;
+    storev16((loadv16(0, s) / 255.f - NORM_CYCLE(NORM_MEAN0, NORM_MEAN1, NORM_MEAN2)) /
+                 NORM_CYCLE(NORM_SD0, NORM_SD1, NORM_SD2),
+             0, d);
+    storev16((loadv16(0, s + 16) / 255.f - NORM_CYCLE(NORM_MEAN1, NORM_MEAN2, NORM_MEAN0)) /
+                 NORM_CYCLE(NORM_SD1, NORM_SD2, NORM_SD0),
+             0, d + 16);
+    storev16((loadv16(0, s + 32) / 255.f - NORM_CYCLE(NORM_MEAN2, NORM_MEAN0, NORM_MEAN1)) /
+                 NORM_CYCLE(NORM_SD2, NORM_SD0, NORM_SD1),
+             0, d + 32);
+    return;
+  }
+  const int cnt = min(NORM_RUN, Wp - ox0);
+  for (int i = 0; i < cnt; ++i) {
+    const int ix = ix0 + i;
+    normalize_pixel(row_inside && ix >= 0 && ix < W ? s + ix * 3 : 0, d + i * 3);
+  }
+}
+#undef NORM_CYCLE
 
 #define WINDOW_ARGS                                                                           \
   __global const store_t *x, int H, int W, int C, __global store_t *y, int N, int Ho, int Wo, \

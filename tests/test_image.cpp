@@ -50,30 +50,36 @@ TEST_CASE("image: the 16-padder split") {
 }
 
 TEST_CASE("image: normalise and pad, interleaved into the encoder batch over stale data") {
-  for (Shape s : {Shape{1, 85, 117, 3}, Shape{1, 32, 48, 3}, Shape{2, 5, 3, 3}}) {
-    const ops::Padding p = ops::pad_to_multiple(s.h, s.w);
-    Graph g(test::device(), test::graph_options());
-    const TensorId left = g.input("left", s), right = g.input("right", s);
-    // The batch [b0-left, b0-right, b1-left, ...], prefilled with garbage: the kernel must
-    // write the padding zeros itself.
-    const TensorId batch = g.input("batch", Shape{2 * s.n, p.padded_h(s.h), p.padded_w(s.w), 3});
-    ops::normalize_pad_into(g, "norm.left", left, p, batch, 0, 2);
-    ops::normalize_pad_into(g, "norm.right", right, p, batch, 1, 2);
-    const TensorId single = ops::normalize_pad(g, "norm", left, p);
-    g.mark_output(batch);
-    g.mark_output(single);
-    const auto lv = test::random_vector(s.numel(), 81, 0.f, 255.f);
-    const auto rv = test::random_vector(s.numel(), 82, 0.f, 255.f);
-    const auto stale = test::random_vector(g.shape(batch).numel(), 83, 1e3f, 2e3f);
-    test::run_graph(g, {{left, lv}, {right, rv}, {batch, stale}});
-    std::vector<float> ref(g.shape(batch).numel()), ref1(g.shape(single).numel());
-    normalize_pad_ref(lv, s, p, ref, 0, 2);
-    normalize_pad_ref(rv, s, p, ref, 1, 2);
-    normalize_pad_ref(lv, s, p, ref1, 0, 1);
-    // Values up to ~2.6 after two float roundings and a division.
-    test::check_close(g.read(batch), ref, 1e-6, 1e-6, "normalize_pad interleaved " + s.str());
-    test::check_close(g.read(single), ref1, 1e-6, 1e-6, "normalize_pad " + s.str());
-  }
+  // Both variants; for the CPU one's runs of 16 pixels: all inside (32x48), inside and meeting
+  // the left or right padding (16x40: left 4, right 4; 85x117), smaller than a run (5x3).
+  for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
+    for (Shape s :
+         {Shape{1, 85, 117, 3}, Shape{1, 32, 48, 3}, Shape{1, 16, 40, 3}, Shape{2, 5, 3, 3}}) {
+      INFO(style_name(st), " ", s.str());
+      const ops::Padding p = ops::pad_to_multiple(s.h, s.w);
+      Graph g(test::device(), test::graph_options());
+      set_style(g, st);
+      const TensorId left = g.input("left", s), right = g.input("right", s);
+      // The batch [b0-left, b0-right, b1-left, ...], prefilled with garbage: the kernel must
+      // write the padding zeros itself.
+      const TensorId batch = g.input("batch", Shape{2 * s.n, p.padded_h(s.h), p.padded_w(s.w), 3});
+      ops::normalize_pad_into(g, "norm.left", left, p, batch, 0, 2);
+      ops::normalize_pad_into(g, "norm.right", right, p, batch, 1, 2);
+      const TensorId single = ops::normalize_pad(g, "norm", left, p);
+      g.mark_output(batch);
+      g.mark_output(single);
+      const auto lv = test::random_vector(s.numel(), 81, 0.f, 255.f);
+      const auto rv = test::random_vector(s.numel(), 82, 0.f, 255.f);
+      const auto stale = test::random_vector(g.shape(batch).numel(), 83, 1e3f, 2e3f);
+      test::run_graph(g, {{left, lv}, {right, rv}, {batch, stale}});
+      std::vector<float> ref(g.shape(batch).numel()), ref1(g.shape(single).numel());
+      normalize_pad_ref(lv, s, p, ref, 0, 2);
+      normalize_pad_ref(rv, s, p, ref, 1, 2);
+      normalize_pad_ref(lv, s, p, ref1, 0, 1);
+      // Values up to ~2.6 after two float roundings and a division.
+      test::check_close(g.read(batch), ref, 1e-6, 1e-6, "normalize_pad interleaved " + s.str());
+      test::check_close(g.read(single), ref1, 1e-6, 1e-6, "normalize_pad " + s.str());
+    }
 }
 
 TEST_CASE("image: unpad/crop and zero-pad, both variants") {

@@ -11,6 +11,7 @@ namespace {
 constexpr size_t kGroup = 64;       // fixed: PoCL compiles one work-group function per local size
 constexpr int kWindowRun = 16;      // WINDOW_RUN in kernels/image.cl
 constexpr size_t kWindowGroup = 8;  // runs of a row per work-group
+constexpr int kNormRun = 16;        // NORM_RUN in kernels/image.cl
 
 // out = the (dy, dx)-shifted window of x, zero outside x (a crop, a pad, or both).
 TensorId window(Graph& g, const std::string& name, const char* op, TensorId x, int ho, int wo,
@@ -77,7 +78,8 @@ void normalize_pad_into(Graph& g, const std::string& name, TensorId rgb, const P
   NodeDesc node;
   node.name = name;
   node.family = "image";
-  node.kernel = "normalize_pad";
+  const bool cpu = g.tuning().conv == KernelStyle::CPU;
+  node.kernel = cpu ? "normalize_pad_cpu" : "normalize_pad";
   node.args = {Arg::in(rgb),
                Arg::integer(s.n),
                Arg::integer(s.h),
@@ -90,8 +92,12 @@ void normalize_pad_into(Graph& g, const std::string& name, TensorId rgb, const P
                Arg::integer(batch_offset),
                Arg::integer(batch_stride)};
   const size_t pixels = size_t(s.n) * hp * wp;
-  node.global = {round_up(pixels, kGroup)};
-  node.local = {kGroup};
+  if (cpu) {  // a work-item per run of kNormRun pixels of a row
+    row_launch(node, size_t(ceil_div(wp, kNormRun)), size_t(hp), size_t(s.n), kWindowGroup);
+  } else {
+    node.global = {round_up(pixels, kGroup)};
+    node.local = {kGroup};
+  }
   node.flops = 9.0 * pixels;
   g.add_node(std::move(node));
 }

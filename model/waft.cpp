@@ -126,6 +126,37 @@ class WaftBuilder {
     return ops::upload_linear(g_, p, w.data,
                               bias ? values(p + ".bias", {out}) : std::vector<float>{}, out, in);
   }
+  // fc1 (in -> out) after the 1x1 conv `pre` (c -> c) on its first c input channels, as one
+  // linear map (two in a row, nothing between): W = [W1a Wp | W1b], b = b1 + W1a bp, in double at
+  // load time (W1a: fc1's columns [0, c)).
+  ops::LinearWeights composed_fc1(const std::string& p, const std::string& pre, int in, int out) {
+    const HostTensor &w1 = m_.weight(p + ".weight"), &wp = m_.weight(pre + ".weight");
+    const int c = static_cast<int>(dim0(pre + ".weight"));
+    require_linear(p, w1, in, out);
+    require_linear(pre, wp, c, c);
+    if (c > in)
+      throw Error(pre + ": " + std::to_string(c) + " channels, more than " + p + "'s " +
+                  std::to_string(in) + " inputs");
+    const std::vector<float>&b1 = values(p + ".bias", {out}), &bp = values(pre + ".bias", {c});
+    return ops::upload_linear(
+        g_, p + "+" + pre,
+        [&](std::vector<float>& wv, std::vector<float>& bv) {
+          wv.assign(w1.data.begin(), w1.data.end());
+          bv.assign(out, 0.f);
+          for (int o = 0; o < out; ++o) {
+            const float* r = &w1.data[size_t(o) * in];
+            double b = b1[o];
+            for (int j = 0; j < c; ++j) {
+              double acc = 0;
+              for (int m = 0; m < c; ++m) acc += double(r[m]) * wp.data[size_t(m) * c + j];
+              wv[size_t(o) * in + j] = static_cast<float>(acc);
+              b += double(r[j]) * bp[j];
+            }
+            bv[o] = static_cast<float>(b);
+          }
+        },
+        true, out, in);
+  }
   // stride and pad of the convolution the weights are for (0 / -1: not said).
   ops::Conv2dWeights conv_w(const std::string& p, int cin, int cout, int k, bool bias = true,
                             int stride = 0, int pad = -1) {
@@ -155,13 +186,17 @@ class WaftBuilder {
     if (o_.options_.keep_intermediates) g_.mark_output(t);
   }
 
-  // timm Mlp with 1x1 convolutions: fc2(GELU(fc1(x))).
-  TensorId mlp(const std::string& p, TensorId x, TensorId out = kNoTensor, int out_offset = 0) {
+  // timm Mlp with 1x1 convolutions: fc2(GELU(fc1(x))). With `pre`, input channels [0, c) of x
+  // have yet to go through that 1x1 conv (c -> c, with bias), which is composed into fc1.
+  TensorId mlp(const std::string& p, TensorId x, TensorId out = kNoTensor, int out_offset = 0,
+               const std::string& pre = "") {
     const int in = g_.shape(x).c;
     const int hid = static_cast<int>(dim0(p + ".fc1.weight"));
     const int outc = static_cast<int>(dim0(p + ".fc2.weight"));
-    const TensorId h =
-        ops::linear(g_, p + ".fc1", x, linear_w(p + ".fc1", in, hid), {ops::Act::Gelu});
+    const TensorId h = ops::linear(
+        g_, p + ".fc1", x,
+        pre.empty() ? linear_w(p + ".fc1", in, hid) : composed_fc1(p + ".fc1", pre, in, hid),
+        {ops::Act::Gelu});
     const auto w2 = linear_w(p + ".fc2", hid, outc);
     if (out == kNoTensor) return ops::linear(g_, p + ".fc2", h, w2);
     ops::gemm_into(g_, p + ".fc2", h, 0, w2, out, out_offset);
@@ -271,8 +306,11 @@ class WaftBuilder {
   // resize layers of ProjFeats come first: on CPU-style devices each transposed convolution and
   // the scratch conv after it run as one map (ops::upconv3x3: nothing between them; an output
   // pixel reads 1, 2 or 4 tokens, 1.56 on average at k = 8, 2.25 at 4, 4 at 2).
+  // With out_conv_to_consumer, the finest level's output is written to `out` before its 1x1
+  // out_conv, which the consumer composes into its own first linear layer.
   TensorId upsample_feats(const std::string& p, const std::vector<ProjLevel>& maps, int F,
-                          TensorId out = kNoTensor, int out_offset = 0) {
+                          TensorId out = kNoTensor, int out_offset = 0,
+                          bool out_conv_to_consumer = false) {
     const int levels = static_cast<int>(maps.size());
     std::vector<TensorId> s(levels);
     for (int i = 0; i < levels; ++i) {
@@ -305,6 +343,10 @@ class WaftBuilder {
         const TensorId up = ops::resize_bilinear(g_, ri + ".up", y, si.h, si.w);
         t = resconv(ri + ".resConfUnit1", up, F, 1, s[i]);  // lateral + RCU1(top-down)
       }
+      if (i == 0 && out_conv_to_consumer) {
+        resconv(ri + ".resConfUnit2", t, F, 1, kNoTensor, out, out_offset);
+        return out;
+      }
       t = resconv(ri + ".resConfUnit2", t, F, 1);
       // The block's resize to its own size is an identity (align_corners=True).
       const auto w = linear_w(ri + ".out_conv", F, F);
@@ -336,10 +378,11 @@ class WaftBuilder {
     }
     const auto maps = proj_feats(p + ".proj", feats, out_c);
     // final_mlp(cat[dpt, res, inp]): the DPT output and the high-resolution branch write
-    // straight into their channel ranges of the concatenation.
+    // straight into their channel ranges of the concatenation. The DPT's last 1x1 out_conv is
+    // composed into final_mlp's fc1 (a c0 x c0 GEMM over the half-resolution map fewer).
     const int c0 = out_c[0];
     const TensorId cat = g_.tensor(p + ".final_in", Shape{is.n, is.h, is.w, 2 * c0 + is.c});
-    upsample_feats(p + ".upsample", maps, c0, cat, 0);
+    upsample_feats(p + ".upsample", maps, c0, cat, 0, true);
     TensorId r = x0;
     for (int k = 0; k < c_.res_layers; ++k) {
       const std::string rk = p + ".res_convs." + std::to_string(k);
@@ -350,7 +393,7 @@ class WaftBuilder {
     }
     if (c_.res_layers == 0) ops::copy_channels(g_, p + ".res_x", x0, {}, cat, c0);
     ops::copy_channels(g_, p + ".inp", inp, {}, cat, 2 * c0);
-    return mlp(p + ".final_mlp", cat);
+    return mlp(p + ".final_mlp", cat, kNoTensor, 0, p + ".upsample.refine.0.out_conv");
   }
 
   WaftGraph& o_;

@@ -48,12 +48,28 @@ __kernel void attention_pack(int T, int Tp, int D, int heads, __global const sto
       storev16(j < T ? loadv16(0, vsrc + j * ld + c) : (float16)(0.0f), 0,
                vdst + jj * HEAD_DIM + c);
   }
+  // Keys in 4 x 4 blocks: four keys' float4 of four components, transposed by unpack and
+  // move shuffles into four components' float4 of four keys. Gathering each component's 16
+  // keys one float at a time into a private array and reloading it as a vector (a store-to-load
+  // forwarding stall each time) made the pack 1.6 ms, twice the copy time of its bytes, for the
+  // encoder's 2 x 2,041 tokens at 544x960 (Zen 3).
   __global store_t* kdst = kt + ((size_t)bh * (Tp / 16) + j0 / 16) * HEAD_DIM * 16;
   const int nj = min(16, T - j0);  // keys of this block that exist (0 in the padding)
-  for (int d = 0; d < HEAD_DIM; ++d) {
-    float t[16];
-    for (int jj = 0; jj < 16; ++jj) t[jj] = jj < nj ? load1(ksrc, (j0 + jj) * ld + d) : 0.0f;
-    storev16(vload16(0, t), 0, kdst + d * 16);
+  for (int jb = 0; jb < 16; jb += 4) {
+    __global const store_t* k0 = ksrc + (size_t)(j0 + jb) * ld;
+    for (int d = 0; d < HEAD_DIM; d += 4) {
+      const float4 a = jb < nj ? loadv4(0, k0 + d) : (float4)(0.0f);
+      const float4 b = jb + 1 < nj ? loadv4(0, k0 + ld + d) : (float4)(0.0f);
+      const float4 c = jb + 2 < nj ? loadv4(0, k0 + 2 * ld + d) : (float4)(0.0f);
+      const float4 e = jb + 3 < nj ? loadv4(0, k0 + 3 * ld + d) : (float4)(0.0f);
+      const float4 ab_lo = (float4)(a.s0, b.s0, a.s1, b.s1), ab_hi = (float4)(a.s2, b.s2, a.s3, b.s3);
+      const float4 ce_lo = (float4)(c.s0, e.s0, c.s1, e.s1), ce_hi = (float4)(c.s2, e.s2, c.s3, e.s3);
+      __global store_t* o = kdst + d * 16 + jb;
+      storev4((float4)(ab_lo.s01, ce_lo.s01), 0, o);
+      storev4((float4)(ab_lo.s23, ce_lo.s23), 0, o + 16);
+      storev4((float4)(ab_hi.s01, ce_hi.s01), 0, o + 32);
+      storev4((float4)(ab_hi.s23, ce_hi.s23), 0, o + 48);
+    }
   }
 }
 

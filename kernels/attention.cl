@@ -62,8 +62,10 @@ __kernel void attention_pack(int T, int Tp, int D, int heads, __global const sto
       const float4 b = jb + 1 < nj ? loadv4(0, k0 + ld + d) : (float4)(0.0f);
       const float4 c = jb + 2 < nj ? loadv4(0, k0 + 2 * ld + d) : (float4)(0.0f);
       const float4 e = jb + 3 < nj ? loadv4(0, k0 + 3 * ld + d) : (float4)(0.0f);
-      const float4 ab_lo = (float4)(a.s0, b.s0, a.s1, b.s1), ab_hi = (float4)(a.s2, b.s2, a.s3, b.s3);
-      const float4 ce_lo = (float4)(c.s0, e.s0, c.s1, e.s1), ce_hi = (float4)(c.s2, e.s2, c.s3, e.s3);
+      const float4 ab_lo = (float4)(a.s0, b.s0, a.s1, b.s1);
+      const float4 ab_hi = (float4)(a.s2, b.s2, a.s3, b.s3);
+      const float4 ce_lo = (float4)(c.s0, e.s0, c.s1, e.s1);
+      const float4 ce_hi = (float4)(c.s2, e.s2, c.s3, e.s3);
       __global store_t* o = kdst + d * 16 + jb;
       storev4((float4)(ab_lo.s01, ce_lo.s01), 0, o);
       storev4((float4)(ab_lo.s23, ce_lo.s23), 0, o + 16);

@@ -80,9 +80,11 @@ __kernel void attention_pack(int T, int Tp, int D, int heads, __global const sto
 // needed (EXP2_POLY_BODY, kernels/common.cl; 13 vector instructions per 16 lanes against 18 for
 // exp16_poly). Clamped at -126 only: masked keys get 2^-126 instead of 0, which changes
 // nothing: the running sum holds the maximum's 2^0 = 1, to which 2^-126 rounds away, and masked
-// keys' values are the zero padding of vp.
+// keys' values are the zero padding of vp. The clamp and the block maxima below are comparisons
+// and selects, which x86 does in one vmaxps, where fmax's NaN rule added a compare and a blend
+// per vector (PoCL): the same results (a NaN score gives -126, and is ignored by the maxima).
 inline float16 softmax_exp2_16(float16 x)
-    EXP2_POLY_BODY(float16, int16, as_int16, as_float16, fmax(x, -126.0f))
+    EXP2_POLY_BODY(float16, int16, as_int16, as_float16, (x > -126.0f ? x : (float16)(-126.0f)))
 
 // attention_cpu: per work-item NQ sub-blocks of QB queries (QB = 4, 6, 8 or 12, a build option;
 // 24 queries in all, below) of one head, keys in blocks of KB (below), each block and sub-block
@@ -226,9 +228,9 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
           FOR_Q(SMASK)
         }
 #define SSTORE(i)                \
-  bm##i = fmax(bm##i, s##i);     \
+  bm##i = (s##i > bm##i ? s##i : bm##i);     \
   PV(i * KB + jb) = s##i;        \
-  KV1(bm##i = fmax(bm##i, t##i); PV(i * KB + jb + 16) = t##i;)
+  KV1(bm##i = (t##i > bm##i ? t##i : bm##i); PV(i * KB + jb + 16) = t##i;)
         FOR_Q(SSTORE)
       }
       // Online softmax: new maxima, rescale factors, probabilities in place. Entries of p past

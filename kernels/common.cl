@@ -123,6 +123,9 @@ inline void copy_run(__global const store_t* s, __global store_t* d, int n) {
 // inputs above 88 saturate at e^88 (SiLU's exp(-x) for x < -88 then still gives ~ -0); NaN is
 // not propagated. About 17 vector instructions per 16 lanes against some 26 for PoCL's
 // vectorised exp with its special cases: in the CPU attention exp was a fifth of the FMA work.
+// The clamp is two comparisons and selects, not fmax/fmin: on x86 each is one vmaxps/vminps,
+// where fmax's rule for a NaN operand (return the other) added a compare and a blend (PoCL);
+// the results are the same, a NaN x included (it gives EXP_MIN_X's).
 #define EXP_LOG2E 1.442695041f
 #define EXP_LN2_HI 0.693145751953125f
 #define EXP_LN2_LO 1.428606765330187e-06f
@@ -132,7 +135,8 @@ inline void copy_run(__global const store_t* s, __global store_t* d, int n) {
 // One body for float and float16 (T, its int type IT, as_IT/as_T reinterpret casts).
 #define EXP_POLY_BODY(T, IT, as_IT, as_T)                         \
   {                                                               \
-    const T xc = fmin(fmax(x, EXP_MIN_X), EXP_MAX_X);             \
+    const T xl = x > EXP_MIN_X ? x : (T)(EXP_MIN_X);               \
+    const T xc = xl < EXP_MAX_X ? xl : (T)(EXP_MAX_X);             \
     const T t = fma(xc, EXP_LOG2E, EXP_ROUND);                    \
     const T n = t - EXP_ROUND;                                    \
     const T r = fma(n, -EXP_LN2_LO, fma(n, -EXP_LN2_HI, xc));     \

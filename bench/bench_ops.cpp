@@ -53,6 +53,9 @@ Usage:
   waft-bench-ops gemm M N K [options]        C[M,N] = A[M,K] B[K,N] (+ OpenBLAS side by side)
   waft-bench-ops conv3x3 H W CIN COUT [options]  3x3 convolution (pad 1) over a 1xHxWxCIN map
   waft-bench-ops attention B T D [options]   flash attention, heads of 64, over a [B, T, 3D] qkv
+  waft-bench-ops qkv B T D [options]         the q|k|v projection (D -> 3D) and the attention:
+                                             linear + attention against ops::qkv_attention
+                                             (keys and values packed by the projection)
   waft-bench-ops suite [options]             the shapes recorded in bench/RESULTS.md
   waft-bench-ops upconv H W C F S            a transposed conv (k = stride = S, C -> C) on an
                                              H x W token grid, then a 3x3 conv to F channels:
@@ -325,6 +328,33 @@ void bench_attention(std::shared_ptr<Device> dev, int B, int T, int D, const Opt
   const double flop = 4.0 * B * (D / 64) * double(T) * T * 64;
   std::printf("attention B=%d T=%d D=%d (%s): %.3f ms, %.1f GFLOP/s\n", B, T, D,
               style_name(g.tuning().attention), m, flop / m * 1e-6);
+}
+
+// A ViT block's q|k|v projection and attention over B x T tokens of width D: the linear op then
+// ops::attention (whose CPU form packs the keys and values in a pass of its own) against
+// ops::qkv_attention (the projection's epilogue writes them packed), timed interleaved.
+void bench_qkv(std::shared_ptr<Device> dev, int B, int T, int D, const Options& o) {
+  std::vector<float> xv(size_t(B) * T * D), wv(size_t(3) * D * D), bv(3 * D);
+  for (size_t i = 0; i < xv.size(); ++i) xv[i] = float((i * 7919) % 1000) * 1e-3f - 0.5f;
+  for (size_t i = 0; i < wv.size(); ++i) wv[i] = (float((i * 104729) % 1000) * 1e-3f - 0.5f) * 0.2f;
+  for (size_t i = 0; i < bv.size(); ++i) bv[i] = float(i % 7) * 0.01f;
+  std::vector<Path> paths;
+  for (bool fused : {false, true}) {
+    Path p{fused ? "qkv_attention" : "linear + attention",
+           std::make_unique<Graph>(dev),
+           kNoTensor,
+           {}};
+    apply_style(*p.g, o);
+    const TensorId x = p.g->input("x", Shape{B, 1, T, D});
+    const auto w = ops::upload_linear(*p.g, "attn.qkv", wv, bv, 3 * D, D);
+    p.y = fused ? ops::qkv_attention(*p.g, "attn", x, w)
+                : ops::attention(*p.g, "attn", ops::linear(*p.g, "attn.qkv", x, w));
+    add_path(paths, std::move(p), x, xv);
+  }
+  time_paths(paths, o.repeat);
+  std::printf("qkv + attention B=%d T=%d D=%d (%s):", B, T, D,
+              style_name(paths[0].g->tuning().attention));
+  print_paths(paths, 2.0 * B * T * 3.0 * D * D + 4.0 * B * (D / 64) * double(T) * T * 64, true);
 }
 
 int to_int(const std::string& s) {
@@ -823,6 +853,8 @@ int main(int argc, char** argv) {
                 dev->info().platform_name.c_str(), dev->info().driver_version.c_str());
     if (pos[0] == "gemm" && pos.size() == 4) {
       bench_gemm(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), o);
+    } else if (pos[0] == "qkv" && pos.size() == 4) {
+      bench_qkv(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), o);
     } else if (pos[0] == "attention" && pos.size() == 4) {
       bench_attention(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), o);
     } else if (pos[0] == "conv3x3" && pos.size() == 5) {

@@ -14,7 +14,9 @@
 //    into contiguous per-head arrays, so that the attention proper streams them sequentially
 //    (reading them in place, 64 d-rows or 4.6 KB-strided rows at once, defeated the hardware
 //    prefetchers: 1.7x slower). attention_cpu is described above it. No local memory, no
-//    barriers, a few named vector accumulators.
+//    barriers, a few named vector accumulators. In the network the q|k|v projection writes
+//    those layouts itself (kernels/gemm.cl, QKV_PACK; ops::qkv_attention), and attention_pack
+//    serves ops::attention on a given qkv tensor.
 //  - attention_tiled: for GPUs. A work-group of BQ work-items (one query each) per (query
 //    block, head, sample); blocks of BK keys and values are staged in local memory and read by
 //    every work-item at the same address (broadcast).

@@ -124,7 +124,71 @@
 #error "CB must be at most 4"
 #endif
 
-__kernel void gemm_cpu(GEMM_ARGS) {
+#ifdef QKV_PACK
+// The fused q|k|v projection of a ViT block, written for attention_cpu (kernels/attention.cl,
+// whose attention_pack documents the layouts and is then not needed): with D = N / 3, columns
+// [0, D) are the queries, stored in C as usual; [D, 2D) the keys, into kt[bh][j / 16][d][j % 16];
+// [2D, 3D) the values, into vp[bh][j][d]; row m is token j = m % T of sample b = m / T, and
+// bh = b * heads + h for the head h of the column. A sample's last token also writes the zeros
+// of tokens [T, Tp) in its 16 columns. Bias only (the launcher checks): no activation, scale or
+// residual.
+#define GEMM_CPU_ARGS GEMM_ARGS, int T, int Tp, __global store_t *kt, __global store_t *vp
+inline void qkv_pack_store16(float16 v, int c, int m, int N, __global const store_t* bias,
+                             __global store_t* C, int c_off, int ldc, int T, int Tp,
+                             __global store_t* kt, __global store_t* vp) {
+  if (c >= N) return;
+#if HAS_BIAS
+  v += loadv16(0, bias + c);
+#endif
+  const int D = N / 3;
+  if (c < D) {
+    storev16(v, 0, C + c_off + (size_t)m * ldc + c);
+    return;
+  }
+  const int b = m / T, j = m - b * T;
+  const bool value = c >= 2 * D;
+  const int hc = c - (value ? 2 * D : D);  // channel among the keys' or values' D
+  const size_t bh = (size_t)b * (D / 64) + hc / 64;
+  const int d = hc % 64;
+  if (value) {
+    __global store_t* vh = vp + bh * Tp * 64 + d;
+    storev16(v, 0, vh + (size_t)j * 64);
+    if (j == T - 1)
+      for (int jj = T; jj < Tp; ++jj)
+        for (int l = 0; l < 16; ++l) store1(vh, jj * 64 + l, 0.0f);
+    return;
+  }
+  __global store_t* kh = kt + bh * Tp * 64 + d * 16;  // this head's keys, component d
+  __global store_t* k = kh + (j / 16) * 1024 + j % 16;
+  store1(k, 0, v.s0);
+  store1(k, 16, v.s1);
+  store1(k, 32, v.s2);
+  store1(k, 48, v.s3);
+  store1(k, 64, v.s4);
+  store1(k, 80, v.s5);
+  store1(k, 96, v.s6);
+  store1(k, 112, v.s7);
+  store1(k, 128, v.s8);
+  store1(k, 144, v.s9);
+  store1(k, 160, v.sa);
+  store1(k, 176, v.sb);
+  store1(k, 192, v.sc);
+  store1(k, 208, v.sd);
+  store1(k, 224, v.se);
+  store1(k, 240, v.sf);
+  if (j == T - 1)
+    for (int jj = T; jj < Tp; ++jj)
+      for (int l = 0; l < 16; ++l) store1(kh, (jj / 16) * 1024 + l * 16 + jj % 16, 0.0f);
+}
+#define STORE16(v, c, row) \
+  qkv_pack_store16(v, c, row, N, bias, C, c_off, ldc, T, Tp, kt, vp)
+#else
+#define GEMM_CPU_ARGS GEMM_ARGS
+#define STORE16(v, c, row) \
+  store_epilogue16(v, c, row, N, bias, scale, R, r_off, ldr, C, c_off, ldc)
+#endif
+
+__kernel void gemm_cpu(GEMM_CPU_ARGS) {
   // Row blocks along dimension 0: see the launcher (host/ops/gemm.cpp) for the order.
   const int r0 = get_global_id(0) * RM;
   const int c0 = get_global_id(1) * CN;
@@ -191,12 +255,12 @@ __kernel void gemm_cpu(GEMM_ARGS) {
   }
 #undef LOADB
 #undef FMAS
-#define STORE(i)                                                                          \
-  if (r0 + i < M) {                                                                       \
-    V0(store_epilogue16(x##i, c0, r0 + i, N, bias, scale, R, r_off, ldr, C, c_off, ldc);)      \
-    V1(store_epilogue16(y##i, c0 + 16, r0 + i, N, bias, scale, R, r_off, ldr, C, c_off, ldc);) \
-    V2(store_epilogue16(z##i, c0 + 32, r0 + i, N, bias, scale, R, r_off, ldr, C, c_off, ldc);) \
-    V3(store_epilogue16(w##i, c0 + 48, r0 + i, N, bias, scale, R, r_off, ldr, C, c_off, ldc);) \
+#define STORE(i)                             \
+  if (r0 + i < M) {                          \
+    V0(STORE16(x##i, c0, r0 + i);)           \
+    V1(STORE16(y##i, c0 + 16, r0 + i);)      \
+    V2(STORE16(z##i, c0 + 32, r0 + i);)      \
+    V3(STORE16(w##i, c0 + 48, r0 + i);)      \
   }
   FOR_ROWS(STORE)
 #undef ROWPTR
@@ -204,6 +268,7 @@ __kernel void gemm_cpu(GEMM_ARGS) {
 #undef STEP
 #undef STORE
 }
+#undef STORE16
 
 #ifdef TM
 // Local size must be (TN / WN, TM / WM).

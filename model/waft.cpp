@@ -231,9 +231,8 @@ class WaftBuilder {
     const int hid = static_cast<int>(dim0(p + ".mlp.fc1.weight"));
     const TensorId n1 =
         ops::layer_norm(g_, p + ".norm1", x, ln_w(p + ".norm1", dim), kLayerNormEps);
-    const TensorId qkv =
-        ops::linear(g_, p + ".attn.qkv", n1, linear_w(p + ".attn.qkv", dim, 3 * dim));
-    const TensorId att = ops::attention(g_, p + ".attn", qkv);
+    const TensorId att =
+        ops::qkv_attention(g_, p + ".attn", n1, linear_w(p + ".attn.qkv", dim, 3 * dim));
     ops::GemmEpilogue e1;
     e1.residual = x;
     if (layer_scale) e1.scale = layer_scale_vector(p + ".ls1.gamma", dim);

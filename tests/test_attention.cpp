@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "host/ops/attention.hpp"
+#include "host/ops/gemm.hpp"
 #include "tests/harness.hpp"
 
 using namespace waft;
@@ -118,6 +119,68 @@ TEST_CASE("attention: CPU-style variant, every blocking the tuner may pick") {
     // that the running maxima move between blocks.
     run_case({1, 1025, 64, 1}, KernelStyle::CPU, qb, kv);
     run_case({1, 1025, 64, 4}, KernelStyle::CPU, qb, kv);
+  }
+}
+
+// ops::qkv_attention: the fused projection (whose CPU-style epilogue packs the keys and values
+// for attention_cpu) and the attention, against the projection in double and attention_ref.
+// Every GEMM micro-tile the tuner may pick (column panels of 16 to 64: 48 straddles heads) and
+// both key steps (keys padded to 16 or 32), T a multiple of neither; and the tiled variants.
+TEST_CASE("attention: qkv_attention, the projection writing packed keys and values") {
+  struct QkvCase {
+    int b, t, d;
+  };
+  // WAFT_TEST_SMALL (the Oclgrind stage): one tile per column-panel width and two shapes.
+  const bool small = test::small_shapes();
+  std::vector<QkvCase> cases = {{2, 19, 64}, {1, 37, 192}};
+  if (!small) cases.insert(cases.end(), {{1, 37, 128}, {1, 130, 192}, {2, 1, 64}});
+  std::vector<GemmTile> tiles;
+  for (int width : {16, 8}) {
+    Tuning t;
+    t.native_float_width = width;
+    for (const GemmTile& c : t.gemm_cpu_candidates()) {
+      bool seen = false;
+      for (const GemmTile& u : tiles) seen |= small ? u.col_vectors == c.col_vectors : u == c;
+      if (!seen) tiles.push_back(c);
+    }
+  }
+  for (const QkvCase& c : cases) {
+    const auto x = test::random_vector(size_t(c.b) * c.t * c.d, 900 + c.t, -1.f, 1.f);
+    const float a = 2.f / std::sqrt(float(c.d));  // q, k ~ 0.7: scores of a few units
+    const auto w = test::random_vector(size_t(3) * c.d * c.d, 901 + c.d, -a, a);
+    const auto bias = test::random_vector(size_t(3) * c.d, 902, -0.5f, 0.5f);
+    std::vector<float> qkv(size_t(c.b) * c.t * 3 * c.d);
+    for (size_t m = 0; m < size_t(c.b) * c.t; ++m)
+      for (int o = 0; o < 3 * c.d; ++o) {
+        double acc = bias[o];
+        for (int k = 0; k < c.d; ++k) acc += double(x[m * c.d + k]) * w[size_t(o) * c.d + k];
+        qkv[m * 3 * c.d + o] = float(acc);
+      }
+    test::round_to_storage(qkv);  // the device stores q, k and v (half storage: rounded)
+    const auto ref = attention_ref(qkv, c.b, c.t, c.d);
+    auto run = [&](KernelStyle style, const GemmTile& tile, int key_vectors) {
+      Graph g(test::device(), test::graph_options());
+      Tuning t = g.tuning();
+      t.gemm = t.attention = style;
+      t.gemm_cpu_rows = tile.rows;
+      t.gemm_cpu_col_vectors = tile.col_vectors;
+      t.attn_cpu_queries = 4;
+      t.attn_cpu_key_vectors = key_vectors;
+      g.set_tuning(t);
+      const TensorId xi = g.input("x", Shape{c.b, 1, c.t, c.d});
+      const auto lw = ops::upload_linear(g, "attn.qkv", w, bias, 3 * c.d, c.d);
+      const TensorId y = ops::qkv_attention(g, "attn", xi, lw);
+      g.mark_output(y);
+      test::run_graph(g, {{xi, x}});
+      test::check_close(g.read(y), ref, 2e-6, 1e-5,
+                        std::string("qkv_attention ") + style_name(style) +
+                            " B=" + std::to_string(c.b) + " T=" + std::to_string(c.t) +
+                            " D=" + std::to_string(c.d) + " tile " + tile.str() + " key step " +
+                            std::to_string(16 * key_vectors));
+    };
+    for (const GemmTile& tile : tiles)
+      for (int kv : {1, 2}) run(KernelStyle::CPU, tile, kv);
+    run(KernelStyle::Tiled, {}, 1);
   }
 }
 

@@ -94,16 +94,67 @@ std::pair<int, int> attention_cpu_blocking(Graph& g) {
   return tu.attn_cpu_heuristic();
 }
 
-TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
-  const Shape s = g.shape(qkv);
+namespace {
+
+// The shapes of an attention over qkv [b, h, w, 3D], checked.
+struct AttentionShape {
+  int B = 0, T = 0, D = 0, heads = 0;
+};
+AttentionShape attention_shape(const std::string& name, const Shape& s) {
   require(s.c % (3 * kAttentionHeadDim) == 0, "attention", name,
           "qkv " + s.str() + " must have 3 * D channels with D a multiple of 64");
-  const int D = s.c / 3, heads = D / kAttentionHeadDim;
-  const int B = s.n;
-  const int T = s.h * s.w;
-  require(T >= 1, "attention", name, "no tokens in " + s.str());
-  const TensorId out = g.tensor(name, Shape{s.n, s.h, s.w, D});
-  const double flops = 4.0 * B * heads * double(T) * T * kAttentionHeadDim;
+  AttentionShape a;
+  a.B = s.n;
+  a.T = s.h * s.w;
+  a.D = s.c / 3;
+  a.heads = a.D / kAttentionHeadDim;
+  require(a.T >= 1, "attention", name, "no tokens in " + s.str());
+  return a;
+}
+
+double attention_flops(const AttentionShape& a) {
+  return 4.0 * a.B * a.heads * double(a.T) * a.T * kAttentionHeadDim;
+}
+
+// The CPU variant's blocking, checked, and its key padding (a multiple of the key step).
+std::pair<int, int> checked_cpu_blocking(Graph& g, const std::string& name) {
+  const auto [queries, key_vectors] = attention_cpu_blocking(g);
+  require(valid_attention_cpu_blocking(queries, key_vectors), "attention", name,
+          "CPU blocking " + std::to_string(queries) + "x" + std::to_string(key_vectors) + ": " +
+              kAttentionCpuBlockingRule);
+  require(kCpuQueriesPerItem % queries == 0, "attention", name,
+          "CPU blocking " + std::to_string(queries) + " does not divide " +
+              std::to_string(kCpuQueriesPerItem) + " queries a work-item");
+  return {queries, key_vectors};
+}
+
+// attention_cpu over the queries of qkv and the packed keys kt and values vp (padded to Tp).
+void add_attention_cpu(Graph& g, const std::string& name, const AttentionShape& a, int Tp,
+                       std::pair<int, int> blocking, TensorId qkv, TensorId kt, TensorId vp,
+                       TensorId out) {
+  const auto [queries, key_vectors] = blocking;
+  const int sub_blocks = kCpuQueriesPerItem / queries;
+  NodeDesc node;
+  node.name = name;
+  node.family = "attention";
+  node.kernel = "attention_cpu";
+  node.options = "-DQB=" + std::to_string(queries) + " -DKV=" + std::to_string(key_vectors) +
+                 " -DNQ=" + std::to_string(sub_blocks);
+  node.args = {Arg::integer(a.T), Arg::integer(Tp), Arg::integer(a.D), Arg::integer(a.heads),
+               Arg::in(qkv),      Arg::in(kt),      Arg::in(vp),       Arg::out(out)};
+  node.local = {kCpuGroup, 1, 1};
+  node.global = {round_up(ceil_div(a.T, queries * sub_blocks), kCpuGroup), size_t(a.heads),
+                 size_t(a.B)};
+  node.flops = attention_flops(a);
+  g.add_node(std::move(node));
+}
+
+}  // namespace
+
+TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
+  const Shape s = g.shape(qkv);
+  const AttentionShape a = attention_shape(name, s);
+  const TensorId out = g.tensor(name, Shape{s.n, s.h, s.w, a.D});
   const Tuning& t = g.tuning();
 
   if (t.attention == KernelStyle::Tiled) {
@@ -115,10 +166,10 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
     node.family = "attention";
     node.kernel = "attention_tiled";
     node.options = "-DBQ=" + std::to_string(bq) + " -DBK=" + std::to_string(bk);
-    node.args = {Arg::integer(T), Arg::integer(D), Arg::in(qkv), Arg::out(out)};
+    node.args = {Arg::integer(a.T), Arg::integer(a.D), Arg::in(qkv), Arg::out(out)};
     node.local = {size_t(bq), 1, 1};
-    node.global = {round_up(T, bq), size_t(heads), size_t(B)};
-    node.flops = flops;
+    node.global = {round_up(a.T, bq), size_t(a.heads), size_t(a.B)};
+    node.flops = attention_flops(a);
     g.add_node(std::move(node));
     return out;
   }
@@ -126,40 +177,43 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
   // CPU style: each head's keys (transposed in blocks of 16) and values copied first (one pass
   // over k and v, 2*T*D values), so that the attention proper streams them sequentially. Keys
   // are padded with zeros to a multiple of the kernel's key step.
-  const auto [queries, key_vectors] = attention_cpu_blocking(g);
-  require(valid_attention_cpu_blocking(queries, key_vectors), "attention", name,
-          "CPU blocking " + std::to_string(queries) + "x" + std::to_string(key_vectors) + ": " +
-              kAttentionCpuBlockingRule);
-  const int Tp = static_cast<int>(round_up(T, 16 * key_vectors));
-  const Shape packed{B, heads, Tp, kAttentionHeadDim};
+  const auto blocking = checked_cpu_blocking(g, name);
+  const int Tp = static_cast<int>(round_up(a.T, 16 * blocking.second));
+  const Shape packed{a.B, a.heads, Tp, kAttentionHeadDim};
   const TensorId kt = g.tensor(name + ".kt", packed);
   const TensorId vp = g.tensor(name + ".vp", packed);
   NodeDesc pack;
   pack.name = name + ".pack";
   pack.family = "attention";
   pack.kernel = "attention_pack";
-  pack.args = {Arg::integer(T), Arg::integer(Tp), Arg::integer(D), Arg::integer(heads),
-               Arg::in(qkv),    Arg::out(kt),     Arg::out(vp)};
+  pack.args = {Arg::integer(a.T), Arg::integer(Tp), Arg::integer(a.D), Arg::integer(a.heads),
+               Arg::in(qkv),      Arg::out(kt),     Arg::out(vp)};
   pack.local = {1, 1};
-  pack.global = {size_t(Tp / 16), size_t(B) * heads};
+  pack.global = {size_t(Tp / 16), size_t(a.B) * a.heads};
   g.add_node(std::move(pack));
+  add_attention_cpu(g, name, a, Tp, blocking, qkv, kt, vp, out);
+  return out;
+}
 
-  NodeDesc node;
-  node.name = name;
-  node.family = "attention";
-  node.kernel = "attention_cpu";
-  const int sub_blocks = kCpuQueriesPerItem / queries;
-  require(sub_blocks * queries == kCpuQueriesPerItem, "attention", name,
-          "CPU blocking " + std::to_string(queries) + " does not divide " +
-              std::to_string(kCpuQueriesPerItem) + " queries a work-item");
-  node.options = "-DQB=" + std::to_string(queries) + " -DKV=" + std::to_string(key_vectors) +
-                 " -DNQ=" + std::to_string(sub_blocks);
-  node.args = {Arg::integer(T), Arg::integer(Tp), Arg::integer(D), Arg::integer(heads),
-               Arg::in(qkv),    Arg::in(kt),      Arg::in(vp),     Arg::out(out)};
-  node.local = {kCpuGroup, 1, 1};
-  node.global = {round_up(ceil_div(T, queries * sub_blocks), kCpuGroup), size_t(heads), size_t(B)};
-  node.flops = flops;
-  g.add_node(std::move(node));
+TensorId qkv_attention(Graph& g, const std::string& name, TensorId x, const LinearWeights& w) {
+  const Shape xs = g.shape(x);
+  const TensorId qkv = g.tensor(name + ".qkv", Shape{xs.n, xs.h, xs.w, w.out});
+  const Tuning& t = g.tuning();
+  if (t.attention == KernelStyle::Tiled || t.gemm == KernelStyle::Tiled) {
+    gemm_into(g, name + ".qkv", x, 0, w, qkv, 0);
+    return attention(g, name, qkv);
+  }
+  const AttentionShape a = attention_shape(name, g.shape(qkv));
+  const auto blocking = checked_cpu_blocking(g, name);
+  const int Tp = static_cast<int>(round_up(a.T, 16 * blocking.second));
+  const Shape packed{a.B, a.heads, Tp, kAttentionHeadDim};
+  GemmEpilogue e;
+  e.kv = {g.tensor(name + ".kt", packed), g.tensor(name + ".vp", packed), a.T, Tp};
+  // The projection writes the queries into qkv's first D channels (the rest stay unwritten;
+  // attention_cpu reads only those) and the keys and values packed.
+  gemm_into(g, name + ".qkv", x, 0, w, qkv, 0, e);
+  const TensorId out = g.tensor(name, Shape{xs.n, xs.h, xs.w, a.D});
+  add_attention_cpu(g, name, a, Tp, blocking, qkv, e.kv.kt, e.kv.vp, out);
   return out;
 }
 

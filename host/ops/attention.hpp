@@ -3,6 +3,7 @@
 // local-memory tiles) comes from the graph's Tuning (attention, attn_block_q, attn_block_k).
 #pragma once
 
+#include "host/ops/gemm.hpp"
 #include "host/ops/op_util.hpp"
 
 namespace waft::ops {
@@ -13,6 +14,12 @@ constexpr int kAttentionHeadDim = 64;
 // [q | k | v], each holding D / 64 heads of 64 contiguous channels, D a multiple of 64.
 // Returns a new tensor [b, h, w, D] with head h at channels h*64..h*64+63.
 TensorId attention(Graph& g, const std::string& name, TensorId qkv);
+
+// The fused q|k|v projection x W + b (w: D -> 3D outputs) and attention() over it, on tokens x
+// [b, h, w, D]. On CPU-style graphs the projection's epilogue writes the keys and values
+// straight into the per-head layouts attention_cpu streams (kernels/gemm.cl, QKV_PACK): no
+// attention_pack pass. Node names: name + ".qkv" (the projection), name (the attention).
+TensorId qkv_attention(Graph& g, const std::string& name, TensorId x, const LinearWeights& w);
 
 // (queries per sub-block, key vectors per step) of the CPU variant on this graph's device: the
 // tuning's forced pair, else the device's stored choice, else (WAFT_TUNE not off) measured now

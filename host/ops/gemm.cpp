@@ -235,6 +235,19 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
   }
   const Tuning& t = g.tuning();
   const bool tiled = t.gemm == KernelStyle::Tiled;
+  const KeyValuePack& kv = e.kv;
+  if (kv.kt != kNoTensor) {
+    require(!tiled, "gemm", name, "the key/value pack is for the CPU-style kernel only");
+    require(e.act == Act::None && e.scale == kNoTensor && e.residual == kNoTensor, "gemm", name,
+            "the key/value pack takes no activation, scale or residual");
+    require(N % (3 * 64) == 0 && out_offset == 0, "gemm", name,
+            "the key/value pack needs 3D columns, D a multiple of 64, at output channel 0");
+    require(kv.tokens >= 1 && M % kv.tokens == 0 && kv.padded >= kv.tokens && kv.padded % 16 == 0,
+            "gemm", name, "the key/value pack's tokens do not divide the rows");
+    const Shape want{M / kv.tokens, N / (3 * 64), kv.padded, 64};
+    require(kv.vp != kNoTensor && g.shape(kv.kt) == want && g.shape(kv.vp) == want, "gemm", name,
+            "the key/value pack's tensors are not " + want.str());
+  }
   NodeDesc node;
   node.name = name;
   node.family = "gemm";
@@ -260,6 +273,11 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
                in_place ? Arg::inout(out) : Arg::out(out),
                Arg::integer(out_offset),
                Arg::integer(os.c)};
+  if (kv.kt != kNoTensor) {
+    node.options += " -DQKV_PACK=1";
+    node.args.insert(node.args.end(), {Arg::integer(kv.tokens), Arg::integer(kv.padded),
+                                       Arg::out(kv.kt), Arg::out(kv.vp)});
+  }
   if (tiled) {
     const std::string misfit = tiled_gemm_misfit(t, g.device().info());
     require(misfit.empty(), "gemm", name, misfit);
@@ -291,6 +309,10 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
   node.fused_ops = (w.bias != kNoTensor) + (e.act != Act::None) + (e.scale != kNoTensor) +
                    (e.residual != kNoTensor);
   node.fused_bytes = node.fused_ops * 2.0 * M * N * g.storage_bytes();
+  if (kv.kt != kNoTensor) {  // attention_pack's pass: the keys and values read and written
+    node.fused_ops += 1;
+    node.fused_bytes += 2.0 * (2.0 / 3.0) * M * N * g.storage_bytes();
+  }
   g.add_node(std::move(node));
 }
 

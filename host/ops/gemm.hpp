@@ -55,10 +55,19 @@ LinearWeights upload_linear(
     const std::function<void(std::vector<float>& w_out_in, std::vector<float>& bias)>& make,
     bool has_bias, int out, int in);
 
+// Where a fused q|k|v projection's keys and values go instead of the output (CPU-style GEMM
+// only; ops::qkv_attention): attention_cpu's per-head layouts (kernels/attention.cl), for
+// `tokens` tokens a sample padded to `padded`. The queries go to the output as usual.
+struct KeyValuePack {
+  TensorId kt = kNoTensor, vp = kNoTensor;
+  int tokens = 0, padded = 0;
+};
+
 struct GemmEpilogue {
   Act act = Act::None;
   TensorId scale = kNoTensor;     // [.., gemm_ldb(out)] per-channel scale (layer-scale), after act
   TensorId residual = kNoTensor;  // same rows as x, channels >= out; added last; may be `out`
+  KeyValuePack kv{};              // with kv.kt set: bias only, out = 3D columns, D % 64 == 0
 };
 
 // Writes into channels [out_offset, out_offset + w.out) of an existing tensor `out` (so a

@@ -14,9 +14,9 @@
 //    into contiguous per-head arrays, so that the attention proper streams them sequentially
 //    (reading them in place, 64 d-rows or 4.6 KB-strided rows at once, defeated the hardware
 //    prefetchers: 1.7x slower). attention_cpu is described above it. No local memory, no
-//    barriers, a few named vector accumulators. In the network the q|k|v projection writes
-//    those layouts itself (kernels/gemm.cl, QKV_PACK; ops::qkv_attention), and attention_pack
-//    serves ops::attention on a given qkv tensor.
+//    barriers, a few named vector accumulators. Where the GEMM and the attention are both
+//    CPU-style, the network's q|k|v projection writes those layouts itself (kernels/gemm.cl,
+//    QKV_PACK; ops::qkv_attention); attention_pack serves ops::attention on a given qkv tensor.
 //  - attention_tiled: for GPUs. A work-group of BQ work-items (one query each) per (query
 //    block, head, sample); blocks of BK keys and values are staged in local memory and read by
 //    every work-item at the same address (broadcast).
@@ -81,8 +81,8 @@ __kernel void attention_pack(int T, int Tp, int D, int heads, __global const sto
 // base 2: the kernel folds log2(e) into the queries' scale, so that no ln 2 range reduction is
 // needed (EXP2_POLY_BODY, kernels/common.cl; 13 vector instructions per 16 lanes against 18 for
 // exp16_poly). Clamped at -126 only: masked keys get 2^-126 instead of 0, which changes
-// nothing: the running sum holds the maximum's 2^0 = 1, to which 2^-126 rounds away, and masked
-// keys' values are the zero padding of vp. The clamp and the block maxima below are comparisons
+// nothing: the running sum holds the maximum's 2^0 = 1, to which 2^-126 rounds away, and phase B
+// below reads no value past the last key. The clamp and the block maxima below are comparisons
 // and selects, which x86 does in one vmaxps, where fmax's NaN rule added a compare and a blend
 // per vector (PoCL): the same results (a NaN score gives -126, and is ignored by the maxima).
 inline float16 softmax_exp2_16(float16 x)

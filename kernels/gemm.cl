@@ -4,7 +4,8 @@
 // PyTorch's [out, in]: for gemm_tiled [K, ldb] row-major, zero-padded to ldb = a multiple of 32
 // columns; for gemm_cpu in column panels [ceil(N/CN)][K][CN] (ldb = CN). Bias and scale are
 // zero-padded to a multiple of 32.
-// The epilogue is chosen at build time: HAS_BIAS, HAS_SCALE, HAS_RES (0/1) and ACT (ACT_*).
+// The epilogue is chosen at build time: HAS_BIAS, HAS_SCALE, HAS_RES (0/1) and ACT (ACT_*);
+// gemm_cpu's QKV_PACK instead stores a fused q|k|v projection for the attention (below).
 // Absent operands are passed as any valid buffer and never read. scale (layer-scale factors,
 // down to 1e-5 and below, which half would keep with a few bits or flush) is float whatever the
 // storage.
@@ -130,8 +131,9 @@
 // [0, D) are the queries, stored in C as usual; [D, 2D) the keys, into kt[bh][j / 16][d][j % 16];
 // [2D, 3D) the values, into vp[bh][j][d]; row m is token j = m % T of sample b = m / T, and
 // bh = b * heads + h for the head h of the column. A sample's last token also writes the zeros
-// of tokens [T, Tp) in its 16 columns. Bias only (the launcher checks): no activation, scale or
-// residual.
+// of tokens [T, Tp) in its 16 columns (attention_cpu masks those keys and reads no value past
+// T, but no entry it loads is left unwritten). Bias only (the launcher checks): no activation,
+// scale or residual.
 #define GEMM_CPU_ARGS GEMM_ARGS, int T, int Tp, __global store_t *kt, __global store_t *vp
 inline void qkv_pack_store16(float16 v, int c, int m, int N, __global const store_t* bias,
                              __global store_t* C, int c_off, int ldc, int T, int Tp,

@@ -129,9 +129,9 @@ class WaftBuilder {
   // fc1 (in -> out) after the 1x1 conv `pre` (c -> c) on its first c input channels, as one
   // linear map (two in a row, nothing between): W = [W1a Wp | W1b], b = b1 + W1a bp, in double at
   // load time (W1a: fc1's columns [0, c)).
-  ops::LinearWeights composed_fc1(const std::string& p, const std::string& pre, int in, int out) {
+  ops::LinearWeights composed_fc1(const std::string& p, const std::string& pre, int c, int in,
+                                  int out) {
     const HostTensor &w1 = m_.weight(p + ".weight"), &wp = m_.weight(pre + ".weight");
-    const int c = static_cast<int>(dim0(pre + ".weight"));
     require_linear(p, w1, in, out);
     require_linear(pre, wp, c, c);
     if (c > in)
@@ -186,16 +186,16 @@ class WaftBuilder {
     if (o_.options_.keep_intermediates) g_.mark_output(t);
   }
 
-  // timm Mlp with 1x1 convolutions: fc2(GELU(fc1(x))). With `pre`, input channels [0, c) of x
-  // have yet to go through that 1x1 conv (c -> c, with bias), which is composed into fc1.
+  // timm Mlp with 1x1 convolutions: fc2(GELU(fc1(x))). With `pre`, input channels [0, pre_c)
+  // of x have yet to go through that 1x1 conv (pre_c -> pre_c, with bias), composed into fc1.
   TensorId mlp(const std::string& p, TensorId x, TensorId out = kNoTensor, int out_offset = 0,
-               const std::string& pre = "") {
+               const std::string& pre = "", int pre_c = 0) {
     const int in = g_.shape(x).c;
     const int hid = static_cast<int>(dim0(p + ".fc1.weight"));
     const int outc = static_cast<int>(dim0(p + ".fc2.weight"));
     const TensorId h = ops::linear(
         g_, p + ".fc1", x,
-        pre.empty() ? linear_w(p + ".fc1", in, hid) : composed_fc1(p + ".fc1", pre, in, hid),
+        pre.empty() ? linear_w(p + ".fc1", in, hid) : composed_fc1(p + ".fc1", pre, pre_c, in, hid),
         {ops::Act::Gelu});
     const auto w2 = linear_w(p + ".fc2", hid, outc);
     if (out == kNoTensor) return ops::linear(g_, p + ".fc2", h, w2);
@@ -343,6 +343,7 @@ class WaftBuilder {
         t = resconv(ri + ".resConfUnit1", up, F, 1, s[i]);  // lateral + RCU1(top-down)
       }
       if (i == 0 && out_conv_to_consumer) {
+        if (out == kNoTensor) throw Error(p + ": the out_conv left to a consumer needs an output");
         resconv(ri + ".resConfUnit2", t, F, 1, kNoTensor, out, out_offset);
         return out;
       }
@@ -392,7 +393,7 @@ class WaftBuilder {
     }
     if (c_.res_layers == 0) ops::copy_channels(g_, p + ".res_x", x0, {}, cat, c0);
     ops::copy_channels(g_, p + ".inp", inp, {}, cat, 2 * c0);
-    return mlp(p + ".final_mlp", cat, kNoTensor, 0, p + ".upsample.refine.0.out_conv");
+    return mlp(p + ".final_mlp", cat, kNoTensor, 0, p + ".upsample.refine.0.out_conv", c0);
   }
 
   WaftGraph& o_;

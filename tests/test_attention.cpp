@@ -132,8 +132,9 @@ TEST_CASE("attention: qkv_attention, the projection writing packed keys and valu
   };
   // WAFT_TEST_SMALL (the Oclgrind stage): one tile per column-panel width and two shapes.
   const bool small = test::small_shapes();
-  std::vector<QkvCase> cases = {{2, 19, 64}, {1, 37, 192}};
-  if (!small) cases.insert(cases.end(), {{1, 37, 128}, {1, 130, 192}, {2, 1, 64}});
+  // {2, 19, 128}: two samples of two heads, so that the packs' (sample, head) order counts.
+  std::vector<QkvCase> cases = {{2, 19, 128}, {1, 37, 192}};
+  if (!small) cases.insert(cases.end(), {{2, 19, 64}, {1, 130, 192}, {2, 1, 64}});
   std::vector<GemmTile> tiles;
   for (int width : {16, 8}) {
     Tuning t;
@@ -171,6 +172,14 @@ TEST_CASE("attention: qkv_attention, the projection writing packed keys and valu
       const auto lw = ops::upload_linear(g, "attn.qkv", w, bias, 3 * c.d, c.d);
       const TensorId y = ops::qkv_attention(g, "attn", xi, lw);
       g.mark_output(y);
+      // The CPU route is the packing projection, not a fallback through attention_pack.
+      bool packing_gemm = false, pack_pass = false;
+      for (const NodeDesc& n : g.nodes()) {
+        pack_pass |= n.kernel == "attention_pack";
+        packing_gemm |= n.name == "attn.qkv" && n.options.find("-DQKV_PACK=1") != std::string::npos;
+      }
+      CHECK(packing_gemm == (style == KernelStyle::CPU));
+      CHECK_FALSE(pack_pass);  // (the tiled attention reads qkv as it is)
       test::run_graph(g, {{xi, x}});
       test::check_close(g.read(y), ref, 2e-6, 1e-5,
                         std::string("qkv_attention ") + style_name(style) +

@@ -51,12 +51,18 @@ TEST_CASE("image: the 16-padder split") {
 
 TEST_CASE("image: normalise and pad, interleaved into the encoder batch over stale data") {
   // Both variants; for the CPU one's runs of 16 pixels: all inside (32x48), inside and meeting
-  // the left or right padding (16x40: left 4, right 4; 85x117), smaller than a run (5x3).
+  // the left or right padding (16x40: left 4, right 4; 85x117), smaller than a run (5x3), and a
+  // last run shorter than 16 (5x18 padded by hand to 6x21: 2 pixels inside, 3 of padding).
+  const std::pair<Shape, ops::Padding> cases[] = {{Shape{1, 85, 117, 3}, {}},
+                                                  {Shape{1, 32, 48, 3}, {}},
+                                                  {Shape{1, 16, 40, 3}, {}},
+                                                  {Shape{2, 5, 3, 3}, {}},
+                                                  {Shape{1, 5, 18, 3}, {1, 0, 0, 3}}};
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
-    for (Shape s :
-         {Shape{1, 85, 117, 3}, Shape{1, 32, 48, 3}, Shape{1, 16, 40, 3}, Shape{2, 5, 3, 3}}) {
+    for (const auto& [s, by_hand] : cases) {
       INFO(style_name(st), " ", s.str());
-      const ops::Padding p = ops::pad_to_multiple(s.h, s.w);
+      const bool hand = by_hand.top + by_hand.bottom + by_hand.left + by_hand.right > 0;
+      const ops::Padding p = hand ? by_hand : ops::pad_to_multiple(s.h, s.w);
       Graph g(test::device(), test::graph_options());
       set_style(g, st);
       const TensorId left = g.input("left", s), right = g.input("right", s);

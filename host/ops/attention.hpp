@@ -16,9 +16,10 @@ constexpr int kAttentionHeadDim = 64;
 TensorId attention(Graph& g, const std::string& name, TensorId qkv);
 
 // The fused q|k|v projection x W + b (w: D -> 3D outputs) and attention() over it, on tokens x
-// [b, h, w, D]. On CPU-style graphs the projection's epilogue writes the keys and values
-// straight into the per-head layouts attention_cpu streams (kernels/gemm.cl, QKV_PACK): no
-// attention_pack pass. Node names: name + ".qkv" (the projection), name (the attention).
+// [b, h, w, D]. Where the graph's GEMM and attention are both CPU-style, the projection's
+// epilogue writes the keys and values straight into the per-head layouts attention_cpu streams
+// (kernels/gemm.cl, QKV_PACK): no attention_pack pass. Node names: name + ".qkv" (the
+// projection), name (the attention), and otherwise name + ".pack" (ops::attention's).
 TensorId qkv_attention(Graph& g, const std::string& name, TensorId x, const LinearWeights& w);
 
 // (queries per sub-block, key vectors per step) of the CPU variant on this graph's device: the

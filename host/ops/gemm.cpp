@@ -242,8 +242,14 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
             "the key/value pack takes no activation, scale or residual");
     require(N % (3 * 64) == 0 && out_offset == 0, "gemm", name,
             "the key/value pack needs 3D columns, D a multiple of 64, at output channel 0");
-    require(kv.tokens >= 1 && M % kv.tokens == 0 && kv.padded >= kv.tokens && kv.padded % 16 == 0,
-            "gemm", name, "the key/value pack's tokens do not divide the rows");
+    require(kv.tokens >= 1 && M % kv.tokens == 0, "gemm", name,
+            "the key/value pack's " + std::to_string(kv.tokens) +
+                " tokens a sample do not divide " + std::to_string(M) + " rows");
+    require(kv.padded >= kv.tokens && kv.padded % 16 == 0, "gemm", name,
+            "the key/value pack's padded length " + std::to_string(kv.padded) +
+                " is not a multiple of 16 at or above its " + std::to_string(kv.tokens) +
+                " tokens");
+    require(kv.kt != kv.vp, "gemm", name, "the keys and values need tensors of their own");
     const Shape want{M / kv.tokens, N / (3 * 64), kv.padded, 64};
     require(kv.vp != kNoTensor && g.shape(kv.kt) == want && g.shape(kv.vp) == want, "gemm", name,
             "the key/value pack's tensors are not " + want.str());

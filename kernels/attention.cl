@@ -153,15 +153,17 @@ inline float16 softmax_exp2_16(float16 x)
 #error "KV must be 1 or 2"
 #endif
 
+// q_ld: values a row of qkv, whose first D channels are the queries (3D for a whole q|k|v row,
+// D where the projection packed the keys and values and stored the queries alone).
 __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const store_t* qkv,
-                            __global const store_t* kt, __global const store_t* vp,
+                            int q_ld, __global const store_t* kt, __global const store_t* vp,
                             __global store_t* out) {
   const int i0 = get_global_id(0) * (QB * NQ);
   const int h = get_global_id(1);
   const int b = get_global_id(2);
   if (i0 >= T) return;
   const int nsb = min(NQ, (T - i0 + QB - 1) / QB);
-  const size_t ld = 3 * (size_t)D;
+  const size_t ld = q_ld;
   __global const store_t* rows = qkv + (size_t)b * T * ld;
   // Running maxima and sums of the work-item's NQ * QB queries, kept between key blocks.
   float ms[NQ * QB], ls[NQ * QB];

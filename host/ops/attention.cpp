@@ -140,8 +140,9 @@ void add_attention_cpu(Graph& g, const std::string& name, const AttentionShape& 
   node.kernel = "attention_cpu";
   node.options = "-DQB=" + std::to_string(queries) + " -DKV=" + std::to_string(key_vectors) +
                  " -DNQ=" + std::to_string(sub_blocks);
-  node.args = {Arg::integer(a.T), Arg::integer(Tp), Arg::integer(a.D), Arg::integer(a.heads),
-               Arg::in(qkv),      Arg::in(kt),      Arg::in(vp),       Arg::out(out)};
+  node.args = {Arg::integer(a.T),     Arg::integer(Tp), Arg::integer(a.D),
+               Arg::integer(a.heads), Arg::in(qkv),     Arg::integer(g.shape(qkv).c),
+               Arg::in(kt),           Arg::in(vp),      Arg::out(out)};
   node.local = {kCpuGroup, 1, 1};
   node.global = {round_up(ceil_div(a.T, queries * sub_blocks), kCpuGroup), size_t(a.heads),
                  size_t(a.B)};
@@ -197,23 +198,23 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
 
 TensorId qkv_attention(Graph& g, const std::string& name, TensorId x, const LinearWeights& w) {
   const Shape xs = g.shape(x);
-  const TensorId qkv = g.tensor(name + ".qkv", Shape{xs.n, xs.h, xs.w, w.out});
   const Tuning& t = g.tuning();
   if (t.attention == KernelStyle::Tiled || t.gemm == KernelStyle::Tiled) {
+    const TensorId qkv = g.tensor(name + ".qkv", Shape{xs.n, xs.h, xs.w, w.out});
     gemm_into(g, name + ".qkv", x, 0, w, qkv, 0);
     return attention(g, name, qkv);
   }
-  const AttentionShape a = attention_shape(name, g.shape(qkv));
+  const AttentionShape a = attention_shape(name, Shape{xs.n, xs.h, xs.w, w.out});
+  // The projection stores the queries alone ([.., D]) and the keys and values packed.
+  const TensorId q = g.tensor(name + ".q", Shape{xs.n, xs.h, xs.w, a.D});
   const auto blocking = checked_cpu_blocking(g, name);
   const int Tp = static_cast<int>(round_up(a.T, 16 * blocking.second));
   const Shape packed{a.B, a.heads, Tp, kAttentionHeadDim};
   GemmEpilogue e;
   e.kv = {g.tensor(name + ".kt", packed), g.tensor(name + ".vp", packed), a.T, Tp};
-  // The projection writes the queries into qkv's first D channels (the rest stay unwritten;
-  // attention_cpu reads only those) and the keys and values packed.
-  gemm_into(g, name + ".qkv", x, 0, w, qkv, 0, e);
+  gemm_into(g, name + ".qkv", x, 0, w, q, 0, e);
   const TensorId out = g.tensor(name, Shape{xs.n, xs.h, xs.w, a.D});
-  add_attention_cpu(g, name, a, Tp, blocking, qkv, e.kv.kt, e.kv.vp, out);
+  add_attention_cpu(g, name, a, Tp, blocking, q, e.kv.kt, e.kv.vp, out);
   return out;
 }
 

@@ -208,7 +208,9 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
               ") exceed " + xs.str());
   require(static_cast<int>(os.pixels()) == M, "gemm", name,
           "output " + os.str() + " and input " + xs.str() + " differ in rows");
-  require(out_offset >= 0 && out_offset + N <= os.c, "gemm", name,
+  // With a key/value pack only the queries, the first third of the columns, go to `out`.
+  const int out_columns = e.kv.kt != kNoTensor ? N / 3 : N;
+  require(out_offset >= 0 && out_offset + out_columns <= os.c, "gemm", name,
           "output channels exceed " + os.str());
   const Shape ws = g.shape(w.w);
   const bool tiled_variant = g.tuning().gemm == KernelStyle::Tiled;

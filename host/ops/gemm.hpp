@@ -71,7 +71,7 @@ struct GemmEpilogue {
 };
 
 // Writes into channels [out_offset, out_offset + w.out) of an existing tensor `out` (so a
-// channel concatenation needs no copy; with e.kv, only the queries' [0, w.out / 3)). x supplies
+// channel concatenation needs no copy; with e.kv, only the queries' w.out / 3). x supplies
 // channels [x_offset, x_offset + w.in).
 void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, const LinearWeights& w,
                TensorId out, int out_offset, const GemmEpilogue& e = {});

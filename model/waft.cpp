@@ -126,32 +126,39 @@ class WaftBuilder {
     return ops::upload_linear(g_, p, w.data,
                               bias ? values(p + ".bias", {out}) : std::vector<float>{}, out, in);
   }
-  // fc1 (in -> out) after the 1x1 conv `pre` (c -> c) on its first c input channels, as one
-  // linear map (two in a row, nothing between): W = [W1a Wp | W1b], b = b1 + W1a bp, in double at
-  // load time (W1a: fc1's columns [0, c)).
-  ops::LinearWeights composed_fc1(const std::string& p, const std::string& pre, int c, int in,
-                                  int out) {
-    const HostTensor &w1 = m_.weight(p + ".weight"), &wp = m_.weight(pre + ".weight");
-    require_linear(p, w1, in, out);
-    require_linear(pre, wp, c, c);
-    if (c > in)
-      throw Error(pre + ": " + std::to_string(c) + " channels, more than " + p + "'s " +
-                  std::to_string(in) + " inputs");
-    const std::vector<float>&b1 = values(p + ".bias", {out}), &bp = values(pre + ".bias", {c});
+  // The linear map `outer` (in_o -> out) after the linear map `inner` (in_i -> n, with bias) on
+  // outer's first n input columns, as one map from in_i + in_o - n inputs (two in a row, nothing
+  // between): W = [Wo_a Wi | Wo_b], b = bo + Wo_a bi (Wo_a: outer's columns [0, n)), summed in
+  // double at load time and uploaded as `name`.
+  ops::LinearWeights composed_linear(const std::string& name, const std::string& outer, int in_o,
+                                     int out, const std::string& inner, int in_i, int n) {
+    const HostTensor &wo = m_.weight(outer + ".weight"), &wi = m_.weight(inner + ".weight");
+    require_linear(outer, wo, in_o, out);
+    require_linear(inner, wi, in_i, n);
+    if (n > in_o)
+      throw Error(inner + ": " + std::to_string(n) + " outputs, more than " + outer + "'s " +
+                  std::to_string(in_o) + " inputs");
+    const std::vector<float>&bo = values(outer + ".bias", {out}),
+          &bi = values(inner + ".bias", {n});
+    const int in = in_i + in_o - n;
     return ops::upload_linear(
-        g_, p + "+" + pre,
+        g_, name,
         [&](std::vector<float>& wv, std::vector<float>& bv) {
-          wv.assign(w1.data.begin(), w1.data.end());
+          wv.assign(size_t(out) * in, 0.f);
           bv.assign(out, 0.f);
+          std::vector<double> row(in_i);
           for (int o = 0; o < out; ++o) {
-            const float* r = &w1.data[size_t(o) * in];
-            double b = b1[o];
-            for (int j = 0; j < c; ++j) {
-              double acc = 0;
-              for (int m = 0; m < c; ++m) acc += double(r[m]) * wp.data[size_t(m) * c + j];
-              wv[size_t(o) * in + j] = static_cast<float>(acc);
-              b += double(r[j]) * bp[j];
+            const float* r = &wo.data[size_t(o) * in_o];
+            std::fill(row.begin(), row.end(), 0.0);
+            double b = bo[o];
+            for (int m = 0; m < n; ++m) {
+              const float* wm = &wi.data[size_t(m) * in_i];
+              for (int j = 0; j < in_i; ++j) row[j] += double(r[m]) * wm[j];
+              b += double(r[m]) * bi[m];
             }
+            float* w = &wv[size_t(o) * in];
+            for (int j = 0; j < in_i; ++j) w[j] = static_cast<float>(row[j]);
+            std::copy(r + n, r + in_o, w + in_i);
             bv[o] = static_cast<float>(b);
           }
         },
@@ -195,7 +202,8 @@ class WaftBuilder {
     const int outc = static_cast<int>(dim0(p + ".fc2.weight"));
     const TensorId h = ops::linear(
         g_, p + ".fc1", x,
-        pre.empty() ? linear_w(p + ".fc1", in, hid) : composed_fc1(p + ".fc1", pre, pre_c, in, hid),
+        pre.empty() ? linear_w(p + ".fc1", in, hid)
+                    : composed_linear(p + ".fc1+" + pre, p + ".fc1", in, hid, pre, pre_c, pre_c),
         {ops::Act::Gelu});
     const auto w2 = linear_w(p + ".fc2", hid, outc);
     if (out == kNoTensor) return ops::linear(g_, p + ".fc2", h, w2);
@@ -267,31 +275,8 @@ class WaftBuilder {
       const int oc = out_c[i], in = g_.shape(feats[i]).c, k = 1 << (levels - 1 - i);
       if (k == 1) {
         // The coarsest level's 1x1 projection and 1x1 resize conv, two linear maps in a row,
-        // as one: W = Wr Wp, b = Wr bp + br (in double at load time).
-        const HostTensor &wp = m_.weight(pi + ".weight"), &wr = m_.weight(ri + ".weight");
-        require_linear(pi, wp, in, oc);
-        require_linear(ri, wr, oc, oc);
-        const std::vector<float>&bp = values(pi + ".bias", {oc}), &br = values(ri + ".bias", {oc});
-        const auto w = ops::upload_linear(
-            g_, pi + "+resize",
-            [&](std::vector<float>& wv, std::vector<float>& bv) {
-              wv.assign(size_t(oc) * in, 0.f);
-              bv.assign(oc, 0.f);
-              std::vector<double> row(in);
-              for (int o = 0; o < oc; ++o) {
-                std::fill(row.begin(), row.end(), 0.0);
-                double b = br[o];
-                for (int m = 0; m < oc; ++m) {
-                  const double r = wr.data[size_t(o) * oc + m];
-                  const float* pm = &wp.data[size_t(m) * in];
-                  for (int c = 0; c < in; ++c) row[c] += r * pm[c];
-                  b += r * bp[m];
-                }
-                for (int c = 0; c < in; ++c) wv[size_t(o) * in + c] = static_cast<float>(row[c]);
-                bv[o] = static_cast<float>(b);
-              }
-            },
-            true, oc, in);
+        // as one: W = Wr Wp, b = Wr bp + br.
+        const auto w = composed_linear(pi + "+resize", ri, oc, oc, pi, in, oc);
         out.push_back({ops::linear(g_, pi, feats[i], w), 1, ""});
         continue;
       }

@@ -1,5 +1,6 @@
 #include "tests/harness.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -116,6 +117,17 @@ void run_graph(Graph& g, const std::vector<std::pair<TensorId, std::vector<float
   g.compile();
   for (const auto& [id, data] : inputs) g.write(id, data);
   g.run();
+}
+
+std::vector<GemmTile> gemm_tuner_tiles() {
+  std::vector<GemmTile> tiles;
+  for (int width : {16, 8}) {
+    Tuning t;
+    t.native_float_width = width;
+    for (const GemmTile& c : t.gemm_cpu_candidates())
+      if (std::find(tiles.begin(), tiles.end(), c) == tiles.end()) tiles.push_back(c);
+  }
+  return tiles;
 }
 
 void force_conv_blocking(Tuning& t, const std::array<int, 3>& px, int width) {

@@ -82,6 +82,10 @@ Diff check_close(const std::vector<float>& got, const std::vector<float>& want, 
 void force_conv_blocking(Tuning& t, const std::array<int, 3>& px, int width);
 std::string conv_blocking_label(const std::array<int, 3>& px, int width);
 
+// Every CPU GEMM micro-tile the tuner may pick (Tuning::gemm_cpu_candidates) on 512-bit and on
+// 256-bit devices, each once, so that every tile runs on every machine.
+std::vector<GemmTile> gemm_tuner_tiles();
+
 // Builds and runs a graph whose inputs are filled from `inputs` (in the order they were declared).
 void run_graph(Graph& g, const std::vector<std::pair<TensorId, std::vector<float>>>& inputs);
 

@@ -136,14 +136,10 @@ TEST_CASE("attention: qkv_attention, the projection writing packed keys and valu
   std::vector<QkvCase> cases = {{2, 19, 128}, {1, 37, 192}};
   if (!small) cases.insert(cases.end(), {{2, 19, 64}, {1, 130, 192}, {2, 1, 64}});
   std::vector<GemmTile> tiles;
-  for (int width : {16, 8}) {
-    Tuning t;
-    t.native_float_width = width;
-    for (const GemmTile& c : t.gemm_cpu_candidates()) {
-      bool seen = false;
-      for (const GemmTile& u : tiles) seen |= small ? u.col_vectors == c.col_vectors : u == c;
-      if (!seen) tiles.push_back(c);
-    }
+  for (const GemmTile& c : test::gemm_tuner_tiles()) {
+    bool seen = false;
+    for (const GemmTile& u : tiles) seen |= small && u.col_vectors == c.col_vectors;
+    if (!seen) tiles.push_back(c);
   }
   for (const QkvCase& c : cases) {
     const auto x = test::random_vector(size_t(c.b) * c.t * c.d, 900 + c.t, -1.f, 1.f);

@@ -40,15 +40,8 @@ const Variant kVariants[] = {{KernelStyle::CPU, 8, 2},
 // Every CPU micro-tile the tuner may pick, on 512-bit and on 256-bit devices.
 std::vector<Variant> tuner_candidates() {
   std::vector<Variant> out;
-  for (int width : {16, 8}) {
-    Tuning t;
-    t.native_float_width = width;
-    for (const GemmTile& c : t.gemm_cpu_candidates()) {
-      bool seen = false;
-      for (const Variant& v : out) seen |= v.rows == c.rows && v.col_vectors == c.col_vectors;
-      if (!seen) out.push_back({KernelStyle::CPU, c.rows, c.col_vectors});
-    }
-  }
+  for (const GemmTile& c : test::gemm_tuner_tiles())
+    out.push_back({KernelStyle::CPU, c.rows, c.col_vectors});
   return out;
 }
 

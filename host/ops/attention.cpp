@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <iostream>
+#include <tuple>
 
 namespace waft::ops {
 
@@ -116,35 +117,45 @@ double attention_flops(const AttentionShape& a) {
   return 4.0 * a.B * a.heads * double(a.T) * a.T * kAttentionHeadDim;
 }
 
-// The CPU variant's blocking, checked, and its key padding (a multiple of the key step).
-std::pair<int, int> checked_cpu_blocking(Graph& g, const std::string& name) {
-  const auto [queries, key_vectors] = attention_cpu_blocking(g);
-  require(valid_attention_cpu_blocking(queries, key_vectors), "attention", name,
-          "CPU blocking " + std::to_string(queries) + "x" + std::to_string(key_vectors) + ": " +
+// The CPU variant's plan for one attention: its blocking (checked), the key padding Tp (a
+// multiple of the key step) and the per-head key and value tensors [B, heads, Tp, 64] that
+// attention_cpu reads (kernels/attention.cl: keys transposed in blocks of 16).
+struct CpuAttentionPlan {
+  int queries = 0, key_vectors = 0, Tp = 0;
+  TensorId kt = kNoTensor, vp = kNoTensor;
+};
+CpuAttentionPlan cpu_attention_plan(Graph& g, const std::string& name, const AttentionShape& a) {
+  CpuAttentionPlan p;
+  std::tie(p.queries, p.key_vectors) = attention_cpu_blocking(g);
+  require(valid_attention_cpu_blocking(p.queries, p.key_vectors), "attention", name,
+          "CPU blocking " + std::to_string(p.queries) + "x" + std::to_string(p.key_vectors) + ": " +
               kAttentionCpuBlockingRule);
-  require(kCpuQueriesPerItem % queries == 0, "attention", name,
-          "CPU blocking " + std::to_string(queries) + " does not divide " +
+  require(kCpuQueriesPerItem % p.queries == 0, "attention", name,
+          "CPU blocking " + std::to_string(p.queries) + " does not divide " +
               std::to_string(kCpuQueriesPerItem) + " queries a work-item");
-  return {queries, key_vectors};
+  p.Tp = static_cast<int>(round_up(a.T, 16 * p.key_vectors));
+  const Shape packed{a.B, a.heads, p.Tp, kAttentionHeadDim};
+  p.kt = g.tensor(name + ".kt", packed);
+  p.vp = g.tensor(name + ".vp", packed);
+  return p;
 }
 
-// attention_cpu over the queries of qkv and the packed keys kt and values vp (padded to Tp).
-void add_attention_cpu(Graph& g, const std::string& name, const AttentionShape& a, int Tp,
-                       std::pair<int, int> blocking, TensorId qkv, TensorId kt, TensorId vp,
-                       TensorId out) {
-  const auto [queries, key_vectors] = blocking;
-  const int sub_blocks = kCpuQueriesPerItem / queries;
+// attention_cpu over the queries q (qkv's first D channels, or a [.., D] tensor) and the
+// plan's packed keys and values.
+void add_attention_cpu(Graph& g, const std::string& name, const AttentionShape& a,
+                       const CpuAttentionPlan& p, TensorId q, TensorId out) {
+  const int sub_blocks = kCpuQueriesPerItem / p.queries;
   NodeDesc node;
   node.name = name;
   node.family = "attention";
   node.kernel = "attention_cpu";
-  node.options = "-DQB=" + std::to_string(queries) + " -DKV=" + std::to_string(key_vectors) +
+  node.options = "-DQB=" + std::to_string(p.queries) + " -DKV=" + std::to_string(p.key_vectors) +
                  " -DNQ=" + std::to_string(sub_blocks);
-  node.args = {Arg::integer(a.T),     Arg::integer(Tp), Arg::integer(a.D),
-               Arg::integer(a.heads), Arg::in(qkv),     Arg::integer(g.shape(qkv).c),
-               Arg::in(kt),           Arg::in(vp),      Arg::out(out)};
+  node.args = {Arg::integer(a.T),     Arg::integer(p.Tp), Arg::integer(a.D),
+               Arg::integer(a.heads), Arg::in(q),         Arg::integer(g.shape(q).c),
+               Arg::in(p.kt),         Arg::in(p.vp),      Arg::out(out)};
   node.local = {kCpuGroup, 1, 1};
-  node.global = {round_up(ceil_div(a.T, queries * sub_blocks), kCpuGroup), size_t(a.heads),
+  node.global = {round_up(ceil_div(a.T, p.queries * sub_blocks), kCpuGroup), size_t(a.heads),
                  size_t(a.B)};
   node.flops = attention_flops(a);
   g.add_node(std::move(node));
@@ -178,21 +189,17 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
   // CPU style: each head's keys (transposed in blocks of 16) and values copied first (one pass
   // over k and v, 2*T*D values), so that the attention proper streams them sequentially. Keys
   // are padded with zeros to a multiple of the kernel's key step.
-  const auto blocking = checked_cpu_blocking(g, name);
-  const int Tp = static_cast<int>(round_up(a.T, 16 * blocking.second));
-  const Shape packed{a.B, a.heads, Tp, kAttentionHeadDim};
-  const TensorId kt = g.tensor(name + ".kt", packed);
-  const TensorId vp = g.tensor(name + ".vp", packed);
+  const CpuAttentionPlan p = cpu_attention_plan(g, name, a);
   NodeDesc pack;
   pack.name = name + ".pack";
   pack.family = "attention";
   pack.kernel = "attention_pack";
-  pack.args = {Arg::integer(a.T), Arg::integer(Tp), Arg::integer(a.D), Arg::integer(a.heads),
-               Arg::in(qkv),      Arg::out(kt),     Arg::out(vp)};
+  pack.args = {Arg::integer(a.T), Arg::integer(p.Tp), Arg::integer(a.D), Arg::integer(a.heads),
+               Arg::in(qkv),      Arg::out(p.kt),     Arg::out(p.vp)};
   pack.local = {1, 1};
-  pack.global = {size_t(Tp / 16), size_t(a.B) * a.heads};
+  pack.global = {size_t(p.Tp / 16), size_t(a.B) * a.heads};
   g.add_node(std::move(pack));
-  add_attention_cpu(g, name, a, Tp, blocking, qkv, kt, vp, out);
+  add_attention_cpu(g, name, a, p, qkv, out);
   return out;
 }
 
@@ -207,14 +214,12 @@ TensorId qkv_attention(Graph& g, const std::string& name, TensorId x, const Line
   const AttentionShape a = attention_shape(name, Shape{xs.n, xs.h, xs.w, w.out});
   // The projection stores the queries alone ([.., D]) and the keys and values packed.
   const TensorId q = g.tensor(name + ".q", Shape{xs.n, xs.h, xs.w, a.D});
-  const auto blocking = checked_cpu_blocking(g, name);
-  const int Tp = static_cast<int>(round_up(a.T, 16 * blocking.second));
-  const Shape packed{a.B, a.heads, Tp, kAttentionHeadDim};
+  const CpuAttentionPlan p = cpu_attention_plan(g, name, a);
   GemmEpilogue e;
-  e.kv = {g.tensor(name + ".kt", packed), g.tensor(name + ".vp", packed), a.T, Tp};
+  e.kv = {p.kt, p.vp, a.T, p.Tp};
   gemm_into(g, name + ".qkv", x, 0, w, q, 0, e);
   const TensorId out = g.tensor(name, Shape{xs.n, xs.h, xs.w, a.D});
-  add_attention_cpu(g, name, a, Tp, blocking, q, e.kv.kt, e.kv.vp, out);
+  add_attention_cpu(g, name, a, p, q, out);
   return out;
 }
 

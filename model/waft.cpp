@@ -1,5 +1,6 @@
 #include "model/waft.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 

@@ -192,7 +192,9 @@ inline void qkv_pack_store16(float16 v, int c, int m, int N, __global const stor
 
 __kernel void gemm_cpu(GEMM_CPU_ARGS) {
   // Row blocks along dimension 0: see the launcher (host/ops/gemm.cpp) for the order.
-  const int r0 = get_global_id(0) * RM;
+  // Row blocks along dimension 0; with row chunks (a third grid dimension, see the launcher)
+  // dimension 2 is the chunk, whose rows every column panel finishes before the next chunk.
+  const int r0 = (int)(get_global_id(2) * get_global_size(0) + get_global_id(0)) * RM;
   const int c0 = get_global_id(1) * CN;
   if (c0 >= N || r0 >= M) return;
   // Rows past M are clamped to the last row: they compute values that are never stored, which

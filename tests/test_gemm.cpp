@@ -22,26 +22,29 @@ double act_ref(double v, ops::Act a) {
 }
 
 // A kernel configuration under test: the style and, for the CPU style, the micro-tile.
+// row_chunk: Tuning::gemm_row_chunk_bytes (-1: the device's; 1: the smallest chunks, one
+// work-group of row blocks each, so that small shapes run several chunks and a partial last one).
 struct Variant {
   KernelStyle style;
   int rows = 8, col_vectors = 2;
+  long row_chunk = -1;
   std::string label() const {
-    return style == KernelStyle::CPU
-               ? "cpu" + std::to_string(rows) + "x" + std::to_string(16 * col_vectors)
-               : "tiled";
+    if (style != KernelStyle::CPU) return "tiled";
+    return "cpu" + std::to_string(rows) + "x" + std::to_string(16 * col_vectors) +
+           (row_chunk >= 0 ? " chunk " + std::to_string(row_chunk) : "");
   }
 };
 
-const Variant kVariants[] = {{KernelStyle::CPU, 8, 2},
-                             {KernelStyle::CPU, 6, 1},
-                             {KernelStyle::CPU, 3, 2},
-                             {KernelStyle::Tiled}};
+const Variant kVariants[] = {{KernelStyle::CPU, 8, 2},    {KernelStyle::CPU, 6, 1},
+                             {KernelStyle::CPU, 3, 2},    {KernelStyle::CPU, 6, 1, 1},
+                             {KernelStyle::CPU, 8, 2, 0}, {KernelStyle::Tiled}};
 
 // Every CPU micro-tile the tuner may pick, on 512-bit and on 256-bit devices.
+// Each with the device's row chunks and with the smallest ones.
 std::vector<Variant> tuner_candidates() {
   std::vector<Variant> out;
   for (const GemmTile& c : test::gemm_tuner_tiles())
-    out.push_back({KernelStyle::CPU, c.rows, c.col_vectors});
+    for (long chunk : {-1L, 1L}) out.push_back({KernelStyle::CPU, c.rows, c.col_vectors, chunk});
   return out;
 }
 
@@ -50,6 +53,7 @@ void set_variant(Graph& g, const Variant& v) {
   t.gemm = v.style;
   t.gemm_cpu_rows = v.rows;
   t.gemm_cpu_col_vectors = v.col_vectors;
+  if (v.row_chunk >= 0) t.gemm_row_chunk_bytes = size_t(v.row_chunk);
   g.set_tuning(t);
 }
 
@@ -136,6 +140,26 @@ TEST_CASE("gemm: every micro-tile the tuner may pick") {
   };
   for (const Variant& v : tuner_candidates())
     for (const Case& c : cases) run_case(c, v);
+}
+
+TEST_CASE("gemm: row chunks split the rows into a third grid dimension") {
+  // The chunked launch is what the chunk variants above test: 1,000 rows in chunks of one
+  // work-group of row blocks (8 blocks of 6 rows: 48 rows, the last chunk partial).
+  Graph g(test::device(), test::graph_options());
+  set_variant(g, {KernelStyle::CPU, 6, 1, 1});
+  const TensorId x = g.input("x", Shape{1, 1, 1000, 64});
+  const auto w = ops::upload_linear(g, "fc", test::random_vector(64 * 64, 31), {}, 64, 64);
+  ops::linear(g, "fc", x, w);
+  const NodeDesc& n = g.nodes().back();
+  REQUIRE(n.global.size() == 3);
+  CHECK(n.global[0] == 8);
+  CHECK(n.global[2] == size_t((167 + 7) / 8));  // ceil(1000 / 6) = 167 row blocks
+  // With chunks off the grid is two-dimensional.
+  Graph h(test::device(), test::graph_options());
+  set_variant(h, {KernelStyle::CPU, 6, 1, 0});
+  ops::linear(h, "fc", h.input("x", Shape{1, 1, 1000, 64}),
+              ops::upload_linear(h, "fc", test::random_vector(64 * 64, 31), {}, 64, 64));
+  CHECK(h.nodes().back().global.size() == 2);
 }
 
 TEST_CASE("gemm: heuristic tiles fit the register file and pad little") {

@@ -312,6 +312,17 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
     const size_t lr = 32 / lc;
     node.local = {lr, lc};
     node.global = {round_up(rows, lr), round_up(cols, lc)};
+    // Row chunks (Tuning::gemm_row_chunk_bytes): whole work-groups of row blocks whose rows of A
+    // take about that many bytes, as dimension 0; the chunks along dimension 2, which PoCL runs
+    // outermost. Only where there is more than one.
+    if (t.gemm_row_chunk_bytes > 0) {
+      const size_t block_bytes = size_t(rm) * K * g.storage_bytes();
+      const size_t chunk = round_up(std::max<size_t>(1, t.gemm_row_chunk_bytes / block_bytes), lr);
+      if (chunk < rows) {
+        node.local = {lr, lc, 1};
+        node.global = {chunk, round_up(cols, lc), (rows + chunk - 1) / chunk};
+      }
+    }
   }
   node.flops = 2.0 * M * N * K;
   node.fused_ops = (w.bias != kNoTensor) + (e.act != Act::None) + (e.scale != kNoTensor) +

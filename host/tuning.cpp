@@ -29,8 +29,8 @@ void env_style(const char* var, KernelStyle& s) {
     throw Error(std::string(var) + "='" + x + "': expected 'cpu' or 'tiled'");
 }
 
-// The host's L2 cache per core (sysconf), 0 when it does not say. DAv2S-4 at 544x960 on 2 Zen 3
-// cores (512 KiB L2), chunks of 256 KiB of A against none, 10 alternating rounds: the GEMM
+// The size of one of the host's L2 caches (sysconf), 0 when it does not say. DAv2S-4 at 544x960 on
+// 2 Zen 3 cores (512 KiB L2), chunks of 256 KiB of A against none, 10 alternating rounds: the GEMM
 // family's time relative to the attention's (the load of the moment) 2 % lower in 8 of them;
 // the encoder's 4082 x 1536 x 384 alone 25.1-25.5 ms in 6 rounds where without chunks 2 of 6
 // took 30.8 (bench/RESULTS.md, 2026-12-22).
@@ -50,7 +50,7 @@ Tuning Tuning::for_device(const DeviceInfo& info) {
   const bool cpu = info.device_class == DeviceClass::CPU || !info.local_mem_is_dedicated;
   t.gemm = t.conv = t.attention = cpu ? KernelStyle::CPU : KernelStyle::Tiled;
   t.native_float_width = static_cast<int>(info.native_float_width);
-  if (cpu) t.gemm_row_chunk_bytes = host_l2_bytes() / 2;
+  if (info.device_class == DeviceClass::CPU) t.gemm_row_chunk_bytes = host_l2_bytes() / 2;
   if (cpu && info.native_float_width < 16) {
     // 16 registers, a float16 is two: the convolutions take one vector of channels
     // (ops::conv2d_vectors) x 6 pixels, 12 accumulator registers as the GEMM's 6 x 16. The

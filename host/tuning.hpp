@@ -43,8 +43,9 @@ struct Tuning {
   // CPU GEMM: the rows in chunks whose A takes about this many bytes, each chunk finished by
   // every column panel before the next begins, so that a core's rows of A stay in its L2 while
   // the panels of B stream past (without chunks every group of column panels rereads all of A
-  // from the last-level cache). 0: no chunks. Tuning::for_device sets half the host's L2 per
-  // core for CPU devices (the CPU driver runs on the host), when the host reports it.
+  // from the last-level cache). 0: no chunks. Tuning::for_device sets half the host's L2 (the
+  // size sysconf reports for one L2, a core's on the CPUs measured) for CPU devices, whose
+  // driver runs on the host, when the host reports it; GPUs and other devices get none.
   size_t gemm_row_chunk_bytes = 0;
   // CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT: 16 with AVX-512 (32 registers), 8 with AVX2 (16).
   int native_float_width = 16;

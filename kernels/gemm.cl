@@ -191,12 +191,13 @@ inline void qkv_pack_store16(float16 v, int c, int m, int N, __global const stor
 #endif
 
 __kernel void gemm_cpu(GEMM_CPU_ARGS) {
-  // Row blocks along dimension 0: see the launcher (host/ops/gemm.cpp) for the order.
-  // Row blocks along dimension 0; with row chunks (a third grid dimension, see the launcher)
-  // dimension 2 is the chunk, whose rows every column panel finishes before the next chunk.
-  const int r0 = (int)(get_global_id(2) * get_global_size(0) + get_global_id(0)) * RM;
+  // Row blocks along dimension 0, within a chunk of rows along dimension 2 when the launcher
+  // splits the rows (host/ops/gemm.cpp has the order). The block index is checked before it
+  // becomes an int row.
+  const size_t row_block = get_global_id(2) * get_global_size(0) + get_global_id(0);
   const int c0 = get_global_id(1) * CN;
-  if (c0 >= N || r0 >= M) return;
+  if (c0 >= N || row_block * RM >= (size_t)M) return;
+  const int r0 = (int)row_block * RM;
   // Rows past M are clamped to the last row: they compute values that are never stored, which
   // keeps the inner loop free of branches.
   __global const store_t* a = A + a_off;

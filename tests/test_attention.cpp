@@ -163,6 +163,7 @@ TEST_CASE("attention: qkv_attention, the projection writing packed keys and valu
       t.gemm_cpu_col_vectors = tile.col_vectors;
       t.attn_cpu_queries = 4;
       t.attn_cpu_key_vectors = key_vectors;
+      t.gemm_row_chunk_bytes = 1;  // the projection's rows in several chunks (QKV_PACK's rows)
       g.set_tuning(t);
       const TensorId xi = g.input("x", Shape{c.b, 1, c.t, c.d});
       const auto lw = ops::upload_linear(g, "attn.qkv", w, bias, 3 * c.d, c.d);

@@ -140,6 +140,14 @@ TEST_CASE("gemm: every micro-tile the tuner may pick") {
   };
   for (const Variant& v : tuner_candidates())
     for (const Case& c : cases) run_case(c, v);
+  // Rows enough for several chunks of the smallest size with every tile (12-row blocks, 32 of
+  // them a work-group when one column panel: N = 16), and 5 panels (N = 70) against 1.
+  if (!test::small_shapes())
+    for (const Variant& v : tuner_candidates())
+      if (v.row_chunk == 1)
+        for (const Case& c : {Case{401, 24, 70, ops::Act::Gelu, true, false, true},
+                              Case{401, 24, 16, ops::Act::None, true, true, false}})
+          run_case(c, v);
 }
 
 TEST_CASE("gemm: row chunks split the rows into a third grid dimension") {

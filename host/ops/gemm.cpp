@@ -301,12 +301,13 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
     const int rm = w.tile.rows, cn = 16 * w.tile.col_vectors;
     node.options += " -DRM=" + std::to_string(rm) + " -DCB=" + std::to_string(w.tile.col_vectors);
     // Row blocks along dimension 0, which PoCL runs innermost (in a group and from one group
-    // to the next): consecutive work-items go down the rows of the same few column panels, so
-    // a panel of B (K x CN: 73 KiB at K = 384) is reread from L2, where with column panels
-    // first every band of rows passed all of B (2.4 MiB for the ViT MLPs, more than L2).
-    // DAv2S-4 at 272x480, four interleaved rounds: GEMM 635 -> 581 ms (bench/RESULTS.md).
-    // Fixed local sizes (PoCL compiles one work-group function per local size): 4 panels (or
-    // all, when fewer) x about 32 / that many row blocks, the best of 2x8 to 16x2 measured.
+    // to the next, within a chunk of rows when there are chunks): consecutive work-items go down
+    // the rows of the same few column panels, so a panel of B (K x CN: 73 KiB at K = 384) is reread
+    // from L2, where with column panels first every band of rows passed all of B (2.4 MiB for the
+    // ViT MLPs, more than L2). DAv2S-4 at 272x480, four interleaved rounds: GEMM 635 -> 581 ms
+    // (bench/RESULTS.md). Fixed local sizes (PoCL compiles one work-group function per local size):
+    // 4 panels (or all, when fewer) x about 32 / that many row blocks, the best of 2x8 to 16x2
+    // measured.
     const size_t cols = size_t(ceil_div(N, cn)), rows = size_t(ceil_div(M, rm));
     const size_t lc = std::min<size_t>(cols, 4);
     const size_t lr = 32 / lc;
@@ -314,7 +315,8 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
     node.global = {round_up(rows, lr), round_up(cols, lc)};
     // Row chunks (Tuning::gemm_row_chunk_bytes): whole work-groups of row blocks whose rows of A
     // take about that many bytes, as dimension 0; the chunks along dimension 2, which PoCL runs
-    // outermost. Only where there is more than one.
+    // outermost (its threads take work-groups in order, so the chunks run about one after the
+    // other). Only where there is more than one.
     if (t.gemm_row_chunk_bytes > 0) {
       const size_t block_bytes = size_t(rm) * K * g.storage_bytes();
       const size_t chunk = round_up(std::max<size_t>(1, t.gemm_row_chunk_bytes / block_bytes), lr);

@@ -85,7 +85,7 @@ __kernel void attention_pack(int T, int Tp, int D, int heads, __global const sto
 // below reads no value past the last key. The clamp and the block maxima below are comparisons
 // and selects, which x86 does in one vmaxps, where fmax's NaN rule added a compare and a blend
 // per vector (PoCL): the same results (a NaN score gives -126, and is ignored by the maxima).
-inline float16 softmax_exp2_16(float16 x)
+WAFT_INLINE float16 softmax_exp2_16(float16 x)
     EXP2_POLY_BODY(float16, int16, as_int16, as_float16, (x > -126.0f ? x : (float16)(-126.0f)))
 
 // attention_cpu: per work-item NQ sub-blocks of QB queries (QB = 4, 6, 8 or 12, a build option;

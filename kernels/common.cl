@@ -82,6 +82,14 @@ typedef float16 waft_float16u __attribute__((aligned(4)));
 #define storev16(v, o, p) vstore16((v), (o), (p))
 #endif
 
+// Helpers that take or return float16 vectors are forced inline: PoCL 3.1 left store_epilogue16,
+// gelu_erf16 and qkv_pack_store16 calls in 144, 84 and 62 of its compiled kernels (nm of its
+// cache), their float16 arguments and results passed through the stack, and the GELU epilogue of
+// a 130560 x 48 x 48 GEMM then cost 2.6 ms over the 4.0 ms of the products (Zen 3, a sixth of the
+// samples in the out-of-line gelu_erf16). A GNU attribute that Clang-based OpenCL compilers take
+// (convex_upsample.cl's blend used it first).
+#define WAFT_INLINE __attribute__((always_inline)) inline
+
 // Horizontal reductions of a float16 / float4 (the softmaxes, LayerNorm, the CPU attention).
 inline float hsum16(float16 v) {
   const float8 a = v.lo + v.hi;
@@ -151,8 +159,8 @@ inline void copy_run(__global const store_t* s, __global store_t* d, int n) {
     return select(p * two_n, (T)(0.0f), x < EXP_MIN_X);           \
   }
 inline float exp_poly(float x) EXP_POLY_BODY(float, int, as_int, as_float)
-inline float16 exp16_poly(float16 x) EXP_POLY_BODY(float16, int16, as_int16, as_float16)
-inline float4 exp4_poly(float4 x) EXP_POLY_BODY(float4, int4, as_int4, as_float4)
+WAFT_INLINE float16 exp16_poly(float16 x) EXP_POLY_BODY(float16, int16, as_int16, as_float16)
+WAFT_INLINE float4 exp4_poly(float4 x) EXP_POLY_BODY(float4, int4, as_int4, as_float4)
 
 // Exact (erf) GELU, as torch.nn.GELU() with approximate='none': 0.5 x (1 + erf(x / sqrt 2)),
 // with erf(y) = y P(y^2) / Q(y^2) for y clamped to [-4, 4] (erfc(4) = 1.5e-8), P of degree 6 and
@@ -191,7 +199,7 @@ inline float4 exp4_poly(float4 x) EXP_POLY_BODY(float4, int4, as_int4, as_float4
   }
 // (select takes the scalar comparison's 1 / 0, and the vector comparison's -1 / 0 lanes.)
 inline float gelu_erf(float x) GELU_ERF_BODY(float)
-inline float16 gelu_erf16(float16 x) GELU_ERF_BODY(float16)
+WAFT_INLINE float16 gelu_erf16(float16 x) GELU_ERF_BODY(float16)
 
 // 2^x by the degree-6 polynomial of Cephes' exp2f (S. Moshier): x clamped (CLAMPED, an
 // expression of x), x = n + f with n = round(x) (by adding 1.5 * 2^23), |f| <= 1/2, 2^n in the
@@ -213,7 +221,7 @@ inline float16 gelu_erf16(float16 x) GELU_ERF_BODY(float16)
     return p * as_T((as_IT(t) + 127) << 23);                         \
   }
 inline float exp2_poly(float x) EXP2_POLY_BODY(float, int, as_int, as_float, clamp(x, -126.0f, 126.0f))
-inline float16 exp2_16_poly(float16 x)
+WAFT_INLINE float16 exp2_16_poly(float16 x)
     EXP2_POLY_BODY(float16, int16, as_int16, as_float16, clamp(x, -126.0f, 126.0f))
 
 // SiLU x / (1 + e^-x) with e^-x = 2^(-x log2(e)): 4 fewer FMA-pipe instructions per vector than
@@ -226,12 +234,12 @@ inline float16 exp2_16_poly(float16 x)
 // |x| log2(e) = 126 (|x| = 87.3) the result is x (x > 0) or x 2^-126 (x < 0), as the float32
 // formula's x and -0.
 inline float silu(float x) { return x / (1.0f + exp2_poly(x * -EXP_LOG2E)); }
-inline float16 silu16(float16 x) { return x / (1.0f + exp2_16_poly(x * -EXP_LOG2E)); }
+WAFT_INLINE float16 silu16(float16 x) { return x / (1.0f + exp2_16_poly(x * -EXP_LOG2E)); }
 
 inline float apply_act(float x, int act) {
   return act == ACT_GELU ? gelu_erf(x) : act == ACT_SILU ? silu(x) : x;
 }
-inline float16 apply_act16(float16 x, int act) {
+WAFT_INLINE float16 apply_act16(float16 x, int act) {
   return act == ACT_GELU ? gelu_erf16(x) : act == ACT_SILU ? silu16(x) : x;
 }
 
@@ -275,9 +283,10 @@ inline void store_epilogue1(float v, int c, size_t pix, __global const store_t* 
 // / r_off in rows of ldy / ldr values. scale (the GEMM's layer-scale factors, float whatever the
 // storage) is read only with HAS_SCALE: the convolutions pass 0. The vector path when all 16
 // are inside N, a scalar tail otherwise; nothing at or past N is touched.
-inline void store_epilogue16(float16 v, int c, size_t pix, int N, __global const store_t* bias,
-                             __global const float* scale, __global const store_t* R, int r_off,
-                             int ldr, __global store_t* Y, int y_off, int ldy) {
+WAFT_INLINE void store_epilogue16(float16 v, int c, size_t pix, int N,
+                                  __global const store_t* bias, __global const float* scale,
+                                  __global const store_t* R, int r_off, int ldr,
+                                  __global store_t* Y, int y_off, int ldy) {
   if (c >= N) return;
   if (c + 16 <= N) {
     __global store_t* y = Y + y_off + pix * ldy + c;

@@ -25,7 +25,7 @@
 // neighbours' unnormalised weights ea, eb, ec (the sub-pixels side by side, see below) over their
 // sums den, times mult, into channel y_off of y. always_inline: PoCL left it a call, its float16
 // arguments passed through the stack (the 1-channel case 3.9 ms against 3.2 inline, Zen 3).
-__attribute__((always_inline)) inline void convex_blend_cpu(
+WAFT_INLINE void convex_blend_cpu(
     float16 ea, float16 eb, float4 ec, float4 den, float mult, int n, int yy, int xx, int H, int W,
     __global const store_t* x, int x_off, int x_ld, int C, __global store_t* y, int y_off,
     int y_ld) {

@@ -135,9 +135,9 @@
 // T, but no entry it loads is left unwritten). Bias only (the launcher checks): no activation,
 // scale or residual.
 #define GEMM_CPU_ARGS GEMM_ARGS, int T, int Tp, __global store_t *kt, __global store_t *vp
-inline void qkv_pack_store16(float16 v, int c, int m, int N, __global const store_t* bias,
-                             __global store_t* C, int c_off, int ldc, int T, int Tp,
-                             __global store_t* kt, __global store_t* vp) {
+WAFT_INLINE void qkv_pack_store16(float16 v, int c, int m, int N, __global const store_t* bias,
+                                  __global store_t* C, int c_off, int ldc, int T, int Tp,
+                                  __global store_t* kt, __global store_t* vp) {
   if (c >= N) return;
 #if HAS_BIAS
   v += loadv16(0, bias + c);

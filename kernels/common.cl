@@ -82,13 +82,20 @@ typedef float16 waft_float16u __attribute__((aligned(4)));
 #define storev16(v, o, p) vstore16((v), (o), (p))
 #endif
 
-// Helpers that take or return float16 vectors are forced inline: PoCL 3.1 left store_epilogue16,
-// gelu_erf16 and qkv_pack_store16 calls in 144, 84 and 62 of its compiled kernels (nm of its
-// cache), their float16 arguments and results passed through the stack, and the GELU epilogue of
-// a 130560 x 48 x 48 GEMM then cost 2.6 ms over the 4.0 ms of the products (Zen 3, a sixth of the
-// samples in the out-of-line gelu_erf16). A GNU attribute that Clang-based OpenCL compilers take
-// (convex_upsample.cl's blend used it first).
+// WAFT_INLINE forces inlining where the compiler is Clang-based (PoCL, Oclgrind and most GPU
+// drivers), plain inline elsewhere (always_inline is not among OpenCL C 1.2's attributes). It
+// marks the vector helpers of the epilogues and exponentials on the GEMM, convolution, attention
+// and convex paths. PoCL 3.1 had left store_epilogue16, gelu_erf16 and qkv_pack_store16 calls in
+// 144, 84 and 62 of its compiled kernels (nm of its cache), each float16 passed through the
+// stack. Inlining gelu_erf16 alone changed nothing (bench/RESULTS.md, three sessions): the
+// epilogue around it stayed a call. With the epilogue inline too, the GELU of a 130560 x 48 x 48
+// GEMM costs 1.4 ms over the products' 4.0 ms, against 2.6 ms before, and the GEMM family runs
+// 2-4 % faster in the network (Zen 3, 2026-12-22).
+#if defined(__clang__)
 #define WAFT_INLINE __attribute__((always_inline)) inline
+#else
+#define WAFT_INLINE inline
+#endif
 
 // Horizontal reductions of a float16 / float4 (the softmaxes, LayerNorm, the CPU attention).
 inline float hsum16(float16 v) {

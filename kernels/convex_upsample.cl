@@ -23,7 +23,7 @@
 
 // One target of convex_upsample_cpu: channels [x_off, x_off + C) of x blended with the nine
 // neighbours' unnormalised weights ea, eb, ec (the sub-pixels side by side, see below) over their
-// sums den, times mult, into channel y_off of y. always_inline: PoCL left it a call, its float16
+// sums den, times mult, into channel y_off of y. WAFT_INLINE: PoCL left it a call, its float16
 // arguments passed through the stack (the 1-channel case 3.9 ms against 3.2 inline, Zen 3).
 WAFT_INLINE void convex_blend_cpu(
     float16 ea, float16 eb, float4 ec, float4 den, float mult, int n, int yy, int xx, int H, int W,

@@ -214,6 +214,11 @@ WAFT_INLINE float16 gelu_erf16(float16 x) GELU_ERF_BODY(float16)
 // reduction, so about 13 vector instructions per 16 lanes against 18 for EXP_POLY_BODY.
 // Callers that hold x in base 2 use it: the CPU attention's softmax (log2(e) folded into the
 // queries' scale, x <= 0, clamped at -126 only) and SiLU (below, clamped to [-126, 126]).
+// 2^n goes into p's exponent bits by an integer add (t's low bits hold n; 1.5 * 2^23's bits
+// shift out), not a multiply: one instruction fewer on the FMA pipes, the attention's limit.
+// It gives the product's bits wherever the product is normal, which is everywhere here: p lies
+// in [2^-1/2, 2^1/2], and p < 1 needs f < 0, so n > -126 under the clamp (n = -126 only for x
+// in [-126, -125.5], where f >= 0).
 #define EXP2_POLY_BODY(T, IT, as_IT, as_T, CLAMPED)                   \
   {                                                                  \
     const T xc = CLAMPED;                                            \
@@ -225,7 +230,7 @@ WAFT_INLINE float16 gelu_erf16(float16 x) GELU_ERF_BODY(float16)
     p = fma(p, f, 2.402264791363012e-1f);                            \
     p = fma(p, f, 6.931472028550421e-1f);                            \
     p = fma(p, f, 1.0f);                                             \
-    return p * as_T((as_IT(t) + 127) << 23);                         \
+    return as_T(as_IT(p) + (as_IT(t) << 23));                        \
   }
 inline float exp2_poly(float x) EXP2_POLY_BODY(float, int, as_int, as_float, clamp(x, -126.0f, 126.0f))
 WAFT_INLINE float16 exp2_16_poly(float16 x)

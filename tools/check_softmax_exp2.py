@@ -5,7 +5,7 @@ EXP2_POLY_BODY, as kernels/attention.cl clamps it) in float32 against double.
     2^x,  x = score - running maximum <= 0 (-inf for masked keys), clamped at -126;
     x = n + f, n = round(x) by adding and subtracting 1.5 * 2^23, |f| <= 1/2;
     2^f by the degree-6 polynomial of Cephes' exp2f (S. Moshier), as fma Horner steps;
-    2^n through the exponent bits.
+    2^n added to the exponent bits (checked here to give the product p * 2^n's bits).
 
 The fma steps are emulated in float64 and rounded to float32 (one rounding each, as fma). Prints
 the largest error in units in the last place over [-126, 0] (a uniform grid and random points
@@ -26,14 +26,26 @@ def fma(a, b, c):
     return (a.astype(np.float64) * b.astype(np.float64) + np.float64(c)).astype(F32)
 
 
-def exp2_poly(xc):
-    """EXP2_POLY_BODY after its clamp: 2^xc in float32 steps."""
+def exp2_parts(xc):
+    """EXP2_POLY_BODY after its clamp, up to 2^n: t (n in its low bits) and p = 2^f."""
     t = (xc + ROUND).astype(F32)
     f = (xc - (t - ROUND).astype(F32)).astype(F32)
     p = np.full_like(f, F32(COEFFS[0]))
     for c in COEFFS[1:]:
         p = fma(p, f, F32(c))
-    p = fma(p, f, F32(1.0))
+    return t, fma(p, f, F32(1.0))
+
+
+def exp2_poly(xc):
+    """2^xc in float32 steps: 2^n added to p's exponent bits, as the kernel does (an integer
+    add, not a multiply)."""
+    t, p = exp2_parts(xc)
+    return (p.view(np.int32) + (t.view(np.int32) << 23)).view(F32)
+
+
+def exp2_poly_by_product(xc):
+    """The same with p * 2^n multiplied, as the kernel did before: for the bit check below."""
+    t, p = exp2_parts(xc)
     two_n = ((t.view(np.int32) + 127) << 23).view(F32)
     return (p * two_n).astype(F32)
 
@@ -53,6 +65,12 @@ def main():
     i = int(err.argmax())
     print(f"largest error {err[i]:.3f} ulp at x = {x[i]!r}; largest relative error "
           f"{(np.abs(got - want) / want).max():.3g}")
+    # The exponent-bits add gives the product's bits wherever the product is normal: every x
+    # the clamps allow ([-126, 126]: the attention's and SiLU's).
+    xs = np.concatenate([x, np.linspace(-126, 126, 4_000_001, dtype=F32),
+                         np.nextafter(F32(-125.5), F32(0)) + np.zeros(1, F32)])
+    same = exp2_poly(xs).view(np.int32) == exp2_poly_by_product(xs).view(np.int32)
+    print(f"exponent add against the product: {int((~same).sum())} of {xs.size} values differ")
     special = np.array([-np.inf, -200, -127, -126, -0.5, 0.0], dtype=F32)
     for s, v in zip(special, softmax_exp2(special)):
         print(f"  2^{s!r} -> {v!r}")

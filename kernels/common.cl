@@ -217,8 +217,8 @@ WAFT_INLINE float16 gelu_erf16(float16 x) GELU_ERF_BODY(float16)
 // 2^n goes into p's exponent bits by an integer add (t's low bits hold n; 1.5 * 2^23's bits
 // shift out), not a multiply: one instruction fewer on the FMA pipes, the attention's limit.
 // It gives the product's bits wherever the product is normal, which is everywhere here: p lies
-// in [2^-1/2, 2^1/2], and p < 1 needs f < 0, so n > -126 under the clamp (n = -126 only for x
-// in [-126, -125.5], where f >= 0).
+// in [2^(-1/2), 2^(1/2)], so the exponent field is at most 127 + 126 = 253; and p < 1 needs
+// f < 0, so n > -126 under the clamp (n = -126 only for x in [-126, -125.5], where f >= 0).
 #define EXP2_POLY_BODY(T, IT, as_IT, as_T, CLAMPED)                   \
   {                                                                  \
     const T xc = CLAMPED;                                            \

@@ -51,7 +51,8 @@ def exp2_poly_by_product(xc):
 
 
 def softmax_exp2(x):
-    return exp2_poly(np.maximum(x, F32(-126.0)))
+    # fmax, as the kernel's select: a NaN score gives -126.
+    return exp2_poly(np.fmax(x, F32(-126.0)))
 
 
 def main():
@@ -67,11 +68,15 @@ def main():
           f"{(np.abs(got - want) / want).max():.3g}")
     # The exponent-bits add gives the product's bits wherever the product is normal: every x
     # the clamps allow ([-126, 126]: the attention's and SiLU's).
-    xs = np.concatenate([x, np.linspace(-126, 126, 4_000_001, dtype=F32),
-                         np.nextafter(F32(-125.5), F32(0)) + np.zeros(1, F32)])
+    # Every float32 in [-126, -125] and [125, 126] (the exponent field's ends), and a grid.
+    lo = np.arange(np.float32(-125).view(np.int32), np.float32(-126).view(np.int32) + 1,
+                   dtype=np.int32).view(F32)
+    hi = np.arange(np.float32(125).view(np.int32), np.float32(126).view(np.int32) + 1,
+                   dtype=np.int32).view(F32)
+    xs = np.concatenate([x, lo, hi, np.linspace(-126, 126, 4_000_001, dtype=F32)])
     same = exp2_poly(xs).view(np.int32) == exp2_poly_by_product(xs).view(np.int32)
     print(f"exponent add against the product: {int((~same).sum())} of {xs.size} values differ")
-    special = np.array([-np.inf, -200, -127, -126, -0.5, 0.0], dtype=F32)
+    special = np.array([np.nan, -np.inf, -200, -127, -126, -0.5, 0.0], dtype=F32)
     for s, v in zip(special, softmax_exp2(special)):
         print(f"  2^{s!r} -> {v!r}")
 

@@ -145,9 +145,13 @@ std::vector<int> Tuning::conv_cpu_pixel_candidates(int vectors) const {
 }
 
 std::pair<int, int> Tuning::attn_cpu_heuristic() const {
-  // 8 queries x 32 keys: 16 accumulators + 2 key vectors, as the GEMM's 8 x 32 (AVX-512); 4 x 16
-  // on AVX2, where 8 queries spilled (0.75x, bench/RESULTS.md 2026-12-13).
-  return native_float_width >= 16 ? std::pair<int, int>{8, 2} : std::pair<int, int>{4, 1};
+  // 8 queries x 32 keys: 16 accumulators + 2 key vectors, as the GEMM's 8 x 32 (AVX-512). On
+  // AVX2 6 x 16, as the GEMM's 6 x 16: 12 accumulators of the 16 ymm registers, where 4 x 16's
+  // 8 are just the FMA latency times its pipes (Zen 3: 4 cycles x 2) and 8 queries spill (0.75x,
+  // bench/RESULTS.md 2026-12-13). Zen 3, 2026-12-23: in the network at 544x960, 3 paired
+  // rounds, the attention family 2.9-4.9 % faster than at 4 x 16; alone about 3 %. That is
+  // below the tuner's 10 % margin for attention, so the heuristic is what decides it.
+  return native_float_width >= 16 ? std::pair<int, int>{8, 2} : std::pair<int, int>{6, 1};
 }
 
 std::vector<std::pair<int, int>> Tuning::attn_cpu_candidates() const {

@@ -146,11 +146,13 @@ std::vector<int> Tuning::conv_cpu_pixel_candidates(int vectors) const {
 
 std::pair<int, int> Tuning::attn_cpu_heuristic() const {
   // 8 queries x 32 keys: 16 accumulators + 2 key vectors, as the GEMM's 8 x 32 (AVX-512). On
-  // AVX2 6 x 16, as the GEMM's 6 x 16: 12 accumulators of the 16 ymm registers, where 4 x 16's
-  // 8 are just the FMA latency times its pipes (Zen 3: 4 cycles x 2) and 8 queries spill (0.75x,
-  // bench/RESULTS.md 2026-12-13). Zen 3, 2026-12-23: in the network at 544x960, 3 paired
-  // rounds, the attention family 2.9-4.9 % faster than at 4 x 16; alone about 3 %. That is
-  // below the tuner's 10 % margin for attention, so the heuristic is what decides it.
+  // AVX2 6 x 16, as the GEMM's 6 x 16: 12 accumulators of the 16 ymm registers and fewer loads
+  // per FMA, where 4 x 16's 8 accumulators only just cover the FMA latency times its pipes
+  // (Zen 3: 4 cycles x 2); 8 x 16 spills (Zen 3: 98 against 155-161 GFLOP/s). Zen 3,
+  // bench/RESULTS.md 2026-12-23: the attention family 2.9-4.9 % faster than at 4 x 16 in 3
+  // paired rounds in the network at 544x960, about 3 % alone; earlier sessions had 6 x 16 ahead
+  // by about 2 %, too close to call. Below the attention tuner's 10 % margin, so the heuristic
+  // is what decides it there.
   return native_float_width >= 16 ? std::pair<int, int>{8, 2} : std::pair<int, int>{6, 1};
 }
 

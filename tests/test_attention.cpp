@@ -122,6 +122,22 @@ TEST_CASE("attention: CPU-style variant, every blocking the tuner may pick") {
   }
 }
 
+TEST_CASE("attention: the heuristic blocking is a candidate and fits the register file") {
+  for (int width : {16, 8}) {
+    CAPTURE(width);
+    Tuning t;
+    t.native_float_width = width;
+    const auto candidates = t.attn_cpu_candidates();
+    const auto h = t.attn_cpu_heuristic();
+    CHECK(std::find(candidates.begin(), candidates.end(), h) != candidates.end());
+    CHECK(ops::valid_attention_cpu_blocking(h.first, h.second));
+    // QB * KV float16 accumulators + KV key vectors + one broadcast, in registers of `width`
+    // floats: 32 zmm on AVX-512, 16 ymm (two a float16) on AVX2.
+    const int regs = width >= 16 ? 1 : 2, file = width >= 16 ? 32 : 16;
+    CHECK((h.first * h.second + h.second) * regs + 1 <= file);
+  }
+}
+
 // ops::qkv_attention: the fused projection (whose CPU-style epilogue packs the keys and values
 // for attention_cpu) and the attention, against the projection in double and attention_ref.
 // Every GEMM micro-tile the tuner may pick (column panels of 16 to 64: 48 straddles heads) and

@@ -225,7 +225,7 @@ int main(int argc, char** argv) {
     const std::string tuning = graph->graph().tuning().describe();
     std::printf("kernel choices in force: %s\n", tuning.c_str());
     // The measured choices the graph's launchers found (or tuned while it was built).
-    const nlohmann::json tuned = dev->tuning_db().entries();
+    const nlohmann::json tuned = dev->tuning_db().entries(&graph->graph().tuning());
     if (!tuned.empty()) std::printf("tuned (%s):\n", dev->tuning_db().path().c_str());
     for (auto it = tuned.begin(); it != tuned.end(); ++it)
       std::printf("  %s: %s\n", it.key().c_str(), describe_choice(it.value()).c_str());

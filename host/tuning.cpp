@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <cstdlib>
 #include <iterator>
 #include <sstream>
@@ -154,6 +155,18 @@ std::pair<int, int> Tuning::attn_cpu_heuristic() const {
   // by about 2 %, too close to call. Below the attention tuner's 10 % margin, so the heuristic
   // is what decides it there.
   return native_float_width >= 16 ? std::pair<int, int>{8, 2} : std::pair<int, int>{6, 1};
+}
+
+std::string Tuning::heuristic_name(const std::string& family, const std::string& key) const {
+  int a = 0, b = 0;
+  if (family == "gemm" && std::sscanf(key.c_str(), "n=%d k=%d", &a, &b) == 2)
+    return gemm_cpu_heuristic(a).str();
+  if (family == "attention" && key == "cpu d=64")
+    return GemmTile{attn_cpu_heuristic().first, attn_cpu_heuristic().second}.str();
+  if (family == "conv2d" && std::sscanf(key.c_str(), "cpu nv=%d", &a) == 1 && a >= 1 && a <= 3)
+    return std::to_string(conv_cpu_pixel_candidates(a).at(0)) + " px x " + std::to_string(16 * a);
+  if (family == "winograd") return "direct";
+  return std::string();
 }
 
 std::vector<std::pair<int, int>> Tuning::attn_cpu_candidates() const {

@@ -89,6 +89,11 @@ struct Tuning {
   // The same for the CPU attention's (queries, key vectors): heuristic and tuner candidates.
   std::pair<int, int> attn_cpu_heuristic() const;
   std::vector<std::pair<int, int>> attn_cpu_candidates() const;
+  // The heuristic a tuner measures its candidates against, as its entries name it ("6x16" for
+  // ("gemm", "n=1152 k=384") on AVX2, "6 px x 16" for ("conv2d", "cpu nv=1"), "direct" for
+  // "winograd"), "" for a family or key no tuner here stores. An entry measured against another
+  // is measured again (TuningDb::find).
+  std::string heuristic_name(const std::string& family, const std::string& key) const;
 };
 
 // WAFT_TUNE: "off" (heuristics only, no measuring and no stored choices), "on" (default: stored

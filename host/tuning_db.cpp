@@ -128,17 +128,21 @@ nlohmann::json TuningDb::load_file() const {
   }
 }
 
-std::optional<nlohmann::json> TuningDb::find(const std::string& family, const std::string& key) {
+std::optional<nlohmann::json> TuningDb::find(const std::string& family, const std::string& key,
+                                             const std::string& heuristic) {
   std::lock_guard<std::mutex> lock(mutex_);
   const std::string k = family + " " + key;
   if (force_ && !measured_here_.count(k)) return std::nullopt;
+  const auto current = [&](const nlohmann::json& v) {
+    return heuristic.empty() || (v.is_object() && v.value("heuristic", std::string()) == heuristic);
+  };
   if (auto it = entries_.find(k); it != entries_.end()) {
     const nlohmann::json& e = *it;
     if (e.is_object() && e.value("source", std::string()) == kernel_source_hash(family) &&
-        e.contains("value"))
-      return e.at("value");
+        e.contains("value") && current(e.at("value")))
+      return answered_[k] = e.at("value");
   }
-  if (auto it = embedded_.find(k); it != embedded_.end()) return *it;
+  if (auto it = embedded_.find(k); it != embedded_.end() && current(*it)) return answered_[k] = *it;
   return std::nullopt;
 }
 
@@ -151,6 +155,7 @@ void TuningDb::store(const std::string& family, const std::string& key,
     if (!merged.contains(kk)) merged[kk] = v;
   merged[k] = {{"source", kernel_source_hash(family)}, {"value", value}};
   measured_here_.insert(k);
+  answered_.erase(k);
   entries_ = merged;
   if (path_.empty()) return;
   try {
@@ -169,15 +174,25 @@ void TuningDb::store(const std::string& family, const std::string& key,
   }
 }
 
-nlohmann::json TuningDb::entries() {
+nlohmann::json TuningDb::entries(const Tuning* current) {
   std::lock_guard<std::mutex> lock(mutex_);
-  nlohmann::json out = embedded_;
+  const auto family_of = [](const std::string& k) { return k.substr(0, k.find(' ')); };
+  const auto measured_against_current = [&](const std::string& k, const nlohmann::json& v) {
+    if (!current) return true;
+    const std::string h = current->heuristic_name(family_of(k), k.substr(k.find(' ') + 1));
+    return h.empty() || (v.is_object() && v.value("heuristic", std::string()) == h);
+  };
+  nlohmann::json out = nlohmann::json::object();
+  for (const auto& [k, v] : embedded_.items())
+    if (measured_against_current(k, v)) out[k] = v;
   for (const auto& [k, e] : entries_.items()) {
-    const std::string family = k.substr(0, k.find(' '));
-    if (e.is_object() && e.value("source", std::string()) == kernel_source_hash(family) &&
-        e.contains("value"))
+    if (e.is_object() && e.value("source", std::string()) == kernel_source_hash(family_of(k)) &&
+        e.contains("value") && measured_against_current(k, e.at("value")))
       out[k] = e.at("value");
   }
+  // What find() gave this process wins: where a cache entry was passed over for the embedded
+  // table's (measured against another heuristic), the listing shows the choice in force.
+  for (const auto& [k, v] : answered_.items()) out[k] = v;
   return out;
 }
 

@@ -2,7 +2,8 @@
 // tuning database: <cache dir>/tuning/<device>-<hash>.json (the hash covers the device name,
 // platform, driver version and the hardware figures below). Each entry records the hash of its
 // kernel family's source and is ignored once that source changes, so an edited kernel is
-// measured again.
+// measured again; and the heuristic it was measured against, ignored where the tuner's
+// heuristic has changed since (find()'s `heuristic`).
 //
 // Tables measured on the project's own machines are committed under kernels/tuning/ and
 // embedded into the binary; they are the defaults for devices of the same name, driver version
@@ -21,6 +22,7 @@
 namespace waft {
 
 struct DeviceInfo;
+struct Tuning;
 
 class TuningDb {
  public:
@@ -28,16 +30,23 @@ class TuningDb {
   TuningDb(const DeviceInfo& info, std::string cache_dir);
 
   // The stored value for (family, key), e.g. ("gemm", "n=1152 k=384"): from this process, the
-  // cache file (matching source) or an embedded table.
-  std::optional<nlohmann::json> find(const std::string& family, const std::string& key);
+  // cache file (matching source) or an embedded table. With `heuristic` (the name the tuner
+  // stores as the value's "heuristic", e.g. "6x16"), a value measured against another heuristic
+  // is not found: the tuner keeps the heuristic unless a candidate beats it by a margin, so a
+  // choice made against an older heuristic is measured again (an engine update that changes a
+  // heuristic, as 4x16 -> 6x16 for the AVX2 attention, reaches caches filled before it).
+  std::optional<nlohmann::json> find(const std::string& family, const std::string& key,
+                                     const std::string& heuristic = std::string());
   // Stores a measured value and rewrites the cache file (merged with what other processes
   // stored meanwhile, written atomically).
   void store(const std::string& family, const std::string& key, const nlohmann::json& value);
   // Held by a tuner while it measures: one tuner at a time per device and process.
   std::recursive_mutex& measuring() { return measuring_; }
 
-  // Every entry valid for the current sources: {"<family> <key>": value}.
-  nlohmann::json entries();
+  // Every entry valid for the current sources: {"<family> <key>": value}; with `current`, only
+  // those measured against its heuristics (Tuning::heuristic_name), as find() would answer them;
+  // for the keys find() has answered in this process, the value it gave.
+  nlohmann::json entries(const Tuning* current = nullptr);
   const std::string& path() const { return path_; }
   // "device name | platform | driver version": the table key, also written into the file.
   const std::string& device_key() const { return device_key_; }
@@ -50,6 +59,7 @@ class TuningDb {
   std::string device_key_, hardware_, path_;
   nlohmann::json entries_ = nlohmann::json::object();   // "<family> <key>" -> {source, value}
   nlohmann::json embedded_ = nlohmann::json::object();  // "<family> <key>" -> value
+  nlohmann::json answered_ = nlohmann::json::object();  // "<family> <key>" -> what find() gave
   std::set<std::string> measured_here_;                 // keys this process measured
   bool force_ = false;                                  // WAFT_TUNE=force
   std::mutex mutex_;

@@ -48,11 +48,13 @@ DeviceDescription describe(const DeviceInfo& d) {
   o.max_work_group_size = d.max_work_group_size;
   o.fp16 = d.fp16;
   o.subgroups = d.subgroups;
-  o.kernel_styles = Tuning::for_device(d).describe();
+  const Tuning tuning = Tuning::for_device(d);
+  o.kernel_styles = tuning.describe();
   if (tune_mode() != TuneMode::Off) {
     TuningDb db(d, ProgramCache::default_dir());
     o.tuning_file = db.path();
-    const nlohmann::json entries = db.entries();
+    // Those a first use takes (entries measured against a former heuristic are measured again).
+    const nlohmann::json entries = db.entries(&tuning);
     for (auto it = entries.begin(); it != entries.end(); ++it)
       o.tuned.push_back(it.key() + ": " + describe_choice(it.value()));
   }

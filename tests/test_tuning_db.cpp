@@ -3,6 +3,7 @@
 // name (PoCL names a Zen 1 and a Zen 3 virtual machine alike).
 #include <unistd.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -68,6 +69,117 @@ TEST_CASE("tuning db: choices stored on one machine are not found on another of 
   CHECK(zen1.path() != again.path());
   CHECK_FALSE(zen1.find("gemm", "n=1152 k=384").has_value());
   fs::remove_all(dir);
+}
+
+TEST_CASE("tuning db: a choice measured against another heuristic is measured again") {
+  // The tuners keep their heuristic unless a candidate beats it by a margin, so an entry made
+  // against an older heuristic (the AVX2 attention's 4x16 before d4218aa made it 6x16) must not
+  // outlive an engine update: find() with today's heuristic does not answer it.
+  const fs::path dir =
+      fs::temp_directory_path() / ("waft-tuning-heuristic-" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  DeviceInfo other = fake_device(4u << 20);  // no embedded table names these figures
+  other.name = "a device no committed table names";
+  const nlohmann::json old_value = {{"queries", 4}, {"key_vectors", 1}, {"heuristic", "4x16"}};
+  {
+    TuningDb db(other, dir.string());
+    db.store("attention", "cpu d=64", old_value);
+  }
+  TuningDb db(other, dir.string());
+  if (tune_mode() != TuneMode::Force) {
+    CHECK(db.find("attention", "cpu d=64", "4x16") == old_value);
+    CHECK(db.find("attention", "cpu d=64") == old_value);  // no heuristic given: any entry
+  }
+  CHECK_FALSE(db.find("attention", "cpu d=64", "6x16").has_value());
+  // The listing (`waft-stereo devices`, waft-bench) against an AVX2 Tuning, whose heuristic is
+  // 6x16, leaves it out; without a Tuning it lists what is stored.
+  DeviceInfo avx2;
+  avx2.device_class = DeviceClass::CPU;
+  avx2.native_float_width = 8;
+  const Tuning tu = Tuning::for_device(avx2);
+  TuningDb listing(other, dir.string());  // one whose find() has answered nothing yet
+  CHECK_FALSE(listing.entries(&tu).contains("attention cpu d=64"));
+  if (tune_mode() != TuneMode::Force) CHECK(listing.entries().contains("attention cpu d=64"));
+  // An entry without the field (written by hand) counts only where no heuristic is asked for.
+  TuningDb fresh(other, "");
+  fresh.store("gemm", "n=48 k=96", {{"rows", 4}, {"col_vectors", 1}});
+  CHECK(fresh.find("gemm", "n=48 k=96").has_value());
+  CHECK_FALSE(fresh.find("gemm", "n=48 k=96", "6x16").has_value());
+  // The embedded tables are filtered the same way (the Zen 3 table names this fake device).
+  if (tune_mode() != TuneMode::Force) {
+    TuningDb zen3(fake_device(32u << 20), "");
+    const auto a = zen3.find("attention", "cpu d=64", "6x16");
+    REQUIRE(a.has_value());
+    CHECK(a->value("heuristic", std::string()) == "6x16");
+    CHECK_FALSE(zen3.find("attention", "cpu d=64", "4x16").has_value());
+  }
+  fs::remove_all(dir);
+}
+
+TEST_CASE("tuning: the heuristics are named as the tuners' entries name them") {
+  DeviceInfo info;
+  info.device_class = DeviceClass::CPU;
+  info.native_float_width = 8;  // AVX2: 6 rows or queries x 16, 6 pixels x 16 channels
+  const Tuning avx2 = Tuning::for_device(info);
+  CHECK(avx2.heuristic_name("gemm", "n=1152 k=384") == "6x16");
+  CHECK(avx2.heuristic_name("attention", "cpu d=64") == "6x16");
+  CHECK(avx2.heuristic_name("conv2d", "cpu nv=1") == "6 px x 16");
+  CHECK(avx2.heuristic_name("winograd", "3x3 s1 c=48") == "direct");
+  info.native_float_width = 16;  // AVX-512: 8 x 32, and 8 x 48 for 48 columns (no padding)
+  const Tuning avx512 = Tuning::for_device(info);
+  CHECK(avx512.heuristic_name("gemm", "n=1152 k=384") == "8x32");
+  CHECK(avx512.heuristic_name("gemm", "n=48 k=96") == "8x48");
+  CHECK(avx512.heuristic_name("attention", "cpu d=64") == "8x32");
+  CHECK(avx512.heuristic_name("softmax", "any") == "");
+  CHECK(avx512.heuristic_name("gemm", "n=48") == "");
+}
+
+TEST_CASE("tuning db: every committed table was measured against today's heuristics") {
+  // Else its entries are ignored (the test above) and a first use on that device measures them
+  // again: the table would have stopped being the default it is committed as. A table's vector
+  // width comes from its PoCL target; a table for another target needs a line here.
+  for (const auto& t : embedded_tuning_tables()) {
+    CAPTURE(t.name);
+    const nlohmann::json j = nlohmann::json::parse(t.json);
+    const std::string device = j.at("device");
+    DeviceInfo info;
+    info.device_class = DeviceClass::CPU;
+    if (device.rfind("pthread-haswell", 0) == 0)
+      info.native_float_width = 8;
+    else if (device.rfind("pthread-skylake-avx512", 0) == 0)
+      info.native_float_width = 16;
+    else
+      FAIL("no vector width known for the table's device " << device);
+    const Tuning tu = Tuning::for_device(info);
+    const auto name16 = [](int a, int vectors) {
+      return std::to_string(a) + "x" + std::to_string(16 * vectors);
+    };
+    for (const auto& [k, e] : j.at("entries").items()) {
+      CAPTURE(k);
+      const nlohmann::json& v = e.at("value");
+      const std::string family = k.substr(0, k.find(' ')), key = k.substr(k.find(' ') + 1);
+      std::string want;
+      if (family == "gemm") {
+        int n = 0, kk = 0;
+        REQUIRE(std::sscanf(key.c_str(), "n=%d k=%d", &n, &kk) == 2);
+        const GemmTile h = tu.gemm_cpu_heuristic(n);
+        want = name16(h.rows, h.col_vectors);
+      } else if (family == "attention") {
+        const auto h = tu.attn_cpu_heuristic();
+        want = name16(h.first, h.second);
+      } else if (family == "conv2d") {
+        int vectors = 0;
+        REQUIRE(std::sscanf(key.c_str(), "cpu nv=%d", &vectors) == 1);
+        want = std::to_string(tu.conv_cpu_pixel_candidates(vectors).at(0)) + " px x " +
+               std::to_string(16 * vectors);
+      } else if (family == "winograd") {
+        want = "direct";
+      } else {
+        FAIL("no heuristic known for the family " << family);
+      }
+      CHECK(v.value("heuristic", std::string()) == want);
+    }
+  }
 }
 
 TEST_CASE("tuning db: a choice's description lists every candidate's time the tuner kept") {

@@ -40,10 +40,11 @@ std::unique_ptr<Graph> attention_graph(const std::shared_ptr<Device>& dev, int q
 std::pair<int, int> tune_attention_cpu(Graph& g) {
   TuningDb& db = g.device().tuning_db();
   std::lock_guard<std::recursive_mutex> lock(db.measuring());
-  if (auto v = db.find("attention", kTuneKey))
+  const std::pair<int, int> heuristic = g.tuning().attn_cpu_heuristic();
+  const std::string heuristic_name = g.tuning().heuristic_name("attention", kTuneKey);
+  if (auto v = db.find("attention", kTuneKey, heuristic_name))
     return {v->value("queries", 0), v->value("key_vectors", 0)};
   const auto start = std::chrono::steady_clock::now();
-  const std::pair<int, int> heuristic = g.tuning().attn_cpu_heuristic();
   std::cerr << "waft: tuning attention (" << kTuneTokens << " tokens, 6 heads) on "
             << g.device().info().name << " (once per device; WAFT_TUNE=off skips) ..."
             << std::flush;
@@ -63,14 +64,13 @@ std::pair<int, int> tune_attention_cpu(Graph& g) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::cerr << " " << choice.first << "x" << 16 * choice.second << " (" << ms[best]
             << " ms; heuristic " << heuristic_ms << " ms; " << secs << " s)\n";
-  db.store(
-      "attention", kTuneKey,
-      {{"queries", choice.first},
-       {"key_vectors", choice.second},
-       {"tokens", kTuneTokens},
-       {"ms", ms[best]},
-       {"heuristic", std::to_string(heuristic.first) + "x" + std::to_string(16 * heuristic.second)},
-       {"heuristic_ms", heuristic_ms}});
+  db.store("attention", kTuneKey,
+           {{"queries", choice.first},
+            {"key_vectors", choice.second},
+            {"tokens", kTuneTokens},
+            {"ms", ms[best]},
+            {"heuristic", heuristic_name},
+            {"heuristic_ms", heuristic_ms}});
   return choice;
 }
 
@@ -86,7 +86,9 @@ std::pair<int, int> attention_cpu_blocking(Graph& g) {
   if (tu.attn_cpu_queries > 0 && tu.attn_cpu_key_vectors > 0)
     return {tu.attn_cpu_queries, tu.attn_cpu_key_vectors};
   if (tune_mode() != TuneMode::Off) {
-    if (auto v = g.device().tuning_db().find("attention", kTuneKey)) {
+    // Measured against today's heuristic (an entry measured against another is measured again).
+    if (auto v = g.device().tuning_db().find("attention", kTuneKey,
+                                             tu.heuristic_name("attention", kTuneKey))) {
       const std::pair<int, int> c{v->value("queries", 0), v->value("key_vectors", 0)};
       if (valid_attention_cpu_blocking(c.first, c.second)) return c;
     }

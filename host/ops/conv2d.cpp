@@ -37,7 +37,9 @@ std::unique_ptr<Graph> conv3x3_graph(const std::shared_ptr<Device>& dev, int m) 
 int tune_winograd(Graph& g) {
   TuningDb& db = g.device().tuning_db();
   std::lock_guard<std::recursive_mutex> lock(db.measuring());
-  if (auto v = db.find("winograd", kWinogradKey)) return v->value("m", 0);
+  if (auto v =
+          db.find("winograd", kWinogradKey, g.tuning().heuristic_name("winograd", kWinogradKey)))
+    return v->value("m", 0);
   // The direct candidate's pixel blocking first, so that its tuner's progress line does not
   // land inside this one's.
   conv_cpu_pixels_choice(g, conv2d_vectors(g.tuning(), kTuneC));
@@ -81,7 +83,7 @@ int tune_winograd(Graph& g) {
            {{"m", best},
             {"choice", choice},
             {"ms", best_ms},
-            {"heuristic", "direct"},
+            {"heuristic", g.tuning().heuristic_name("winograd", kWinogradKey)},
             {"heuristic_ms", direct_ms},
             {"candidates_ms", all}});
   return best;
@@ -123,9 +125,16 @@ std::unique_ptr<Graph> strided_conv_graph(const std::shared_ptr<Device>& dev, co
   return g;
 }
 
-// The stored pixel count for `key` when it is one of the candidates, else 0.
-int stored_pixels(TuningDb& db, const std::string& key, const std::vector<int>& candidates) {
-  const auto v = db.find("conv2d", key);
+// "6 px x 16": a pixel blocking as the tuner's entries and progress lines name it.
+std::string pixels_name(int px, int vectors) {
+  return std::to_string(px) + " px x " + std::to_string(16 * vectors);
+}
+
+// The stored pixel count for `key` when it is one of the candidates and was measured against
+// today's heuristic, else 0.
+int stored_pixels(TuningDb& db, const Tuning& tu, const std::string& key,
+                  const std::vector<int>& candidates) {
+  const auto v = db.find("conv2d", key, tu.heuristic_name("conv2d", key));
   const int px = v ? v->value("px", 0) : 0;
   return std::find(candidates.begin(), candidates.end(), px) != candidates.end() ? px : 0;
 }
@@ -134,7 +143,7 @@ int tune_conv_pixels(Graph& g, int vectors, const std::string& key) {
   TuningDb& db = g.device().tuning_db();
   std::lock_guard<std::recursive_mutex> lock(db.measuring());
   const std::vector<int> sizes = g.tuning().conv_cpu_pixel_candidates(vectors);
-  if (int px = stored_pixels(db, key, sizes)) return px;  // another thread measured meanwhile
+  if (int px = stored_pixels(db, g.tuning(), key, sizes)) return px;  // measured meanwhile
   const auto start = std::chrono::steady_clock::now();
   std::cerr << "waft: tuning the convolutions' pixel blocking (" << 16 * vectors
             << " channels a work-item) on " << g.device().info().name
@@ -151,9 +160,9 @@ int tune_conv_pixels(Graph& g, int vectors, const std::string& key) {
   db.store("conv2d", key,
            {{"px", sizes[pick]},
             {"vectors", vectors},
-            {"choice", std::to_string(sizes[pick]) + " px x " + std::to_string(16 * vectors)},
+            {"choice", pixels_name(sizes[pick], vectors)},
             {"ms", ms[pick]},
-            {"heuristic", std::to_string(sizes[0]) + " px x " + std::to_string(16 * vectors)},
+            {"heuristic", g.tuning().heuristic_name("conv2d", key)},
             {"heuristic_ms", ms[0]}});
   return sizes[pick];
 }
@@ -173,7 +182,8 @@ int conv_cpu_pixels_choice(Graph& g, int vectors) {
   // micro-kernel (kernels/common.cl) and takes the same choice.
   const std::string key = "cpu nv=" + std::to_string(vectors);
   // A stored size that is not a candidate (a table from another build) is measured again.
-  if (int px = stored_pixels(g.device().tuning_db(), key, tu.conv_cpu_pixel_candidates(vectors)))
+  if (int px =
+          stored_pixels(g.device().tuning_db(), tu, key, tu.conv_cpu_pixel_candidates(vectors)))
     return px;
   return tune_conv_pixels(g, vectors, key);
 }
@@ -182,7 +192,8 @@ int conv3x3_winograd_choice(Graph& g) {
   const Tuning& tu = g.tuning();
   if (tu.conv_winograd >= 0) return tu.conv_winograd;  // forced (tests, WAFT_WINOGRAD)
   if (tu.conv != KernelStyle::CPU || tune_mode() == TuneMode::Off) return 0;
-  if (auto v = g.device().tuning_db().find("winograd", kWinogradKey)) {
+  if (auto v = g.device().tuning_db().find("winograd", kWinogradKey,
+                                           tu.heuristic_name("winograd", kWinogradKey))) {
     const int m = v->value("m", 0);
     if (m == 0 || winograd_size_valid(m)) return m;
   }

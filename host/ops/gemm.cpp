@@ -50,12 +50,13 @@ GemmTile tune_gemm_cpu(Graph& g, int n, int k) {
   TuningDb& db = g.device().tuning_db();
   std::lock_guard<std::recursive_mutex> lock(db.measuring());
   const std::string key = gemm_key(n, k);
-  if (auto v = db.find("gemm", key))  // measured by another thread meanwhile
-    return {v->value("rows", 0), v->value("col_vectors", 0)};
   const Tuning& tu = g.tuning();
+  const GemmTile heuristic = tu.gemm_cpu_heuristic(n);
+  if (auto v = db.find("gemm", key,
+                       tu.heuristic_name("gemm", key)))  // measured by another thread meanwhile
+    return {v->value("rows", 0), v->value("col_vectors", 0)};
   const int m = tune_rows(n, k);
   const auto start = std::chrono::steady_clock::now();
-  const GemmTile heuristic = tu.gemm_cpu_heuristic(n);
   std::cerr << "waft: tuning gemm " << m << "x" << n << "x" << k << " on " << g.device().info().name
             << " (once per device; WAFT_TUNE=off skips) ..." << std::flush;
   std::vector<GemmTile> tiles{heuristic};
@@ -76,7 +77,7 @@ GemmTile tune_gemm_cpu(Graph& g, int n, int k) {
             {"col_vectors", tiles[best].col_vectors},
             {"m", m},
             {"ms", ms[best]},
-            {"heuristic", heuristic.str()},
+            {"heuristic", tu.heuristic_name("gemm", key)},
             {"heuristic_ms", heuristic_ms}});
   return tiles[best];
 }
@@ -88,7 +89,9 @@ GemmTile gemm_cpu_tile(Graph& g, int n, int k) {
   if (tu.gemm_cpu_forced().valid()) return tu.gemm_cpu_forced();
   const TuneMode mode = tune_mode();
   if (mode != TuneMode::Off) {
-    if (auto v = g.device().tuning_db().find("gemm", gemm_key(n, k))) {
+    // Measured against today's heuristic (an entry measured against another is measured again).
+    if (auto v = g.device().tuning_db().find("gemm", gemm_key(n, k),
+                                             tu.heuristic_name("gemm", gemm_key(n, k)))) {
       const GemmTile t{v->value("rows", 0), v->value("col_vectors", 0)};
       if (t.valid()) return t;
     }

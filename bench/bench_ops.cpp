@@ -63,6 +63,7 @@ Usage:
   waft-bench-ops peak [options]              FP32 FMA throughput and copy bandwidth of the device
                                              (kernels/peak.cl), beside a native FMA loop and
                                              memcpy on the host's cores; stores them in the cache
+                                             (each figure the highest measured on the device)
   waft-bench-ops memory [H W C]              the memory-bound kernels on a network map (default
                                              136 x 240 x 48: half resolution at 272x480) beside
                                              a plain copy of the same map, in interleaved rounds:
@@ -554,7 +555,19 @@ int bench_peak(const std::shared_ptr<Device>& dev, int repeat) {
       di.compute_units, best.gflops, best.runs, best.gflops_median, best.gbps, best.gbps_median,
       best.copy_bytes / 1048576.0);
   const PeakFigures stored = store_peak(*dev, best);
-  if (!stored.cache_file.empty()) std::printf("stored in %s\n", stored.cache_file.c_str());
+  if (!stored.cache_file.empty()) {
+    std::printf("stored in %s", stored.cache_file.c_str());
+    // The file keeps each figure's highest measurement (host/peak.hpp store_peak).
+    if (stored.kept_stored_gflops)
+      std::printf("; the FMA figure stored before is higher and is kept: %.1f GFLOP/s (%s)",
+                  stored.gflops, stored.measured_utc.c_str());
+    if (stored.kept_stored_gbps)
+      std::printf(
+          "; the copy figure stored before is higher and is kept: %.1f GB/s (%s)", stored.gbps,
+          (stored.copy_measured_utc.empty() ? stored.measured_utc : stored.copy_measured_utc)
+              .c_str());
+    std::printf("\n");
+  }
   if (!cpu) return 0;
   one = native_fma_gflops(1, repeat);
   mem = native_copy_gbps(best.copy_bytes, threads, repeat);

@@ -59,7 +59,8 @@ Usage:
                   same build options and global size, summed (median over the runs), with
                   their GFLOP/s and one node's name (JSON key top)
   --remeasure-peak  measure the device's FMA peak and copy bandwidth again (they are cached
-                  per device in WAFT_CACHE_DIR; waft-bench-ops peak measures them too)
+                  per device in WAFT_CACHE_DIR, each the highest measured there: load only
+                  lowers a ceiling; waft-bench-ops peak measures them too)
 
 Memory-bound families (normalisation, element-wise, layout, resampling) are reported against
 the copy bandwidth, with the bytes their tensor arguments hold (inputs + outputs); the others
@@ -179,10 +180,21 @@ int main(int argc, char** argv) {
       throw Error("--plot " + plot_path + ": expected a .png file name");
     // The ceilings the families are set against, from the cache after the first run.
     const PeakFigures peak = device_peak(*dev, remeasure_peak);
+    // Each figure is the highest measured on this device (host/peak.hpp store_peak).
+    const std::string when =
+        peak.copy_measured_utc.empty()
+            ? (peak.measured_utc.empty() ? "" : "measured " + peak.measured_utc + ", ")
+            : "FMA measured " + peak.measured_utc + ", copy " + peak.copy_measured_utc + ", ";
     std::string peak_from = "measured now with kernels/peak.cl";
+    if (peak.kept_stored_gflops || peak.kept_stored_gbps)
+      peak_from += std::string("; lower than the ") +
+                   (peak.kept_stored_gflops && peak.kept_stored_gbps ? "FMA and copy figures"
+                    : peak.kept_stored_gflops                        ? "FMA figure"
+                                                                     : "copy figure") +
+                   " stored before, which are kept: " + when + "in " + peak.cache_file;
     if (peak.from_cache)
-      peak_from = (peak.measured_utc.empty() ? "" : "measured " + peak.measured_utc + ", ") +
-                  "cached in " + peak.cache_file + "; --remeasure-peak to measure again";
+      peak_from = when + "the highest measured, cached in " + peak.cache_file +
+                  "; --remeasure-peak to measure again";
     std::printf("device peak: FMA %.1f GFLOP/s, copy %.1f GB/s (%s)\n", peak.gflops, peak.gbps,
                 peak_from.c_str());
     auto t = std::chrono::steady_clock::now();
@@ -412,6 +424,8 @@ int main(int argc, char** argv) {
     j["peak_gbps"] = peak.gbps;
     j["peak_from_cache"] = peak.from_cache;
     j["peak_measured_utc"] = peak.measured_utc;
+    j["peak_copy_measured_utc"] =
+        peak.copy_measured_utc.empty() ? peak.measured_utc : peak.copy_measured_utc;
     j["flops"] = total_flops;
     j["gflops"] = inf_gflops;
     j["pct_peak"] = inf_pct;

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -43,13 +44,15 @@ std::string cache_path(Device& device) {
   const std::string dir = device.programs().dir();
   if (dir.empty()) return "";
   const DeviceInfo& d = device.info();
-  // The compute units are in the key because POCL_MAX_PTHREAD_COUNT changes them (and the peak).
+  // The compute units are in the key because POCL_MAX_PTHREAD_COUNT changes them (and the peak);
+  // the cache size because a Zen 1 and a Zen 3 virtual machine have the same name in PoCL.
   // Only peak.cl's own text counts, not common.cl's, which every family's edits touch.
   const std::string common = kernel_source("common"), peak = kernel_source("peak");
   const std::string key = d.platform_name + "|" + d.platform_version + "|" + d.name + "|" +
                           d.version + "|" + d.driver_version + "|" +
-                          std::to_string(d.compute_units) + "|" + peak_build_options(d) + "|" +
-                          peak.substr(std::min(common.size(), peak.size()));
+                          std::to_string(d.compute_units) + "|" +
+                          std::to_string(d.global_mem_cache_bytes) + "|" + peak_build_options(d) +
+                          "|" + peak.substr(std::min(common.size(), peak.size()));
   char name[40];
   std::snprintf(name, sizeof name, "peak-%016llx.json",
                 static_cast<unsigned long long>(fnv1a(key)));
@@ -180,28 +183,38 @@ PeakFigures measure_peak(Device& device, const PeakOptions& options) {
   return out;
 }
 
+namespace {
+
+// The figures stored in `file`, if it holds valid ones.
+std::optional<PeakFigures> read_peak_file(const std::string& file) {
+  std::ifstream in(file);
+  if (!in) return std::nullopt;
+  try {
+    const auto j = nlohmann::json::parse(in);
+    PeakFigures p;
+    p.gflops = j.at("gflops").get<double>();
+    p.gflops_median = j.at("gflops_median").get<double>();
+    p.gbps = j.at("gbps").get<double>();
+    p.gbps_median = j.at("gbps_median").get<double>();
+    p.copy_bytes = j.at("copy_bytes").get<size_t>();
+    p.runs = j.at("runs").get<int>();
+    p.measured_utc = j.value("measured_utc", "");
+    p.copy_measured_utc = j.value("copy_measured_utc", "");
+    p.from_cache = true;
+    p.cache_file = file;
+    if (p.gflops > 0 && p.gbps > 0) return p;
+  } catch (const std::exception&) {
+    // A damaged or foreign file: measured again and replaced.
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
 PeakFigures device_peak(Device& device, bool remeasure, const PeakOptions& options) {
   const std::string file = cache_path(device);
   if (!file.empty() && !remeasure) {
-    std::ifstream in(file);
-    if (in) {
-      try {
-        const auto j = nlohmann::json::parse(in);
-        PeakFigures p;
-        p.gflops = j.at("gflops").get<double>();
-        p.gflops_median = j.at("gflops_median").get<double>();
-        p.gbps = j.at("gbps").get<double>();
-        p.gbps_median = j.at("gbps_median").get<double>();
-        p.copy_bytes = j.at("copy_bytes").get<size_t>();
-        p.runs = j.at("runs").get<int>();
-        p.measured_utc = j.value("measured_utc", "");
-        p.from_cache = true;
-        p.cache_file = file;
-        if (p.gflops > 0 && p.gbps > 0) return p;
-      } catch (const std::exception&) {
-        // A damaged or foreign file: measure again and replace it.
-      }
-    }
+    if (auto p = read_peak_file(file)) return *p;
   }
   return store_peak(device, measure_peak(device, options));
 }
@@ -211,6 +224,28 @@ PeakFigures store_peak(Device& device, PeakFigures p) {
   p.cache_file = file;
   p.from_cache = false;
   if (file.empty()) return p;
+  if (const auto before = read_peak_file(file)) {
+    // When each figure was measured (copy_measured_utc "" means with the FMA figure).
+    const auto copy_utc = [](const PeakFigures& f) {
+      return f.copy_measured_utc.empty() ? f.measured_utc : f.copy_measured_utc;
+    };
+    const std::string fma_utc = before->gflops > p.gflops ? before->measured_utc : p.measured_utc;
+    const std::string bw_utc = before->gbps > p.gbps ? copy_utc(*before) : copy_utc(p);
+    p.kept_stored_gflops = before->gflops > p.gflops;
+    p.kept_stored_gbps = before->gbps > p.gbps;
+    if (p.kept_stored_gflops) {
+      p.gflops = before->gflops;
+      p.gflops_median = before->gflops_median;
+      p.runs = before->runs;
+    }
+    if (p.kept_stored_gbps) {
+      p.gbps = before->gbps;
+      p.gbps_median = before->gbps_median;
+      p.copy_bytes = before->copy_bytes;
+    }
+    p.measured_utc = fma_utc;
+    p.copy_measured_utc = bw_utc == fma_utc ? std::string() : bw_utc;
+  }
   const nlohmann::json j = {{"device", device.info().name},
                             {"driver", device.info().driver_version},
                             {"compute_units", device.info().compute_units},
@@ -220,7 +255,8 @@ PeakFigures store_peak(Device& device, PeakFigures p) {
                             {"gbps_median", p.gbps_median},
                             {"copy_bytes", p.copy_bytes},
                             {"runs", p.runs},
-                            {"measured_utc", p.measured_utc}};
+                            {"measured_utc", p.measured_utc},
+                            {"copy_measured_utc", p.copy_measured_utc}};
   // A cache that cannot be written costs a measurement next time, nothing more.
   try {
     std::filesystem::create_directories(std::filesystem::path(file).parent_path());

@@ -16,11 +16,14 @@ struct PeakFigures {
   double gflops_median = 0;  // the median of the same runs
   double gbps = 0;           // copy bandwidth, bytes read + bytes written, best of the runs
   double gbps_median = 0;
-  size_t copy_bytes = 0;     // size of each of the two copy buffers
-  int runs = 0;              // timed runs of each kernel
-  bool from_cache = false;   // read from the cache file rather than measured in this process
-  std::string cache_file;    // where the figures are stored ("" when the cache is off)
-  std::string measured_utc;  // when they were measured, "YYYY-MM-DD HH:MM UTC"
+  size_t copy_bytes = 0;          // size of each of the two copy buffers
+  int runs = 0;                   // timed runs of each kernel
+  bool from_cache = false;        // read from the cache file rather than measured in this process
+  std::string cache_file;         // where the figures are stored ("" when the cache is off)
+  std::string measured_utc;       // when the FMA figure was measured, "YYYY-MM-DD HH:MM UTC"
+  std::string copy_measured_utc;  // when the copy figure was ("": with the FMA figure)
+  // Set by store_peak where the figure stored before was higher than the one given and was kept.
+  bool kept_stored_gflops = false, kept_stored_gbps = false;
 };
 
 struct PeakOptions {
@@ -45,7 +48,13 @@ PeakFigures measure_peak(Device& device, const PeakOptions& options = {});
 PeakFigures device_peak(Device& device, bool remeasure = false, const PeakOptions& options = {});
 
 // Stores figures measured elsewhere (waft-bench-ops peak keeps the best of several rounds) as
-// this device's; returns them with cache_file set ("" when the cache is off or not writable).
+// this device's; returns what is stored, with cache_file set ("" when the cache is off or not
+// writable). Each of the two figures keeps the higher of the one stored before and the new one
+// (kept_stored_*): other load only ever lowers a measured ceiling, and a peak measured at a busy
+// moment made every "% of peak" 18 % too high for two sessions (bench/RESULTS.md 2026-12-23).
+// The key has the device's compute units and cache size, so another machine of the same name
+// (PoCL names a Zen 1 and a Zen 3 alike) starts from its own measurement. Delete the file to
+// start over.
 PeakFigures store_peak(Device& device, PeakFigures figures);
 
 }  // namespace waft

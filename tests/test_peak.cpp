@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 
 #include "bench/plot.hpp"
 #include "host/peak.hpp"
@@ -68,18 +69,28 @@ TEST_CASE("peak: the FMA chains and the copy compute what they claim") {
   CHECK(g.node_bytes(1) == doctest::Approx(2.0 * 4 * 16 * 64 * 4));
 }
 
-TEST_CASE("peak: figures are cached per device and measured again on request") {
-  const fs::path dir = fs::temp_directory_path() / ("waft-peak-" + std::to_string(::getpid()));
+namespace {
+
+// A device of its own whose program cache (and so the peak file) lives in `dir`.
+std::unique_ptr<Device> device_caching_in(const fs::path& dir) {
   fs::remove_all(dir);
   const char* old = std::getenv("WAFT_CACHE_DIR");
   const std::string keep = old ? old : "";
   ::setenv("WAFT_CACHE_DIR", dir.string().c_str(), 1);
-  // A device of its own, so that its program cache (and the peak file) lives in `dir`.
-  Device dev(test::device()->info());
+  auto dev = std::make_unique<Device>(test::device()->info());
   if (old)
     ::setenv("WAFT_CACHE_DIR", keep.c_str(), 1);
   else
     ::unsetenv("WAFT_CACHE_DIR");
+  return dev;
+}
+
+}  // namespace
+
+TEST_CASE("peak: figures are cached per device and measured again on request") {
+  const fs::path dir = fs::temp_directory_path() / ("waft-peak-" + std::to_string(::getpid()));
+  const auto owned = device_caching_in(dir);
+  Device& dev = *owned;
   PeakOptions small;
   small.repeat = 2;
   small.fma_target_ms = 5;
@@ -121,4 +132,49 @@ TEST_CASE("plot: the sweep's least-squares line") {
   CHECK(f.max_rel_dev == doctest::Approx(0.25));
   CHECK(plot_can_write("x.PNG"));
   CHECK_FALSE(plot_can_write("x.jpg"));
+}
+
+TEST_CASE("peak: the cache keeps each figure's highest measurement") {
+  // Other load only lowers a measured ceiling, so a lower figure does not replace a higher one;
+  // the FMA and copy figures are kept apart (one busy moment need not hit both).
+  const fs::path dir = fs::temp_directory_path() / ("waft-peak-max-" + std::to_string(::getpid()));
+  const auto owned = device_caching_in(dir);
+  Device& dev = *owned;
+  const auto figures = [](double gflops, double gbps, const char* utc) {
+    PeakFigures p;
+    p.gflops = gflops;
+    p.gflops_median = gflops - 1;
+    p.gbps = gbps;
+    p.gbps_median = gbps - 1;
+    p.copy_bytes = 8 << 20;
+    p.runs = 3;
+    p.measured_utc = utc;
+    return p;
+  };
+  const PeakFigures a = store_peak(dev, figures(200, 50, "2026-12-23 14:27 UTC"));
+  REQUIRE_FALSE(a.cache_file.empty());
+  CHECK_FALSE(a.kept_stored_gflops);
+  CHECK_FALSE(a.kept_stored_gbps);
+  // Busy FMA, better copy: the FMA figure stays, the copy figure is replaced.
+  const PeakFigures b = store_peak(dev, figures(180, 60, "2026-12-23 18:16 UTC"));
+  CHECK(b.kept_stored_gflops);
+  CHECK_FALSE(b.kept_stored_gbps);
+  CHECK(b.gflops == 200);
+  CHECK(b.gflops_median == 199);
+  CHECK(b.gbps == 60);
+  CHECK(b.measured_utc == "2026-12-23 14:27 UTC");
+  CHECK(b.copy_measured_utc == "2026-12-23 18:16 UTC");
+  const PeakFigures cached = device_peak(dev);
+  CHECK(cached.from_cache);
+  CHECK(cached.gflops == 200);
+  CHECK(cached.gbps == 60);
+  CHECK(cached.measured_utc == "2026-12-23 14:27 UTC");
+  CHECK(cached.copy_measured_utc == "2026-12-23 18:16 UTC");
+  // Both higher: both replaced, one time for both.
+  const PeakFigures c = store_peak(dev, figures(210, 61, "2026-12-23 19:00 UTC"));
+  CHECK_FALSE(c.kept_stored_gflops);
+  CHECK_FALSE(c.kept_stored_gbps);
+  CHECK(device_peak(dev).gflops == 210);
+  CHECK(device_peak(dev).copy_measured_utc.empty());
+  fs::remove_all(dir);
 }

@@ -187,11 +187,11 @@ int main(int argc, char** argv) {
             : "FMA measured " + peak.measured_utc + ", copy " + peak.copy_measured_utc + ", ";
     std::string peak_from = "measured now with kernels/peak.cl";
     if (peak.kept_stored_gflops || peak.kept_stored_gbps)
-      peak_from += std::string("; lower than the ") +
+      peak_from += std::string("; the ") +
                    (peak.kept_stored_gflops && peak.kept_stored_gbps ? "FMA and copy figures"
                     : peak.kept_stored_gflops                        ? "FMA figure"
                                                                      : "copy figure") +
-                   " stored before, which are kept: " + when + "in " + peak.cache_file;
+                   " stored before, higher, kept: " + when + "in " + peak.cache_file;
     if (peak.from_cache)
       peak_from = when + "the highest measured, cached in " + peak.cache_file +
                   "; --remeasure-peak to measure again";
@@ -405,7 +405,8 @@ int main(int argc, char** argv) {
           "\nwarning: %s ran above the FMA peak of %.1f GFLOP/s %s%s: that peak is too low "
           "(measured while the machine was busy?); rerun with --remeasure-peak on an idle "
           "machine\n",
-          peak_suspect.c_str(), peak.gflops, peak.from_cache ? "cached at " : "measured at ",
+          peak_suspect.c_str(), peak.gflops,
+          peak.from_cache || peak.kept_stored_gflops ? "cached at " : "measured at ",
           peak.measured_utc.c_str());
     j["peak_suspect"] = !peak_suspect.empty();
     const double inf_gflops = device_total > 0 ? total_flops / (device_total * 1e6) : 0;

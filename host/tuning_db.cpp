@@ -140,9 +140,9 @@ std::optional<nlohmann::json> TuningDb::find(const std::string& family, const st
     const nlohmann::json& e = *it;
     if (e.is_object() && e.value("source", std::string()) == kernel_source_hash(family) &&
         e.contains("value") && current(e.at("value")))
-      return answered_[k] = e.at("value");
+      return e.at("value");
   }
-  if (auto it = embedded_.find(k); it != embedded_.end() && current(*it)) return answered_[k] = *it;
+  if (auto it = embedded_.find(k); it != embedded_.end() && current(*it)) return *it;
   return std::nullopt;
 }
 
@@ -155,7 +155,6 @@ void TuningDb::store(const std::string& family, const std::string& key,
     if (!merged.contains(kk)) merged[kk] = v;
   merged[k] = {{"source", kernel_source_hash(family)}, {"value", value}};
   measured_here_.insert(k);
-  answered_.erase(k);
   entries_ = merged;
   if (path_.empty()) return;
   try {
@@ -190,9 +189,6 @@ nlohmann::json TuningDb::entries(const Tuning* current) {
         e.contains("value") && measured_against_current(k, e.at("value")))
       out[k] = e.at("value");
   }
-  // What find() gave this process wins: where a cache entry was passed over for the embedded
-  // table's (measured against another heuristic), the listing shows the choice in force.
-  for (const auto& [k, v] : answered_.items()) out[k] = v;
   return out;
 }
 

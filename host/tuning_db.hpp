@@ -44,8 +44,8 @@ class TuningDb {
   std::recursive_mutex& measuring() { return measuring_; }
 
   // Every entry valid for the current sources: {"<family> <key>": value}; with `current`, only
-  // those measured against its heuristics (Tuning::heuristic_name), as find() would answer them;
-  // for the keys find() has answered in this process, the value it gave.
+  // those measured against its heuristics (Tuning::heuristic_name), as find() answers them for
+  // a graph of that Tuning.
   nlohmann::json entries(const Tuning* current = nullptr);
   const std::string& path() const { return path_; }
   // "device name | platform | driver version": the table key, also written into the file.
@@ -59,7 +59,6 @@ class TuningDb {
   std::string device_key_, hardware_, path_;
   nlohmann::json entries_ = nlohmann::json::object();   // "<family> <key>" -> {source, value}
   nlohmann::json embedded_ = nlohmann::json::object();  // "<family> <key>" -> value
-  nlohmann::json answered_ = nlohmann::json::object();  // "<family> <key>" -> what find() gave
   std::set<std::string> measured_here_;                 // keys this process measured
   bool force_ = false;                                  // WAFT_TUNE=force
   std::mutex mutex_;

@@ -170,6 +170,14 @@ TEST_CASE("peak: the cache keeps each figure's highest measurement") {
   CHECK(cached.gbps == 60);
   CHECK(cached.measured_utc == "2026-12-23 14:27 UTC");
   CHECK(cached.copy_measured_utc == "2026-12-23 18:16 UTC");
+  // Better FMA, busy copy: the other way round (the copy's time is the stored one).
+  const PeakFigures d = store_peak(dev, figures(205, 40, "2026-12-23 18:30 UTC"));
+  CHECK_FALSE(d.kept_stored_gflops);
+  CHECK(d.kept_stored_gbps);
+  CHECK(d.gflops == 205);
+  CHECK(d.gbps == 60);
+  CHECK(d.measured_utc == "2026-12-23 18:30 UTC");
+  CHECK(d.copy_measured_utc == "2026-12-23 18:16 UTC");
   // Both higher: both replaced, one time for both.
   const PeakFigures c = store_peak(dev, figures(210, 61, "2026-12-23 19:00 UTC"));
   CHECK_FALSE(c.kept_stored_gflops);

@@ -97,9 +97,8 @@ TEST_CASE("tuning db: a choice measured against another heuristic is measured ag
   avx2.device_class = DeviceClass::CPU;
   avx2.native_float_width = 8;
   const Tuning tu = Tuning::for_device(avx2);
-  TuningDb listing(other, dir.string());  // one whose find() has answered nothing yet
-  CHECK_FALSE(listing.entries(&tu).contains("attention cpu d=64"));
-  if (tune_mode() != TuneMode::Force) CHECK(listing.entries().contains("attention cpu d=64"));
+  CHECK_FALSE(db.entries(&tu).contains("attention cpu d=64"));
+  if (tune_mode() != TuneMode::Force) CHECK(db.entries().contains("attention cpu d=64"));
   // An entry without the field (written by hand) counts only where no heuristic is asked for.
   TuningDb fresh(other, "");
   fresh.store("gemm", "n=48 k=96", {{"rows", 4}, {"col_vectors", 1}});

@@ -68,7 +68,10 @@ Usage:
                                              136 x 240 x 48: half resolution at 272x480) beside
                                              a plain copy of the same map, in interleaved rounds:
                                              GB/s and the share of the copy's and of the device's
-                                             copy bandwidth (waft-bench's bytes: tensor arguments)
+                                             copy bandwidth (waft-bench's bytes: tensor arguments);
+                                             for the softmax and SiLU kernels also the time of
+                                             their exponentials alone (floor ms) and the share
+                                             of the copy bandwidth that floor allows (reach)
   waft-bench-ops demo [TOKENS WIDTH]         a ViT MLP block (default 2040 x 384) with constant
                                              weights: memory plan, timings, closed-form check
 
@@ -583,6 +586,41 @@ int bench_peak(const std::shared_ptr<Device>& dev, int repeat) {
   return 0;
 }
 
+// Nanoseconds per value of kernels/exp_floor.cl with FLOOR_FN = fn (exp16_poly or silu16) on
+// this device: the best of `repeat` runs of a launch calibrated to some 20 ms, every compute
+// unit busy.
+double exp_floor_ns(const std::shared_ptr<Device>& dev, const std::string& fn, int repeat) {
+  const bool cpu = peak_lanes(dev->info()) > 1;  // CPU-style devices (host/peak.cpp)
+  const size_t local = cpu ? 1 : 64;
+  const size_t items = size_t(dev->info().compute_units) * (cpu ? 8 : 2048) / local * local;
+  std::vector<float> v(1024);
+  for (size_t i = 0; i < v.size(); ++i) v[i] = -8.f + 8.f * float(i % 97) / 97.f;
+  // A graph of the one launch at `iters` (the count is an argument, fixed when it is built).
+  const auto graph = [&](int iters) {
+    auto g = std::make_unique<Graph>(dev);
+    const TensorId src = g->input("src", Shape{1, 1, 1, 1024}, DType::F32);
+    const TensorId out = g->tensor("out", Shape{1, 1, 1, int(16 * items)}, DType::F32);
+    add_exp_floor(*g, fn, iters, src, out, items, local);
+    g->mark_output(out);
+    g->compile();
+    g->write(src, v);
+    g->run();  // builds the program the first time
+    return g;
+  };
+  const auto run = [](Graph& g) {
+    g.run();
+    return g.node_timings().at(0).ms;
+  };
+  int iters = 1;
+  double ms = run(*graph(iters));
+  while (ms < 2 && iters < (1 << 20)) ms = run(*graph(iters *= 4));
+  iters = std::max(1, int(iters * 20.0 / std::max(ms, 1e-3)));
+  const auto g = graph(iters);
+  double best = 1e300;
+  for (int r = 0; r < repeat; ++r) best = std::min(best, run(*g));
+  return best * 1e6 / (double(items) * iters * 64 * 16);
+}
+
 // The memory-bound kernels on one network map, each in its own graph, timed in interleaved
 // rounds beside a plain channel copy of the same map (the machine's load changes from second to
 // second; ratios within a round do not). Bytes as waft-bench counts them: the tensor arguments
@@ -594,6 +632,9 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
     std::unique_ptr<Graph> g;
     std::vector<double> ms;
     double bytes = 0;
+    // Exponentials and SiLUs the kernels evaluate (their formulas: kernels/*.cl), for the
+    // arithmetic floor beside the copy's.
+    double exps = 0, silus = 0;
   };
   std::vector<Case> cases;
   auto fill = [](Graph& g, TensorId t, float lo, float hi, unsigned seed) {
@@ -602,8 +643,9 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
       v[i] = lo + (hi - lo) * float((i * 7919 + seed * 104729) % 1000) * 1e-3f;
     g.write(t, v);
   };
-  auto add_case = [&](const std::string& what, const std::function<void(Graph&)>& build) {
-    Case c{what, std::make_unique<Graph>(dev), {}, 0};
+  auto add_case = [&](const std::string& what, const std::function<void(Graph&)>& build,
+                      double exps = 0, double silus = 0) {
+    Case c{what, std::make_unique<Graph>(dev), {}, 0, exps, silus};
     build(*c.g);
     c.g->compile();
     for (size_t i = 0; i < c.g->nodes().size(); ++i) c.bytes += c.g->node_bytes(i);
@@ -618,11 +660,14 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
     g.mark_output(y);
     fill(g, x, -1, 1, 1);
   });
-  add_case("instance_norm + SiLU " + map + "x" + std::to_string(C), [&](Graph& g) {
-    const TensorId x = g.input("x", Shape{1, H, W, C});
-    g.mark_output(ops::instance_norm(g, "in", x, 1e-5f, ops::Act::Silu));
-    fill(g, x, -2, 3, 2);
-  });
+  add_case(
+      "instance_norm + SiLU " + map + "x" + std::to_string(C),
+      [&](Graph& g) {
+        const TensorId x = g.input("x", Shape{1, H, W, C});
+        g.mark_output(ops::instance_norm(g, "in", x, 1e-5f, ops::Act::Silu));
+        fill(g, x, -2, 3, 2);
+      },
+      0, double(H) * W * C);
   add_case("instance_norm " + map + "x" + std::to_string(C), [&](Graph& g) {
     const TensorId x = g.input("x", Shape{1, H, W, C});
     g.mark_output(ops::instance_norm(g, "in", x, 1e-5f, ops::Act::None));
@@ -634,11 +679,14 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
     fill(g, a, -1, 1, 3);
     fill(g, b, -1, 1, 4);
   });
-  add_case("SiLU " + map + "x" + std::to_string(C), [&](Graph& g) {
-    const TensorId x = g.input("x", Shape{1, H, W, C});
-    g.mark_output(ops::silu(g, "silu", x));
-    fill(g, x, -4, 4, 5);
-  });
+  add_case(
+      "SiLU " + map + "x" + std::to_string(C),
+      [&](Graph& g) {
+        const TensorId x = g.input("x", Shape{1, H, W, C});
+        g.mark_output(ops::silu(g, "silu", x));
+        fill(g, x, -4, 4, 5);
+      },
+      0, double(H) * W * C);
   add_case("layer_norm 2040 tokens x 384", [&](Graph& g) {
     const TensorId x = g.input("x", Shape{1, 1, 2040, 384});
     std::vector<float> gamma(384), beta(384);
@@ -689,41 +737,54 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
     g.write(d, dv);
   });
   for (int cc : {1, 4, 41})
-    add_case("convex_upsample " + map + "x" + std::to_string(cc) + " -> " + full, [&](Graph& g) {
-      const TensorId x = g.input("x", Shape{1, H, W, cc}), m = g.input("m", Shape{1, H, W, 36});
-      g.mark_output(ops::convex_upsample(g, "up", x, m, {0.25f, 1.f}));
-      fill(g, x, -1, 1, 10);
-      fill(g, m, -8, 8, 11);
-    });
+    add_case(
+        "convex_upsample " + map + "x" + std::to_string(cc) + " -> " + full,
+        [&](Graph& g) {
+          const TensorId x = g.input("x", Shape{1, H, W, cc}), m = g.input("m", Shape{1, H, W, 36});
+          g.mark_output(ops::convex_upsample(g, "up", x, m, {0.25f, 1.f}));
+          fill(g, x, -1, 1, 10);
+          fill(g, m, -8, 8, 11);
+        },
+        36.0 * H * W);  // four nine-way softmaxes a low-resolution pixel
   // The iterations' disparity (x2) and info upsampled with one mask, one launch on CPUs.
-  add_case("convex_upsample pair " + map + "x1 + x4 -> " + full, [&](Graph& g) {
-    const TensorId d = g.input("d", Shape{1, H, W, 1}), info = g.input("info", Shape{1, H, W, 4});
-    const TensorId m = g.input("m", Shape{1, H, W, 36});
-    const TensorId d_up = g.tensor("d_up", Shape{1, 2 * H, 2 * W, 1});
-    const TensorId info_up = g.tensor("info_up", Shape{1, 2 * H, 2 * W, 4});
-    g.mark_output(d_up);
-    g.mark_output(info_up);
-    ops::convex_upsample_shared(g, "up", m, 0, 0.25f,
-                                {{d, {}, d_up, 0, 2.f}, {info, {}, info_up, 0, 1.f}});
-    fill(g, d, 0, 100, 10);
-    fill(g, info, -1, 1, 10);
-    fill(g, m, -8, 8, 11);
-  });
+  add_case(
+      "convex_upsample pair " + map + "x1 + x4 -> " + full,
+      [&](Graph& g) {
+        const TensorId d = g.input("d", Shape{1, H, W, 1}),
+                       info = g.input("info", Shape{1, H, W, 4});
+        const TensorId m = g.input("m", Shape{1, H, W, 36});
+        const TensorId d_up = g.tensor("d_up", Shape{1, 2 * H, 2 * W, 1});
+        const TensorId info_up = g.tensor("info_up", Shape{1, 2 * H, 2 * W, 4});
+        g.mark_output(d_up);
+        g.mark_output(info_up);
+        ops::convex_upsample_shared(g, "up", m, 0, 0.25f,
+                                    {{d, {}, d_up, 0, 2.f}, {info, {}, info_up, 0, 1.f}});
+        fill(g, d, 0, 100, 10);
+        fill(g, info, -1, 1, 10);
+        fill(g, m, -8, 8, 11);
+      },
+      36.0 * H * W);
   add_case("crop " + full + "x1 by 8 px", [&](Graph& g) {
     const TensorId x = g.input("x", Shape{1, 2 * H, 2 * W, 1});
     g.mark_output(ops::crop(g, "crop", x, 4, 4, 2 * H - 8, 2 * W - 8));
     fill(g, x, -1, 1, 12);
   });
-  add_case("softmax_pick 2 of " + full + "x4", [&](Graph& g) {
-    const TensorId x = g.input("x", Shape{1, 2 * H, 2 * W, 4});
-    g.mark_output(ops::softmax_pick(g, "pick", x, {0, 2}, 0));
-    fill(g, x, -4, 4, 13);
-  });
-  add_case("soft_argmax " + map + "x41", [&](Graph& g) {
-    const TensorId x = g.input("x", Shape{1, H, W, 41});
-    g.mark_output(ops::soft_argmax(g, "argmax", x, 1.f));
-    fill(g, x, -4, 4, 14);
-  });
+  add_case(
+      "softmax_pick 2 of " + full + "x4",
+      [&](Graph& g) {
+        const TensorId x = g.input("x", Shape{1, 2 * H, 2 * W, 4});
+        g.mark_output(ops::softmax_pick(g, "pick", x, {0, 2}, 0));
+        fill(g, x, -4, 4, 13);
+      },
+      2.0 * (2 * H) * (2 * W));  // a two-channel range a pixel
+  add_case(
+      "soft_argmax " + map + "x41",
+      [&](Graph& g) {
+        const TensorId x = g.input("x", Shape{1, H, W, 41});
+        g.mark_output(ops::soft_argmax(g, "argmax", x, 1.f));
+        fill(g, x, -4, 4, 14);
+      },
+      41.0 * H * W);
   for (auto& c : cases) c.g->run();  // builds and warms every program first
   for (int r = 0; r < repeat; ++r)
     for (auto& c : cases) {
@@ -734,13 +795,30 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
     }
   const PeakFigures peak = device_peak(*dev);
   const double copy_gbps = cases[0].bytes / median(cases[0].ms) * 1e-6;
+  // The arithmetic floor: a kernel whose exponentials alone take longer than the copy of its
+  // bytes at half the copy's speed cannot reach half the copy bandwidth without cheaper ones.
+  const double exp_ns = exp_floor_ns(dev, "exp16_poly", repeat);
+  const double silu_ns = exp_floor_ns(dev, "silu16", repeat);
   std::printf("median of %d interleaved rounds; device copy bandwidth %.1f GB/s (%s)\n", repeat,
               peak.gbps, peak.from_cache ? "cached" : "measured now");
-  std::printf("%-48s %9s %9s %8s %8s\n", "kernel(s)", "ms", "GB/s", "of copy", "of peak");
+  std::printf(
+      "arithmetic floor (kernels/exp_floor.cl, best of %d): exp16_poly %.3f ns, silu16 "
+      "%.3f ns a value\n",
+      repeat, exp_ns, silu_ns);
+  std::printf("%-48s %9s %9s %8s %8s %9s %8s\n", "kernel(s)", "ms", "GB/s", "of copy", "of peak",
+              "floor ms", "reach");
   for (const auto& c : cases) {
     const double ms = median(c.ms), gbps = c.bytes / ms * 1e-6;
-    std::printf("%-48s %9.3f %9.1f %7.0f%% %7.0f%%\n", c.what.c_str(), ms, gbps,
+    std::printf("%-48s %9.3f %9.1f %7.0f%% %7.0f%%", c.what.c_str(), ms, gbps,
                 100 * gbps / copy_gbps, peak.gbps > 0 ? 100 * gbps / peak.gbps : 0.0);
+    if (c.exps + c.silus > 0) {
+      // floor: the exponentials' time alone; reach: the share of the copy bandwidth a kernel
+      // bound by them would have.
+      const double floor_ms = (c.exps * exp_ns + c.silus * silu_ns) * 1e-6;
+      const double copy_ms = c.bytes / copy_gbps * 1e-6;
+      std::printf(" %9.3f %7.0f%%", floor_ms, 100 * std::min(1.0, copy_ms / floor_ms));
+    }
+    std::printf("\n");
     if (std::getenv("WAFT_BENCH_NODES") && c.g->nodes().size() > 1)  // the last round's nodes
       for (const auto& n : c.g->node_timings())
         std::printf("    %-44s %9.3f\n", n.name.c_str(), n.ms);

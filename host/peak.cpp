@@ -15,6 +15,7 @@
 
 #include "host/atomic_file.hpp"
 #include "host/device.hpp"
+#include "host/file_lock.hpp"
 #include "host/kernel_source.hpp"
 
 namespace waft {
@@ -224,6 +225,11 @@ PeakFigures store_peak(Device& device, PeakFigures p) {
   p.cache_file = file;
   p.from_cache = false;
   if (file.empty()) return p;
+  // Read, merge and write under the cache's lock: a concurrent process's higher figure is then
+  // read before this one is written, never overwritten by it.
+  std::error_code dir_error;
+  std::filesystem::create_directories(std::filesystem::path(file).parent_path(), dir_error);
+  const FileLock lock(file);
   if (const auto before = read_peak_file(file)) {
     // When each figure was measured (copy_measured_utc "" means with the FMA figure).
     const auto copy_utc = [](const PeakFigures& f) {
@@ -259,7 +265,7 @@ PeakFigures store_peak(Device& device, PeakFigures p) {
                             {"copy_measured_utc", p.copy_measured_utc}};
   // A cache that cannot be written costs a measurement next time, nothing more.
   try {
-    std::filesystem::create_directories(std::filesystem::path(file).parent_path());
+    if (dir_error) throw Error(file + ": " + dir_error.message());
     write_atomically(file, std::to_string(::getpid()), [&](const std::string& tmp) {
       std::ofstream o(tmp);
       o << j.dump(1) << "\n";
@@ -269,6 +275,21 @@ PeakFigures store_peak(Device& device, PeakFigures p) {
     p.cache_file.clear();
   }
   return p;
+}
+
+void add_exp_floor(Graph& g, const std::string& fn, int iters, TensorId src, TensorId out,
+                   size_t items, size_t local) {
+  if (fn != "exp16_poly" && fn != "silu16")
+    throw Error("exp_floor: unknown function '" + fn + "' (exp16_poly or silu16)");
+  NodeDesc n;
+  n.name = "exp_floor." + fn;
+  n.family = "exp_floor";
+  n.kernel = "exp_floor";
+  n.options = "-DFLOOR_FN=" + fn;
+  n.args = {Arg::integer(iters), Arg::in(src), Arg::out(out)};
+  n.global = {items};
+  n.local = {local};
+  g.add_node(n);
 }
 
 }  // namespace waft

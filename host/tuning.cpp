@@ -161,7 +161,7 @@ std::string Tuning::heuristic_name(const std::string& family, const std::string&
   int a = 0, b = 0;
   if (family == "gemm" && std::sscanf(key.c_str(), "n=%d k=%d", &a, &b) == 2)
     return gemm_cpu_heuristic(a).str();
-  if (family == "attention" && key == "cpu d=64")
+  if (family == "attention" && key == kAttentionTuneKey)
     return GemmTile{attn_cpu_heuristic().first, attn_cpu_heuristic().second}.str();
   if (family == "conv2d" && std::sscanf(key.c_str(), "cpu nv=%d", &a) == 1 && a >= 1 && a <= 3)
     return std::to_string(conv_cpu_pixel_candidates(a).at(0)) + " px x " + std::to_string(16 * a);

@@ -30,6 +30,8 @@ struct GemmTile {
 // The transform sizes m of kernels/winograd.cl's F(m x m, 3x3): the one list of them (the
 // WAFT_WINOGRAD setting, the ops' support checks, the stored choice and waft-bench-ops use it).
 inline constexpr int kWinogradSizes[] = {2, 4, 6};
+// The attention tuner's one key (its measured shape: heads of 64, host/ops/attention.cpp).
+inline constexpr const char* kAttentionTuneKey = "cpu d=64";
 bool winograd_size_valid(int m);
 // The list as words for messages: "2, 4 or 6".
 std::string winograd_sizes_text();

@@ -7,10 +7,12 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <set>
 
 #include "host/atomic_file.hpp"
 #include "host/device.hpp"
+#include "host/file_lock.hpp"
 #include "host/kernel_source.hpp"
 #include "host/program_cache.hpp"
 #include "host/tuning.hpp"
@@ -33,6 +35,13 @@ std::string slug(const std::string& s) {
   }
   while (!out.empty() && out.back() == '-') out.pop_back();
   return out.empty() ? "device" : out;
+}
+
+// Whether a stored value was measured against the heuristic its tuner has today ("" when the
+// tuner names none: then every value counts).
+bool measured_against(const nlohmann::json& value, const std::string& heuristic) {
+  return heuristic.empty() ||
+         (value.is_object() && value.value("heuristic", std::string()) == heuristic);
 }
 
 }  // namespace
@@ -133,16 +142,14 @@ std::optional<nlohmann::json> TuningDb::find(const std::string& family, const st
   std::lock_guard<std::mutex> lock(mutex_);
   const std::string k = family + " " + key;
   if (force_ && !measured_here_.count(k)) return std::nullopt;
-  const auto current = [&](const nlohmann::json& v) {
-    return heuristic.empty() || (v.is_object() && v.value("heuristic", std::string()) == heuristic);
-  };
   if (auto it = entries_.find(k); it != entries_.end()) {
     const nlohmann::json& e = *it;
     if (e.is_object() && e.value("source", std::string()) == kernel_source_hash(family) &&
-        e.contains("value") && current(e.at("value")))
+        e.contains("value") && measured_against(e.at("value"), heuristic))
       return e.at("value");
   }
-  if (auto it = embedded_.find(k); it != embedded_.end() && current(*it)) return *it;
+  if (auto it = embedded_.find(k); it != embedded_.end() && measured_against(*it, heuristic))
+    return *it;
   return std::nullopt;
 }
 
@@ -150,6 +157,14 @@ void TuningDb::store(const std::string& family, const std::string& key,
                      const nlohmann::json& value) {
   std::lock_guard<std::mutex> lock(mutex_);
   const std::string k = family + " " + key;
+  // Read, merge and write under the cache's lock: another process tuning the same device then
+  // has its entries read before these are written, never overwritten by them.
+  std::optional<FileLock> file_lock;
+  if (!path_.empty()) {
+    std::error_code ec;
+    fs::create_directories(fs::path(path_).parent_path(), ec);
+    file_lock.emplace(path_);
+  }
   nlohmann::json merged = load_file();
   for (const auto& [kk, v] : entries_.items())
     if (!merged.contains(kk)) merged[kk] = v;
@@ -177,9 +192,8 @@ nlohmann::json TuningDb::entries(const Tuning* current) {
   std::lock_guard<std::mutex> lock(mutex_);
   const auto family_of = [](const std::string& k) { return k.substr(0, k.find(' ')); };
   const auto measured_against_current = [&](const std::string& k, const nlohmann::json& v) {
-    if (!current) return true;
-    const std::string h = current->heuristic_name(family_of(k), k.substr(k.find(' ') + 1));
-    return h.empty() || (v.is_object() && v.value("heuristic", std::string()) == h);
+    return !current ||
+           measured_against(v, current->heuristic_name(family_of(k), k.substr(k.find(' ') + 1)));
   };
   nlohmann::json out = nlohmann::json::object();
   for (const auto& [k, v] : embedded_.items())

@@ -69,6 +69,34 @@ TEST_CASE("peak: the FMA chains and the copy compute what they claim") {
   CHECK(g.node_bytes(1) == doctest::Approx(2.0 * 4 * 16 * 64 * 4));
 }
 
+TEST_CASE("exp_floor: the exponentials and SiLUs of the block, summed") {
+  // kernels/exp_floor.cl (waft-bench-ops memory's arithmetic floor) against std::exp and
+  // x / (1 + e^-x) in double: item w's lanes l sum FN(src[16 j + l] - i * 1e-6) over j < 64
+  // and i < iters.
+  auto dev = test::device();
+  const int items = 2, iters = 3;
+  const auto src_v = test::random_vector(1024, 21, -8.f, 8.f);  // both signs, inside the clamps
+  for (const std::string fn : {"exp16_poly", "silu16"}) {
+    Graph g(dev);
+    const TensorId src = g.input("src", Shape{1, 1, 1, 1024}, DType::F32);
+    const TensorId out = g.tensor("out", Shape{1, 1, 1, 16 * items}, DType::F32);
+    add_exp_floor(g, fn, iters, src, out, items, 1);
+    g.mark_output(out);
+    test::run_graph(g, {{src, src_v}});
+    std::vector<float> want(16 * items);
+    for (int l = 0; l < 16; ++l) {
+      double t = 0;
+      for (int i = 0; i < iters; ++i)
+        for (int j = 0; j < 64; ++j) {
+          const double x = double(src_v[16 * j + l] - float(i) * 1e-6f);
+          t += fn == "exp16_poly" ? std::exp(x) : x / (1 + std::exp(-x));
+        }
+      for (int w = 0; w < items; ++w) want[16 * w + l] = float(t);
+    }
+    test::check_close(g.read(out), want, 1e-4, 1e-5, ("exp_floor " + fn).c_str());
+  }
+}
+
 namespace {
 
 // A device of its own whose program cache (and so the peak file) lives in `dir`.

@@ -17,7 +17,7 @@ constexpr int kCpuQueriesPerItem = 24;
 // The tuner measures one self-attention of ViT-S size (6 heads of 64, 2040 tokens: the 34 x 60
 // token grid of a 544 x 960 input); the choice is kept per device.
 constexpr int kTuneTokens = 2040, kTuneDim = 384;
-const char* const kTuneKey = "cpu d=64";
+const char* const kTuneKey = kAttentionTuneKey;
 
 // One ViT-S-sized self-attention with this blocking, compiled, its input written.
 std::unique_ptr<Graph> attention_graph(const std::shared_ptr<Device>& dev, int qb, int kv) {

@@ -82,9 +82,29 @@ WAFT_INLINE void convex_blend_cpu(
   }
   int c = 0;
   for (; c + 16 <= C; c += 16) CONVEX_BLEND(float16, loadv16, storev16)
-  for (; c + 4 <= C; c += 4) CONVEX_BLEND(float4, loadv4, storev4)
 #undef CONVEX_BLEND
 #undef TAP
+  // Chunks of 4 channels (the iterations' info): the four sub-pixels' outputs as one float16,
+  // lane 4 s + c, from one product a neighbour: its four weights, each repeated over 4 lanes,
+  // times its 4 values repeated 4 times. Per sub-pixel (four float4 sums) the weights' lanes
+  // were 36 broadcasts for 36 float4 products.
+#define REP4(w) (float16)((float4)((w).s0), (float4)((w).s1), (float4)((w).s2), (float4)((w).s3))
+#define VAL4(k) (float16)(v##k, v##k, v##k, v##k)
+  for (; c + 4 <= C; c += 4) {
+#define LD4(k) const float4 v##k = loadv4(0, nb##k + c);
+    LD4(0) LD4(1) LD4(2) LD4(3) LD4(4) LD4(5) LD4(6) LD4(7) LD4(8)
+#undef LD4
+    float16 o = REP4(w0) * VAL4(0);
+#define TAP4(k) o = fma(REP4(w##k), VAL4(k), o);
+    TAP4(1) TAP4(2) TAP4(3) TAP4(4) TAP4(5) TAP4(6) TAP4(7) TAP4(8)
+#undef TAP4
+    storev4(o.s0123, 0, d0 + c);
+    storev4(o.s4567, 0, d1 + c);
+    storev4(o.s89ab, 0, d2 + c);
+    storev4(o.scdef, 0, d3 + c);
+  }
+#undef REP4
+#undef VAL4
   // Single channels (the disparity, C = 1, and the tails): the weights stay in the softmaxes'
   // layout (neighbour-major, the four sub-pixels side by side), each neighbour's value is
   // repeated over its four lanes, and two float16 products plus a fold give the four outputs,

@@ -614,7 +614,7 @@ double exp_floor_ns(const std::shared_ptr<Device>& dev, const std::string& fn, i
   int iters = 1;
   double ms = run(*graph(iters));
   while (ms < 2 && iters < (1 << 20)) ms = run(*graph(iters *= 4));
-  iters = std::max(1, int(iters * 20.0 / std::max(ms, 1e-3)));
+  iters = int(std::clamp(iters * 20.0 / std::max(ms, 1e-3), 1.0, double(1 << 24)));
   const auto g = graph(iters);
   double best = 1e300;
   for (int r = 0; r < repeat; ++r) best = std::min(best, run(*g));
@@ -637,6 +637,10 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
     double exps = 0, silus = 0;
   };
   std::vector<Case> cases;
+  // The exponential counts below follow the variant the device gets: the *_cpu kernels compute
+  // the convex weights once a low-resolution pixel and reuse the picked exponential; the GPU
+  // ones once an output value and once more for the pick.
+  const bool cpu_kernels = Graph(dev).tuning().conv == KernelStyle::CPU;
   auto fill = [](Graph& g, TensorId t, float lo, float hi, unsigned seed) {
     std::vector<float> v(g.shape(t).numel());
     for (size_t i = 0; i < v.size(); ++i)
@@ -745,7 +749,7 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
           fill(g, x, -1, 1, 10);
           fill(g, m, -8, 8, 11);
         },
-        36.0 * H * W);  // four nine-way softmaxes a low-resolution pixel
+        36.0 * H * W * (cpu_kernels ? 1 : cc));  // four nine-way softmaxes a pixel (x C on GPUs)
   // The iterations' disparity (x2) and info upsampled with one mask, one launch on CPUs.
   add_case(
       "convex_upsample pair " + map + "x1 + x4 -> " + full,
@@ -763,7 +767,7 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
         fill(g, info, -1, 1, 10);
         fill(g, m, -8, 8, 11);
       },
-      36.0 * H * W);
+      36.0 * H * W * (cpu_kernels ? 1 : 5));
   add_case("crop " + full + "x1 by 8 px", [&](Graph& g) {
     const TensorId x = g.input("x", Shape{1, 2 * H, 2 * W, 1});
     g.mark_output(ops::crop(g, "crop", x, 4, 4, 2 * H - 8, 2 * W - 8));
@@ -776,7 +780,7 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
         g.mark_output(ops::softmax_pick(g, "pick", x, {0, 2}, 0));
         fill(g, x, -4, 4, 13);
       },
-      2.0 * (2 * H) * (2 * W));  // a two-channel range a pixel
+      (cpu_kernels ? 2.0 : 3.0) * (2 * H) * (2 * W));  // a two-channel range a pixel
   add_case(
       "soft_argmax " + map + "x41",
       [&](Graph& g) {
@@ -812,7 +816,8 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
     std::printf("%-48s %9.3f %9.1f %7.0f%% %7.0f%%", c.what.c_str(), ms, gbps,
                 100 * gbps / copy_gbps, peak.gbps > 0 ? 100 * gbps / peak.gbps : 0.0);
     if (c.exps + c.silus > 0) {
-      // floor: the exponentials' time alone; reach: the share of the copy bandwidth a kernel
+      // floor: the exponentials' time alone, all at full vector width (the kernels' float4 and
+      // scalar tails cost more: a lower bound); reach: the share of the copy bandwidth a kernel
       // bound by them would have.
       const double floor_ms = (c.exps * exp_ns + c.silus * silu_ns) * 1e-6;
       const double copy_ms = c.bytes / copy_gbps * 1e-6;

@@ -12,7 +12,8 @@ FileLock::FileLock(const std::string& path) : FileLock(path, true) {}
 
 FileLock::FileLock(const std::string& path, bool wait) {
   const std::string lock_path = path + ".lock";
-  const int fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  // Read-only is enough for flock: a lock file another user created (0644) still opens.
+  const int fd = ::open(lock_path.c_str(), O_RDONLY | O_CREAT | O_CLOEXEC, 0644);
   if (fd < 0) return;
   int rc;
   do rc = ::flock(fd, LOCK_EX | (wait ? 0 : LOCK_NB));

@@ -2,7 +2,9 @@
 // cache): each reads the file, merges its own figures and writes it back, and without the lock
 // two such read-merge-writes could interleave so that the second writer drops what the first
 // wrote. flock(2) on a sibling PATH.lock file, held for the object's lifetime; the lock file is
-// left in place (removing it would race with a process about to lock it).
+// left in place (removing it would race with a process about to lock it). Not reentrant: the
+// lock belongs to the object's open file, so a second FileLock on the same path, in the same
+// process or another, waits for the first (threads are excluded as processes are).
 #pragma once
 
 #include <string>

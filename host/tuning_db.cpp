@@ -160,9 +160,9 @@ void TuningDb::store(const std::string& family, const std::string& key,
   // Read, merge and write under the cache's lock: another process tuning the same device then
   // has its entries read before these are written, never overwritten by them.
   std::optional<FileLock> file_lock;
+  std::error_code dir_error;
   if (!path_.empty()) {
-    std::error_code ec;
-    fs::create_directories(fs::path(path_).parent_path(), ec);
+    fs::create_directories(fs::path(path_).parent_path(), dir_error);
     file_lock.emplace(path_);
   }
   nlohmann::json merged = load_file();
@@ -173,7 +173,7 @@ void TuningDb::store(const std::string& family, const std::string& key,
   entries_ = merged;
   if (path_.empty()) return;
   try {
-    fs::create_directories(fs::path(path_).parent_path());
+    if (dir_error) throw Error(fs::path(path_).parent_path().string() + ": " + dir_error.message());
     const nlohmann::json doc = {
         {"device", device_key_}, {"hardware", hardware_}, {"entries", entries_}};
     // pid in the temporary's name: processes sharing the cache never write the same file.

@@ -3,8 +3,9 @@
 // and the soft-argmax take them) or SiLUs (silu16, as the InstanceNorm + SiLU apply) of values
 // loaded from a 4 KiB block that stays in the first-level cache, summed: the same load,
 // subtraction and sum per vector as in those kernels, and nothing else. Each work-item does
-// iters x 64 float16 of them. A separate family from kernels/peak.cl, whose source is part of
-// the peak cache's key.
+// iters x 64 float16 of them; the shift by i 1e-6 makes each pass's values new, so that no
+// compiler evaluates the exponentials once for all passes. A separate family from
+// kernels/peak.cl, whose source is part of the peak cache's key.
 #ifndef FLOOR_FN
 #define FLOOR_FN exp16_poly
 #endif

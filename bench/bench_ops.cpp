@@ -87,6 +87,9 @@ Options:
   --stride S        conv3x3: stride 1 (default) or 2 (pad 1 either way)
   --conv-px LIST    conv3x3: the direct kernel at each of these pixel blockings (2, 3, 4, 6, 8
                     output pixels a work-item, e.g. 2,3,4), timed interleaved
+  --wino-runs LIST  conv3x3 with --winograd: one Winograd path for each of these counts of
+                    runs of tiles sharing one pass over the transformed weights (1 to 16, e.g.
+                    1,2,3,4; default: the device's rule, ops::winograd_run_group), interleaved
 )";
 
 double median(std::vector<double> v) {
@@ -102,6 +105,7 @@ struct Options {
   int winograd = 0;                     // conv3x3: also time Winograd F(m x m, 3x3)
   int stride = 1;                       // conv3x3: the stride (2: direct only)
   std::vector<int> conv_px;             // conv3x3: direct kernel at each of these pixel blockings
+  std::vector<int> wino_groups;         // conv3x3 --winograd: runs a pass over U, one path each
   int attn_queries = 0, attn_keys = 0;  // CPU attention blocking override (0: the device's)
   ops::Act act = ops::Act::None;        // gemm: the activation of the epilogue (--act)
 };
@@ -247,9 +251,15 @@ void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, co
   std::vector<std::pair<int, int>> variants;
   if (o.conv_px.empty()) variants.push_back({0, 0});
   for (int px : o.conv_px) variants.push_back({0, px});
-  if (o.winograd) variants.push_back({o.winograd, 0});
+  std::vector<int> groups;  // Winograd runs per pass over U, one variant each (0: the rule)
+  if (o.winograd) {
+    groups = o.wino_groups.empty() ? std::vector<int>{0} : o.wino_groups;
+    for (size_t i = 0; i < groups.size(); ++i) variants.push_back({o.winograd, int(i)});
+  }
   for (const auto& [m, px] : variants) {
-    Path p{m    ? "winograd F(" + std::to_string(m) + ",3)"
+    const int group = m ? groups[px] : 0;
+    Path p{m ? "winograd F(" + std::to_string(m) + ",3)" +
+                   (group ? " runs " + std::to_string(group) : std::string())
            : px ? "direct px " + std::to_string(px)
                 : "direct",
            std::make_unique<Graph>(dev),
@@ -258,7 +268,8 @@ void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, co
     apply_style(*p.g, o);
     Tuning t = p.g->tuning();
     t.conv_winograd = m;
-    if (px) {
+    t.winograd_run_group = group;
+    if (px && !m) {
       for (int& v : t.conv_cpu_pixels) v = px;
       t.conv_cpu_pixels_forced = true;
     }
@@ -926,6 +937,13 @@ int main(int argc, char** argv) {
           if (px != 2 && px != 3 && px != 4 && px != 6 && px != 8)
             throw Error("--conv-px: pixels a work-item are 2, 3, 4, 6 or 8, not '" + v + "'");
           o.conv_px.push_back(px);
+        }
+      } else if (a == "--wino-runs") {
+        std::stringstream list(value());
+        for (std::string v; std::getline(list, v, ',');) {
+          const int n = to_int(v);
+          if (n < 1 || n > 16) throw Error("--wino-runs: runs a pass are 1 to 16, not '" + v + "'");
+          o.wino_groups.push_back(n);
         }
       } else if (a == "--winograd") {
         o.winograd = to_int(value());

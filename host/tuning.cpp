@@ -51,7 +51,8 @@ Tuning Tuning::for_device(const DeviceInfo& info) {
   const bool cpu = info.device_class == DeviceClass::CPU || !info.local_mem_is_dedicated;
   t.gemm = t.conv = t.attention = cpu ? KernelStyle::CPU : KernelStyle::Tiled;
   t.native_float_width = static_cast<int>(info.native_float_width);
-  if (info.device_class == DeviceClass::CPU) t.gemm_row_chunk_bytes = host_l2_bytes() / 2;
+  if (info.device_class == DeviceClass::CPU)
+    t.gemm_row_chunk_bytes = t.winograd_group_bytes = host_l2_bytes() / 2;
   if (cpu && info.native_float_width < 16) {
     // 16 registers, a float16 is two: the convolutions take one vector of channels
     // (ops::conv2d_vectors) x 6 pixels, 12 accumulator registers as the GEMM's 6 x 16. The
@@ -131,7 +132,11 @@ std::vector<GemmTile> Tuning::gemm_cpu_candidates() const {
   if (native_float_width >= 16)
     return {{8, 2}, {12, 2}, {6, 2}, {4, 2},  {8, 3}, {6, 3},
             {4, 3}, {6, 4},  {4, 4}, {12, 1}, {8, 1}};
-  return {{6, 1}, {4, 1}, {5, 1}, {3, 2}, {2, 2}};
+  // 1 x 48: one row of A streamed in order, each broadcast feeding six FMAs. Only 6
+  // accumulators (the FMA latency times its pipes wants 8), yet for the pixel-sized GEMMs with
+  // 48 columns, whose A (tens of MB) streams once from memory, it beat 6 x 16 by a third on Zen 3
+  // (32640 x 48 x 144: 4.6 against 7.1 ms, bench/RESULTS.md 2026-12-24).
+  return {{6, 1}, {4, 1}, {5, 1}, {3, 2}, {2, 2}, {1, 3}};
 }
 
 std::vector<int> Tuning::conv_cpu_pixel_candidates(int vectors) const {
@@ -255,6 +260,12 @@ std::string Tuning::describe() const {
     s << " winograd=F(" << conv_winograd << ",3)";
   else if (conv_winograd < 0 && conv == KernelStyle::CPU)
     s << " winograd=(tuned or direct)";
+  if (conv_winograd != 0 && conv == KernelStyle::CPU) {
+    if (winograd_run_group > 0)
+      s << "(runs of tiles " << winograd_run_group << " a pass)";
+    else if (winograd_group_bytes > 0)
+      s << "(runs of tiles a pass: their scratch within " << winograd_group_bytes / 1024 << " KiB)";
+  }
   s << " attention=" << style_name(attention);
   if (attention == KernelStyle::CPU) {
     if (attn_cpu_queries > 0 && attn_cpu_key_vectors > 0)

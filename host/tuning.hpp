@@ -67,6 +67,13 @@ struct Tuning {
   // bandwidth against its FMA throughput.
   // -1: chosen per device (ops::conv3x3_winograd_choice: measured direct vs Winograd).
   int conv_winograd = -1;
+  // Winograd: runs of tiles that share one pass over the transformed weights U (kernels/
+  // winograd.cl's RG), as many as have their scratch within winograd_group_bytes (ops::
+  // winograd_run_group). Tuning::for_device sets half the host's L2 for CPU devices, as for
+  // gemm_row_chunk_bytes; 0: one run a pass. winograd_run_group forces a count (tests,
+  // benchmarks); 0: that rule.
+  size_t winograd_group_bytes = 0;
+  int winograd_run_group = 0;
   // Attention: queries per work-group (tiled) and key block length.
   KernelStyle attention = KernelStyle::CPU;
   int attn_block_q = 32, attn_block_k = 32;

@@ -34,6 +34,11 @@
 #ifndef WM
 #define WM 4
 #endif
+// Runs of tiles that share one pass over U (ops::winograd_run_group): a slice of U, one channel
+// block and one xi, is read from memory once for RG runs and from L1 for the others.
+#ifndef RG
+#define RG 1
+#endif
 
 #if WM == 6
 #define ALPHA 8
@@ -219,7 +224,8 @@ inline float16 load_ch(__global const store_t* p, int nc) {
   WIF0(M_(0)) WIF1(M_(1)) WIF2(M_(2)) WIF3(M_(3)) WIF4(M_(4)) WIF5(M_(5)) WIF6(M_(6)) WIF7(M_(7))
 
 // Global size (work-items along a tile row, tile rows, N); local size (1, 1, 1). Each work-item
-// takes `bpw` consecutive runs of RM tiles. scratch: A2*C16*RM + A2*RM*CN floats.
+// takes `bpw` consecutive runs of RM tiles, RG at a time. scratch: RG * (A2*C16*RM + A2*RM*CN)
+// floats.
 __kernel void winograd_cpu(int N, int H, int W, int Cin, int Cout, int tiles_x, int bpw,
                            __global const store_t* X, int x_off, int ldx, __global const float* U,
                            __global const store_t* bias, __global const store_t* R, int r_off,
@@ -231,49 +237,58 @@ __kernel void winograd_cpu(int N, int H, int W, int Cin, int Cout, int tiles_x, 
   const int runs = (tiles_x + RM - 1) / RM;
   const int run0 = get_global_id(0) * bpw;
   const int run1 = min(run0 + bpw, runs);
-  __local float* vs = scratch;                          // V[xi][C16/16][RM][16]
-  __local float* ms = scratch + (size_t)A2 * C16 * RM;  // M[xi][RM][CN]
+  const size_t v_floats = (size_t)A2 * C16 * RM, m_floats = (size_t)A2 * RM * CN;
+  __local float* vs0 = scratch;                          // per run: V[xi][C16/16][RM][16]
+  __local float* ms0 = scratch + (size_t)RG * v_floats;  // per run: M[xi][RM][CN]
   const int iy0 = ty * WM - 1;
-  for (int run = run0; run < run1; ++run) {
-    // 1. Input transform: per tile of the run and 16 input channels, B^T d B.
-    for (int r = 0; r < RM; ++r) {
-      const int ix0 = (run * RM + r) * WM - 1;
-      for (int c = 0; c < C16; c += 16) {
-        const int nc = Cin - c;
-        float16 tmp[A2];  // rows transformed
-        for (int i = 0; i < ALPHA; ++i) {
-          const int iy = iy0 + i;
+  for (int run0g = run0; run0g < run1; run0g += RG) {
+    const int ng = min(RG, run1 - run0g);  // runs in this group
+    // 1. Input transform: per tile of the group's runs and 16 input channels, B^T d B.
+    for (int g = 0; g < ng; ++g) {
+      const int run = run0g + g;
+      __local float* vs = vs0 + g * v_floats;
+      for (int r = 0; r < RM; ++r) {
+        const int ix0 = (run * RM + r) * WM - 1;
+        for (int c = 0; c < C16; c += 16) {
+          const int nc = Cin - c;
+          float16 tmp[A2];  // rows transformed
+          for (int i = 0; i < ALPHA; ++i) {
+            const int iy = iy0 + i;
 #define DZ(j) float16 d##j = (float16)(0.0f);
-          FOR_A(DZ)
+            FOR_A(DZ)
 #undef DZ
-          if (iy >= 0 && iy < H) {
-            __global const store_t* row = X + x_off + (size_t)(n * H + iy) * W * ldx + c;
+            if (iy >= 0 && iy < H) {
+              __global const store_t* row = X + x_off + (size_t)(n * H + iy) * W * ldx + c;
 #define DL(j) \
   if (ix0 + j >= 0 && ix0 + j < W) d##j = load_ch(row + (size_t)(ix0 + j) * ldx, nc);
-            FOR_A(DL)
+              FOR_A(DL)
 #undef DL
-          }
-          APPLY(BT1D, LIST_A(d))
+            }
+            APPLY(BT1D, LIST_A(d))
 #define DS(j) tmp[i * ALPHA + j] = d##j;
-          FOR_A(DS)
+            FOR_A(DS)
 #undef DS
-        }
-        for (int j = 0; j < ALPHA; ++j) {
+          }
+          for (int j = 0; j < ALPHA; ++j) {
 #define DG(i) float16 e##i = tmp[i * ALPHA + j];
-          FOR_A(DG)
+            FOR_A(DG)
 #undef DG
-          APPLY(BT1D, LIST_A(e))
+            APPLY(BT1D, LIST_A(e))
 #define DV(i) vstore16(e##i, 0, vs + ((size_t)((i * ALPHA + j) * C16 + c) * RM + r * 16));
-          FOR_A(DV)
+            FOR_A(DV)
 #undef DV
+          }
         }
       }
     }
     for (int cb = 0; cb < cblocks; ++cb) {
-      // 2. Per xi: [RM tiles x C16] x [C16 x CN] in named accumulators.
+      // 2. Per xi and run of the group: [RM tiles x C16] x [C16 x CN] in named accumulators.
       for (int xi = 0; xi < A2; ++xi) {
-        __global const float* up = U + (size_t)(cb * A2 + xi) * C16 * CN;
-        __local const float* vp = vs + (size_t)xi * C16 * RM;
+        __global const float* u_xi = U + (size_t)(cb * A2 + xi) * C16 * CN;
+        for (int g = 0; g < ng; ++g) {
+          __global const float* up = u_xi;
+          __local const float* vp = vs0 + g * v_floats + (size_t)xi * C16 * RM;
+          __local float* ms = ms0 + g * m_floats;
 #if NV == 1
 #define ACC_DECL(r) float16 p0_##r = (float16)(0.0f);
 #define ACC_STEP(r)                               \
@@ -309,63 +324,69 @@ __kernel void winograd_cpu(int N, int H, int W, int Cin, int Cout, int tiles_x, 
 #else
 #error "NV must be 1, 2 or 3"
 #endif
-        FOR_RM(ACC_DECL)
-        for (int c = 0; c < C16; c += 16) {
-          for (int kk = 0; kk < 16; ++kk) {
-            const float16 b0 = vload16(0, up);
+          FOR_RM(ACC_DECL)
+          for (int c = 0; c < C16; c += 16) {
+            for (int kk = 0; kk < 16; ++kk) {
+              const float16 b0 = vload16(0, up);
 #if NV > 1
-            const float16 b1 = vload16(0, up + 16);
+              const float16 b1 = vload16(0, up + 16);
 #endif
 #if NV > 2
-            const float16 b2 = vload16(0, up + 32);
+              const float16 b2 = vload16(0, up + 32);
 #endif
-            up += CN;
-            FOR_RM(ACC_STEP)
+              up += CN;
+              FOR_RM(ACC_STEP)
+            }
+            vp += RM * 16;
           }
-          vp += RM * 16;
-        }
-        FOR_RM(ACC_STORE)
+          FOR_RM(ACC_STORE)
 #undef ACC_DECL
 #undef ACC_STEP
 #undef ACC_STORE
+        }
       }
-      // 3. Output transform A^T M A and the epilogue, per tile and 16 output channels.
-      for (int r = 0; r < RM; ++r) {
-        const int tx = run * RM + r;
-        if (tx >= tiles_x) break;
-        const int ox0 = tx * WM;
-        for (int v = 0; v < NV; ++v) {
-          const int c = cb * CN + v * 16;
-          if (c >= Cout) break;
-          float16 tmp[ALPHA * WM];  // rows reduced to WM columns
-          for (int a = 0; a < ALPHA; ++a) {
+      // 3. Output transform A^T M A and the epilogue, per tile of the group and 16 output
+      // channels.
+      for (int g = 0; g < ng; ++g) {
+        const int run = run0g + g;
+        __local const float* ms = ms0 + g * m_floats;
+        for (int r = 0; r < RM; ++r) {
+          const int tx = run * RM + r;
+          if (tx >= tiles_x) break;
+          const int ox0 = tx * WM;
+          for (int v = 0; v < NV; ++v) {
+            const int c = cb * CN + v * 16;
+            if (c >= Cout) break;
+            float16 tmp[ALPHA * WM];  // rows reduced to WM columns
+            for (int a = 0; a < ALPHA; ++a) {
 #define MG(b) const float16 m##b = vload16(0, ms + ((a * ALPHA + b) * RM + r) * CN + v * 16);
-            FOR_A(MG)
+              FOR_A(MG)
 #undef MG
 #define YD(j) float16 y##j;
-            FOR_M(YD)
+              FOR_M(YD)
 #undef YD
-            APPLY(AT1D, LIST_A(m), LIST_M(y))
+              APPLY(AT1D, LIST_A(m), LIST_M(y))
 #define YS(j) tmp[a * WM + j] = y##j;
-            FOR_M(YS)
+              FOR_M(YS)
 #undef YS
-          }
-          for (int j = 0; j < WM; ++j) {
-            const int ox = ox0 + j;
-            if (ox >= W) break;
+            }
+            for (int j = 0; j < WM; ++j) {
+              const int ox = ox0 + j;
+              if (ox >= W) break;
 #define MG(a) const float16 m##a = tmp[a * WM + j];
-            FOR_A(MG)
+              FOR_A(MG)
 #undef MG
 #define YD(i) float16 y##i;
-            FOR_M(YD)
+              FOR_M(YD)
 #undef YD
-            APPLY(AT1D, LIST_A(m), LIST_M(y))
+              APPLY(AT1D, LIST_A(m), LIST_M(y))
 #define YST(i)                                                                            \
   if (ty * WM + i < H)                                                                    \
     store_epilogue16(y##i, c, (size_t)(n * H + ty * WM + i) * W + ox, Cout, bias, 0, R, r_off, \
                      ldr, Y, y_off, ldy);
-            FOR_M(YST)
+              FOR_M(YST)
 #undef YST
+            }
           }
         }
       }

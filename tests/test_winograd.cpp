@@ -22,6 +22,7 @@
 // 2.6x and stayed within 53 % of their unchanged tolerances; with WAFT_WINOGRAD=6 (2026-12-18,
 // tiny-s and tiny-a) within 61 % (direct: 22 %, F(4,3): 35 %), a median 1.17x F(4,3)'s.
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 
 #include "host/ops/conv2d.hpp"
@@ -83,12 +84,14 @@ double tolerance(int cin, int m) {
 }
 
 // m: 0 = the direct conv2d_cpu (for the error ratio in the messages), else F(m x m, 3x3).
-// narrow: the AVX2 micro-kernel (6 tiles x 16 channels).
-test::Diff run_case(const Case& c, int m, bool narrow) {
+// narrow: the AVX2 micro-kernel (6 tiles x 16 channels). group: runs a pass over U forced
+// (Tuning::winograd_run_group), 0: the device's rule.
+test::Diff run_case(const Case& c, int m, bool narrow, int group = 0) {
   Graph g(test::device(), test::graph_options());
   Tuning t = g.tuning();
   t.conv = KernelStyle::CPU;
   t.conv_winograd = m;
+  t.winograd_run_group = group;
   if (narrow) t.native_float_width = 8;
   g.set_tuning(t);
   const int cx = c.cin + c.x_extra, co = c.cout + c.out_extra;
@@ -118,6 +121,17 @@ test::Diff run_case(const Case& c, int m, bool narrow) {
   ops::conv2d_into(g, "conv", x, c.x_off, w, 1, 1, out, c.out_off, e);
   // The dispatch must have taken the path under test.
   REQUIRE(g.nodes().back().kernel == (m ? "winograd_cpu" : "conv2d_cpu"));
+  if (m && group) {
+    // The group asked for, or fewer where the row has fewer runs or the local memory holds
+    // fewer; at m = 2 (10 runs of 24 KiB of scratch) all of it on PoCL's 512 KiB.
+    const std::string& o = g.nodes().back().options;
+    const size_t at = o.find(" -DRG=");
+    REQUIRE(at != std::string::npos);
+    const int rg = std::atoi(o.c_str() + at + 6);
+    CHECK(rg >= 1);
+    CHECK(rg <= group);
+    if (m == 2 && c.w == 100 && g.device().info().local_mem_bytes >= 512 * 1024) CHECK(rg == group);
+  }
   test::run_graph(g, in);
 
   const auto acc = conv3x3_ref(xv, c.n, c.h, c.w, cx, c.x_off, wv, c.cin, c.cout);
@@ -138,7 +152,8 @@ test::Diff run_case(const Case& c, int m, bool narrow) {
                              : c.res == Res::InPlace ? " res-in-place"
                                                      : "") +
                             (c.act != ops::Act::None ? " act" + std::to_string(int(c.act)) : "") +
-                            (c.x_extra || c.out_extra ? " slices" : "");
+                            (c.x_extra || c.out_extra ? " slices" : "") +
+                            (group ? " runs a pass " + std::to_string(group) : "");
   return test::check_close(g.read(out), ref, tolerance(c.cin, m ? m : 2), 1e-5, label);
 }
 
@@ -177,6 +192,36 @@ TEST_CASE(
     // allowed, runs of 3).
     run_case({1, 5, 28, 448, 48, false, Res::None, ops::Act::Silu}, m, false);
   }
+}
+
+TEST_CASE("winograd: runs grouped over one pass of U, the last group of a work-item partial") {
+  // 100 columns: 50 tiles at m = 2, in 10 runs of 5 on AVX2's 6 rows (9 of 6 on AVX-512's 8);
+  // 17 at m = 6, 3 runs of 6 on either. Each work-item takes at least a group (ops::
+  // winograd_conv3x3_into), so groups leave partial ones behind: 10 runs in 3s (4 work-items,
+  // the last with 1 run) and 4s (3, the last with 2); 3 runs in 4s (one group of 3).
+  // (m = 4 shares the code paths; each variant is a program to build.)
+  for (int m : {2, 6})
+    for (bool narrow : {false, true})
+      for (int group : {3, 4}) {
+        run_case({1, 7, 100, 48, 48, true, Res::Separate}, m, narrow, group);
+        if (group == 3)
+          run_case({2, 5, 100, 20, 33, true, Res::None, ops::Act::Gelu}, m, narrow, 3);
+      }
+}
+
+TEST_CASE("winograd: runs a pass over U, forced or as half the L2 holds") {
+  Tuning t;
+  t.winograd_group_bytes = 256 * 1024;
+  const size_t run = 80 * 1024, budget = 512 * 1024;        // F(6x6), 48 channels, runs of 5 tiles
+  CHECK(ops::winograd_run_group(t, run, budget, 16) == 3);  // 240 KiB of the 256
+  CHECK(ops::winograd_run_group(t, run, budget, 2) == 2);   // no more than the row's runs
+  CHECK(ops::winograd_run_group(t, 300 * 1024, budget, 16) == 1);
+  t.winograd_group_bytes = 0;  // GPUs: one run a pass
+  CHECK(ops::winograd_run_group(t, run, budget, 16) == 1);
+  t.winograd_run_group = 5;  // forced, within the local memory: 400 of 512 KiB
+  CHECK(ops::winograd_run_group(t, run, budget, 16) == 5);
+  t.winograd_run_group = 8;  // 640 KiB would not fit: as many as do
+  CHECK(ops::winograd_run_group(t, run, budget, 16) == 6);
 }
 
 TEST_CASE("winograd: error against the direct kernel on a ResNet-block shape") {

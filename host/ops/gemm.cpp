@@ -11,8 +11,10 @@ namespace waft::ops {
 namespace {
 
 // Shapes below this many multiply-adds per output row (n * k) keep the heuristic: they cost
-// little in the network, and the tests' many small shapes stay deterministic.
-constexpr long kTuneMinColumnsTimesDepth = 4096;
+// little in the network, and the tests' many small shapes stay deterministic. 48 x 48 is in:
+// the DPT heads' pixel-sized 48 -> 48 projections (out_conv, init.fc1) take 45-70 ms of
+// DAv2S-4 at 272x480.
+constexpr long kTuneMinColumnsTimesDepth = 48 * 48;
 
 std::string gemm_key(int n, int k) {
   return "n=" + std::to_string(n) + " k=" + std::to_string(k);

@@ -77,6 +77,21 @@ int winograd_run_tiles(int tiles_x, int max_rows) {
   return best;
 }
 
+int winograd_run_group(const Tuning& t, size_t run_scratch, size_t budget, int runs) {
+  // Each run's GEMM reads all of U, (cout / CN) x alpha2 slices of C16 x CN floats; grouped,
+  // a slice is read from memory once for the group and from L1 for the others. U outgrows L2
+  // at F(6x6) already for 48 -> 48 channels (590 KiB, Zen 3: 512 KiB), and groups whose V and M
+  // stay within half the L2 keep them there. Zen 3, 48 -> 48 at F(6x6), runs of 5 tiles (80 KiB
+  // of scratch each), 3 interleaved rounds of `waft-bench-ops conv3x3 --wino-runs 1,2,3,4`: 3 a
+  // pass was the fastest at 272x480 (8-10 %), 136x240 (6-9 %) and 68x120 (13-16 %), even at
+  // 34x60; 4 (320 KiB) was slower than 3 everywhere (bench/RESULTS.md, 2026-12-24).
+  int rg = t.winograd_run_group;
+  if (rg <= 0)
+    rg = run_scratch > 0 ? int(std::min<size_t>(t.winograd_group_bytes / run_scratch, 64)) : 1;
+  while (rg > 1 && size_t(rg) * run_scratch > budget) --rg;
+  return std::clamp(rg, 1, std::max(runs, 1));
+}
+
 int winograd_alpha2(int m) {
   if (!winograd_size_valid(m))
     throw Error("winograd: F(m x m, 3x3) needs m = " + winograd_sizes_text() + ", got " +
@@ -190,11 +205,14 @@ void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_
   const int tiles_x = ceil_div(xs.w, m), tiles_y = ceil_div(xs.h, m);
   rm = winograd_run_tiles(tiles_x, rm);
   const int runs = ceil_div(tiles_x, rm);
+  const size_t run_scratch = scratch_bytes(a2, Cin, rm, cn);
+  const int rg = winograd_run_group(g.tuning(), run_scratch, budget, runs);
   // Work-groups of one work-item (their scratch is private and stays cached), each taking
   // several runs of a tile row so that PoCL's per-group cost is spread: about 128 work-items
-  // in all, the runs of a row split evenly between its work-items.
+  // in all, the runs of a row split evenly between its work-items, at least a group of runs
+  // each.
   const int total_runs = runs * tiles_y * xs.n;
-  const int per_item = std::clamp(total_runs / 128, 1, runs);
+  const int per_item = std::clamp(std::max(total_runs / 128, rg), 1, runs);
   const int items_x = ceil_div(runs, per_item);
   const int bpw = ceil_div(runs, items_x);
 
@@ -206,7 +224,7 @@ void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_
                  " -DHAS_RES=" + std::to_string(e.residual != kNoTensor) +
                  " -DACT=" + std::to_string(static_cast<int>(e.act)) +
                  " -DNV=" + std::to_string(nv) + " -DRM=" + std::to_string(rm) +
-                 " -DWM=" + std::to_string(m);
+                 " -DWM=" + std::to_string(m) + " -DRG=" + std::to_string(rg);
   const TensorId dummy = x;  // a valid buffer for operands the variant never reads
   const bool in_place = e.residual == out;
   node.args = {Arg::integer(xs.n),
@@ -227,7 +245,7 @@ void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_
                in_place ? Arg::inout(out) : Arg::out(out),
                Arg::integer(out_offset),
                Arg::integer(os.c),
-               Arg::local(scratch_bytes(a2, Cin, rm, cn))};
+               Arg::local(rg * run_scratch)};
   node.local = {1, 1, 1};
   node.global = {size_t(items_x), size_t(tiles_y), size_t(xs.n)};
   // Counted as the direct convolution's arithmetic, so that GFLOP/s compare with conv2d's.

@@ -16,6 +16,7 @@
 #include "host/atomic_file.hpp"
 #include "host/device.hpp"
 #include "host/file_lock.hpp"
+#include "host/graph.hpp"
 #include "host/kernel_source.hpp"
 
 namespace waft {

@@ -6,11 +6,12 @@
 #include <cstddef>
 #include <string>
 
-#include "host/graph.hpp"
+#include "host/tensor.hpp"
 
 namespace waft {
 
 class Device;
+class Graph;
 struct DeviceInfo;
 
 struct PeakFigures {

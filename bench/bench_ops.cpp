@@ -89,7 +89,8 @@ Options:
                     output pixels a work-item, e.g. 2,3,4), timed interleaved
   --wino-runs LIST  conv3x3 with --winograd: one Winograd path for each of these counts of
                     runs of tiles sharing one pass over the transformed weights (1 to 16, e.g.
-                    1,2,3,4; default: the device's rule, ops::winograd_run_group), interleaved
+                    1,2,3,4; default: the device's rule, ops::winograd_run_group), interleaved;
+                    the count asked, fewer where a row has fewer runs or the scratch is full
 )";
 
 double median(std::vector<double> v) {
@@ -959,6 +960,8 @@ int main(int argc, char** argv) {
       std::fputs(kUsage, stderr);
       return 2;
     }
+    if (!o.wino_groups.empty() && !o.winograd)
+      throw Error("--wino-runs needs --winograd M (the Winograd paths it splits)");
     if (o.stride != 1 && o.winograd)
       throw Error("--winograd takes stride-1 convolutions only (--stride " +
                   std::to_string(o.stride) + " asked)");

@@ -12,17 +12,20 @@
 // U[((cb*A2 + xi)*C16 + ci)*CN + o % CN] with xi = i*ALPHA + j the transform-domain element,
 // C16 = Cin rounded up to 16 (rows past Cin and columns past Cout are zero).
 //
-// One work-item takes runs of RM horizontally neighbouring tiles of one tile row; for each run:
-//  1. input transform of the RM tiles, all input channels, into V (work-group scratch):
-//     V[xi][ci/16][r][ci%16], so that the GEMM reads the RM rows of one reduction step from RM
-//     neighbouring 64-byte lines;
-//  2. per channel block cb and per xi a register-blocked GEMM (the gemm_cpu micro-kernel: RM
-//     rows x NV *named* float16 accumulators, vload16 rows of U) into M[xi][r][CN];
-//  3. output transform of M with the fused epilogue of conv2d_into.
-// V and M stay in the core's caches (V: A2*C16*RM floats, 55 KiB at m = 4, 48 channels, RM 8,
-// 72 KiB at m = 6, RM 6; M: A2*RM*CN floats), so the transform-domain tensors never go to
-// memory. The scratch is __local memory with work-groups of one work-item: PoCL gives each
-// worker thread its own (ordinary, cached) local buffer and no barriers are needed.
+// One work-item takes runs of RM horizontally neighbouring tiles of one tile row, RG runs at a
+// time (a group; the last one of a work-item may have fewer); for each group:
+//  1. input transform of each run's RM tiles, all input channels, into the run's V (work-group
+//     scratch): V[xi][ci/16][r][ci%16], so that the GEMM reads the RM rows of one reduction
+//     step from RM neighbouring 64-byte lines;
+//  2. per channel block cb and per xi, for each run of the group, a register-blocked GEMM (the
+//     gemm_cpu micro-kernel: RM rows x NV *named* float16 accumulators, vload16 rows of U) into
+//     the run's M[xi][r][CN]: U's slice for (cb, xi) is read once a group;
+//  3. output transform of each run's M with the fused epilogue of conv2d_into.
+// V and M stay in the core's caches (a run's V: A2*C16*RM floats, 55 KiB at m = 4, 48 channels,
+// RM 8, 72 KiB at m = 6, RM 6; its M: A2*RM*CN floats; RG runs' of them), so the
+// transform-domain tensors never go to memory. The scratch is __local memory with work-groups of
+// one work-item: PoCL gives each worker thread its own (ordinary, cached) local buffer and no
+// barriers are needed.
 // The epilogue is chosen at build time: HAS_BIAS, HAS_RES (0/1), ACT (ACT_*).
 
 #ifndef NV
@@ -38,6 +41,9 @@
 // block and one xi, is read from memory once for RG runs and from L1 for the others.
 #ifndef RG
 #define RG 1
+#endif
+#if RG < 1
+#error "RG must be 1 or more"
 #endif
 
 #if WM == 6

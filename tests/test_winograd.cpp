@@ -121,16 +121,27 @@ test::Diff run_case(const Case& c, int m, bool narrow, int group = 0) {
   ops::conv2d_into(g, "conv", x, c.x_off, w, 1, 1, out, c.out_off, e);
   // The dispatch must have taken the path under test.
   REQUIRE(g.nodes().back().kernel == (m ? "winograd_cpu" : "conv2d_cpu"));
-  if (m && group) {
-    // The group asked for, or fewer where the row has fewer runs or the local memory holds
-    // fewer; at m = 2 (10 runs of 24 KiB of scratch) all of it on PoCL's 512 KiB.
-    const std::string& o = g.nodes().back().options;
-    const size_t at = o.find(" -DRG=");
-    REQUIRE(at != std::string::npos);
-    const int rg = std::atoi(o.c_str() + at + 6);
+  if (m) {
+    // The scratch the launcher passes must hold what the kernel indexes: RG runs' V (A2 x C16 x
+    // RM floats) and M (A2 x RM x CN), from the kernel's layout and its build options.
+    const NodeDesc& node = g.nodes().back();
+    const auto option = [&](const std::string& name) {
+      const size_t at = node.options.find(" -D" + name + "=");
+      REQUIRE(at != std::string::npos);
+      return std::atoi(node.options.c_str() + at + 4 + name.size());
+    };
+    const int rg = option("RG"), rm = option("RM"), nv = option("NV");
+    const size_t a2 = size_t(m + 2) * (m + 2), c16 = (c.cin + 15) / 16 * 16;
+    size_t local = 0;
+    for (const Arg& a : node.args)
+      if (a.kind == Arg::Kind::Local) local = a.local_bytes;
+    CHECK(local == sizeof(float) * rg * a2 * rm * (c16 + 16 * nv));
     CHECK(rg >= 1);
-    CHECK(rg <= group);
-    if (m == 2 && c.w == 100 && g.device().info().local_mem_bytes >= 512 * 1024) CHECK(rg == group);
+    // The group asked for, or fewer where the row has fewer runs or the local memory holds
+    // fewer; at m = 2 (runs of at most 8 tiles, 64 KiB at 48 channels) all of it on PoCL's
+    // 512 KiB.
+    if (group) CHECK(rg <= group);
+    if (group && m == 2 && g.device().info().local_mem_bytes >= 512 * 1024) CHECK(rg == group);
   }
   test::run_graph(g, in);
 
@@ -195,33 +206,43 @@ TEST_CASE(
 }
 
 TEST_CASE("winograd: runs grouped over one pass of U, the last group of a work-item partial") {
-  // 100 columns: 50 tiles at m = 2, in 10 runs of 5 on AVX2's 6 rows (9 of 6 on AVX-512's 8);
-  // 17 at m = 6, 3 runs of 6 on either. Each work-item takes at least a group (ops::
-  // winograd_conv3x3_into), so groups leave partial ones behind: 10 runs in 3s (4 work-items,
-  // the last with 1 run) and 4s (3, the last with 2); 3 runs in 4s (one group of 3).
-  // (m = 4 shares the code paths; each variant is a program to build.)
-  for (int m : {2, 6})
-    for (bool narrow : {false, true})
-      for (int group : {3, 4}) {
-        run_case({1, 7, 100, 48, 48, true, Res::Separate}, m, narrow, group);
-        if (group == 3)
-          run_case({2, 5, 100, 20, 33, true, Res::None, ops::Act::Gelu}, m, narrow, 3);
-      }
+  // Each work-item takes at least a group of runs (ops::winograd_conv3x3_into) and the last
+  // run of a row may be partial. On AVX2 (6 tile rows at most):
+  //  - m = 2, 98 columns: 49 tiles in 10 runs of 5, the last with 4. Groups of 3: 4 work-items
+  //    a row with 3, 3, 3 and 1 runs (a group of one, the partial run); groups of 4: 4, 4, 2.
+  //  - m = 6, 17 columns: 17 tiles in 3 runs of 6, the last with 5. Groups of 2: 2 runs, then
+  //    1 (the partial run alone); groups of 3: one group with the partial run last.
+  // AVX-512's runs are longer (m = 2: 9 runs of 6); the checks hold for any split.
+  const Case wide{1, 7, 98, 48, 48, true, Res::Separate};
+  const Case narrow_in_place{1, 5, 17, 20, 33, true, Res::InPlace, ops::Act::Gelu, 0, 0, 4, 2};
+  for (bool narrow : {false, true}) {
+    for (int group : {3, 4}) run_case(wide, 2, narrow, group);
+    for (int group : {2, 3}) run_case({1, 7, 17, 48, 48, true, Res::Separate}, 6, narrow, group);
+    run_case(narrow_in_place, 6, narrow, 2);
+    run_case({2, 5, 98, 20, 33, true, Res::None, ops::Act::Gelu}, 2, narrow, 3);
+  }
 }
 
 TEST_CASE("winograd: runs a pass over U, forced or as half the L2 holds") {
   Tuning t;
   t.winograd_group_bytes = 256 * 1024;
-  const size_t run = 80 * 1024, budget = 512 * 1024;        // F(6x6), 48 channels, runs of 5 tiles
-  CHECK(ops::winograd_run_group(t, run, budget, 16) == 3);  // 240 KiB of the 256
-  CHECK(ops::winograd_run_group(t, run, budget, 2) == 2);   // no more than the row's runs
-  CHECK(ops::winograd_run_group(t, 300 * 1024, budget, 16) == 1);
+  // F(6x6), 48 channels, runs of 5 tiles: 80 KiB of scratch each; 2 compute units.
+  const size_t run = 80 * 1024, budget = 512 * 1024;
+  CHECK(ops::winograd_run_group(t, run, budget, 16, 736, 2) == 3);  // 240 KiB of the 256
+  CHECK(ops::winograd_run_group(t, run, budget, 2, 736, 2) == 2);   // no more than a row's runs
+  CHECK(ops::winograd_run_group(t, 300 * 1024, budget, 16, 736, 2) == 1);
+  // Groups each, at least 4 work-items a compute unit: 12 runs on 2 units allow 1 a group, 48
+  // allow 6 (the L2 share 3); on 16 units 48 allow 1.
+  CHECK(ops::winograd_run_group(t, run, budget, 2, 12, 2) == 1);
+  CHECK(ops::winograd_run_group(t, run, budget, 4, 48, 2) == 3);
+  CHECK(ops::winograd_run_group(t, run, budget, 4, 48, 16) == 1);
   t.winograd_group_bytes = 0;  // GPUs: one run a pass
-  CHECK(ops::winograd_run_group(t, run, budget, 16) == 1);
-  t.winograd_run_group = 5;  // forced, within the local memory: 400 of 512 KiB
-  CHECK(ops::winograd_run_group(t, run, budget, 16) == 5);
-  t.winograd_run_group = 8;  // 640 KiB would not fit: as many as do
-  CHECK(ops::winograd_run_group(t, run, budget, 16) == 6);
+  CHECK(ops::winograd_run_group(t, run, budget, 16, 736, 2) == 1);
+  t.winograd_run_group = 5;  // forced, within the local memory: 400 of 512 KiB, any parallelism
+  CHECK(ops::winograd_run_group(t, run, budget, 16, 12, 16) == 5);
+  t.winograd_run_group = 1 << 30;  // as many as the local memory holds, at once
+  CHECK(ops::winograd_run_group(t, run, budget, 16, 736, 2) == 6);
+  CHECK(ops::winograd_run_group(t, 600 * 1024, budget, 16, 736, 2) == 1);  // not even one fits
 }
 
 TEST_CASE("winograd: error against the direct kernel on a ResNet-block shape") {

@@ -6,10 +6,10 @@ namespace waft::ops {
 
 namespace {
 
-// Scratch (V and M of one run of tiles) a work-item may use, at most the device's local memory
-// (PoCL: 512 KiB). Each run reads all of U, so fewer tiles a run cost U traffic where U is
-// large: 384 -> 384 channels at 34x60 ran 17.1 ms with 8 tiles a run (497 KiB) against 19.8 ms
-// with 4 (a 256 KiB budget); 48 channels need 110 KiB.
+// Scratch (V and M of the runs of tiles of one pass over U) a work-item may use, at most the
+// device's local memory (PoCL: 512 KiB). Each pass reads all of U, so fewer tiles a run cost U
+// traffic where U is large: 384 -> 384 channels at 34x60 ran 17.1 ms with 8 tiles a run (497
+// KiB) against 19.8 ms with 4 (a 256 KiB budget); 48 channels need 110 KiB a run of 6 tiles.
 constexpr size_t kScratchBudget = 512 * 1024;
 
 int c16(int cin) {
@@ -77,19 +77,25 @@ int winograd_run_tiles(int tiles_x, int max_rows) {
   return best;
 }
 
-int winograd_run_group(const Tuning& t, size_t run_scratch, size_t budget, int runs) {
+int winograd_run_group(const Tuning& t, size_t run_scratch, size_t budget, int runs, int total_runs,
+                       int compute_units) {
   // Each run's GEMM reads all of U, (cout / CN) x alpha2 slices of C16 x CN floats; grouped,
   // a slice is read from memory once for the group and from L1 for the others. U outgrows L2
   // at F(6x6) already for 48 -> 48 channels (590 KiB, Zen 3: 512 KiB), and groups whose V and M
   // stay within half the L2 keep them there. Zen 3, 48 -> 48 at F(6x6), runs of 5 tiles (80 KiB
-  // of scratch each), 3 interleaved rounds of `waft-bench-ops conv3x3 --wino-runs 1,2,3,4`: 3 a
-  // pass was the fastest at 272x480 (8-10 %), 136x240 (6-9 %) and 68x120 (13-16 %), even at
-  // 34x60; 4 (320 KiB) was slower than 3 everywhere (bench/RESULTS.md, 2026-12-24).
-  int rg = t.winograd_run_group;
-  if (rg <= 0)
-    rg = run_scratch > 0 ? int(std::min<size_t>(t.winograd_group_bytes / run_scratch, 64)) : 1;
-  while (rg > 1 && size_t(rg) * run_scratch > budget) --rg;
-  return std::clamp(rg, 1, std::max(runs, 1));
+  // of scratch each), RG = 3 against 1, interleaved in one process (`waft-bench-ops conv3x3
+  // --wino-runs 1,3,1,3`): 272x480 3-5 % faster (each work-item's 4 runs in a group of 3 and one
+  // of 1), 136x240 3-12 % (3 runs, or 2, in one group), 68x120 4-11 % (groups of 2); RG = 4
+  // (320 KiB) was slower than 3 at each (bench/RESULTS.md, 2026-12-24).
+  // The launcher gives each work-item at least a group, so the rule's groups shrink where they
+  // would leave fewer than 4 work-items a compute unit (34x60 on 2 cores: one run a pass).
+  size_t rg = t.winograd_run_group > 0 ? size_t(t.winograd_run_group) : 1;
+  if (t.winograd_run_group <= 0 && run_scratch > 0) {
+    rg = std::max<size_t>(1, t.winograd_group_bytes / run_scratch);
+    rg = std::min<size_t>(rg, std::max(1, total_runs / (4 * std::max(compute_units, 1))));
+  }
+  if (run_scratch > 0) rg = std::min(rg, std::max<size_t>(1, budget / run_scratch));
+  return int(std::clamp<size_t>(rg, 1, size_t(std::max(runs, 1))));
 }
 
 int winograd_alpha2(int m) {
@@ -206,12 +212,14 @@ void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_
   rm = winograd_run_tiles(tiles_x, rm);
   const int runs = ceil_div(tiles_x, rm);
   const size_t run_scratch = scratch_bytes(a2, Cin, rm, cn);
-  const int rg = winograd_run_group(g.tuning(), run_scratch, budget, runs);
+  const int total_runs = runs * tiles_y * xs.n;
+  const int rg = winograd_run_group(g.tuning(), run_scratch, budget, runs, total_runs,
+                                    int(g.device().info().compute_units));
   // Work-groups of one work-item (their scratch is private and stays cached), each taking
   // several runs of a tile row so that PoCL's per-group cost is spread: about 128 work-items
-  // in all, the runs of a row split evenly between its work-items, at least a group of runs
-  // each.
-  const int total_runs = runs * tiles_y * xs.n;
+  // in all (fewer where a group of runs each makes fewer), the runs of a row split evenly
+  // between its work-items. A work-item takes its runs RG at a time, the last group with
+  // what is left (e.g. 4 runs with RG = 3: a group of 3, then 1).
   const int per_item = std::clamp(std::max(total_runs / 128, rg), 1, runs);
   const int items_x = ceil_div(runs, per_item);
   const int bpw = ceil_div(runs, items_x);

@@ -18,9 +18,12 @@ namespace waft::ops {
 // row's end.
 int winograd_run_tiles(int tiles_x, int max_rows);
 // Runs of tiles that share one pass over U: the forced count (Tuning::winograd_run_group) or
-// as many as have their scratch (run_scratch bytes each) within Tuning::winograd_group_bytes;
-// at least 1, at most `runs` (a row's) and what the local memory (`budget` bytes) holds.
-int winograd_run_group(const Tuning& t, size_t run_scratch, size_t budget, int runs);
+// as many as have their scratch (run_scratch bytes each) within Tuning::winograd_group_bytes,
+// and no more than leave 4 work-items a compute unit when each takes a group (total_runs in
+// the convolution); at least 1, at most `runs` (a row's) and, where one run fits, what the
+// local memory (`budget` bytes) holds.
+int winograd_run_group(const Tuning& t, size_t run_scratch, size_t budget, int runs, int total_runs,
+                       int compute_units);
 
 // Transform-domain size (m + 2)^2 of F(m x m, 3x3); throws for m other than 2, 4 or 6.
 int winograd_alpha2(int m);

@@ -167,7 +167,7 @@ void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options&
   apply_style(g, o);
   const TensorId x = g.input("x", Shape{1, 1, M, K});
   const auto w = ops::upload_linear(g, "w", std::vector<float>(size_t(N) * K, 0.01f),
-                                    std::vector<float>(N, 0.f), N, K);
+                                    std::vector<float>(N, 0.f), N, K, o.act);
   g.mark_output(ops::linear(g, "gemm", x, w, {o.act}));
   g.compile();
   g.write(x, std::vector<float>(size_t(M) * K, 1.f));
@@ -248,17 +248,21 @@ void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, co
   for (size_t i = 0; i < xv.size(); ++i) xv[i] = float((i * 7919) % 1000) * 1e-3f - 0.5f;
   for (size_t i = 0; i < wv.size(); ++i) wv[i] = (float((i * 104729) % 1000) * 1e-3f - 0.5f) * 0.1f;
   std::vector<Path> paths;
-  // (Winograd m, pixels a work-item; 0: the device's)
-  std::vector<std::pair<int, int>> variants;
-  if (o.conv_px.empty()) variants.push_back({0, 0});
-  for (int px : o.conv_px) variants.push_back({0, px});
-  std::vector<int> groups;  // Winograd runs per pass over U, one variant each (0: the rule)
+  // One path each: the direct kernel (at each --conv-px blocking, else the device's) and the
+  // Winograd kernel (at each --wino-runs count, else the device's rule).
+  struct Variant {
+    int m = 0;      // Winograd F(m x m, 3x3); 0: the direct kernel
+    int px = 0;     // direct: output pixels a work-item (0: the device's)
+    int group = 0;  // Winograd: runs of tiles a pass over U (0: ops::winograd_run_group's rule)
+  };
+  std::vector<Variant> variants;
+  if (o.conv_px.empty()) variants.push_back({});
+  for (int px : o.conv_px) variants.push_back({0, px, 0});
   if (o.winograd) {
-    groups = o.wino_groups.empty() ? std::vector<int>{0} : o.wino_groups;
-    for (size_t i = 0; i < groups.size(); ++i) variants.push_back({o.winograd, int(i)});
+    if (o.wino_groups.empty()) variants.push_back({o.winograd, 0, 0});
+    for (int group : o.wino_groups) variants.push_back({o.winograd, 0, group});
   }
-  for (const auto& [m, px] : variants) {
-    const int group = m ? groups[px] : 0;
+  for (const auto& [m, px, group] : variants) {
     Path p{m ? "winograd F(" + std::to_string(m) + ",3)" +
                    (group ? " runs " + std::to_string(group) : std::string())
            : px ? "direct px " + std::to_string(px)
@@ -851,7 +855,7 @@ int bench_demo(const std::shared_ptr<Device>& dev, int tokens, int width, int re
   const TensorId x = g.input("x", Shape{1, 1, tokens, width});
   const auto fc1 =
       ops::upload_linear(g, "fc1", std::vector<float>(size_t(4) * width * width, 0.01f),
-                         std::vector<float>(4 * width, 0.f), 4 * width, width);
+                         std::vector<float>(4 * width, 0.f), 4 * width, width, ops::Act::Gelu);
   const auto fc2 =
       ops::upload_linear(g, "fc2", std::vector<float>(size_t(4) * width * width, 0.01f),
                          std::vector<float>(width, 0.f), width, 4 * width);

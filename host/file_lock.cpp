@@ -5,6 +5,11 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <filesystem>
+#include <fstream>
+
+#include "host/atomic_file.hpp"
+#include "host/error.hpp"
 
 namespace waft {
 
@@ -28,6 +33,20 @@ FileLock::FileLock(const std::string& path, bool wait) {
 FileLock::~FileLock() {
   // Closing the descriptor releases the lock.
   if (fd_ >= 0) ::close(fd_);
+}
+
+void update_shared_file(const std::string& path, const std::function<std::string()>& merge) {
+  std::error_code dir_error;
+  std::filesystem::create_directories(std::filesystem::path(path).parent_path(), dir_error);
+  const FileLock lock(path);
+  const std::string content = merge();
+  if (dir_error)
+    throw Error(std::filesystem::path(path).parent_path().string() + ": " + dir_error.message());
+  write_atomically(path, "." + std::to_string(::getpid()), [&](const std::string& tmp) {
+    std::ofstream o(tmp);
+    o << content;
+    if (!o) throw Error(tmp + ": cannot write");
+  });
 }
 
 }  // namespace waft

@@ -7,6 +7,7 @@
 // process or another, waits for the first (threads are excluded as processes are).
 #pragma once
 
+#include <functional>
 #include <string>
 
 namespace waft {
@@ -27,5 +28,14 @@ class FileLock {
  private:
   int fd_ = -1;
 };
+
+// The read-merge-write of a cache file shared between processes (the tuning cache, the peak
+// cache), in one place: makes the file's folder, holds the file's FileLock while `merge` reads
+// the file and returns the new content, then puts that content in place atomically (a
+// temporary named with this process's id, so that processes sharing the cache never write the
+// same one). `merge` runs in any case, so that the caller's in-memory state is merged even where
+// the cache cannot be written; the folder or file failing then throws waft::Error naming it
+// (callers treat the cache as best effort).
+void update_shared_file(const std::string& path, const std::function<std::string()>& merge);
 
 }  // namespace waft

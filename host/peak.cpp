@@ -1,7 +1,5 @@
 #include "host/peak.hpp"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <cstdint>
 #include <cstdio>
@@ -13,7 +11,6 @@
 #include <string>
 #include <vector>
 
-#include "host/atomic_file.hpp"
 #include "host/device.hpp"
 #include "host/file_lock.hpp"
 #include "host/graph.hpp"
@@ -226,52 +223,47 @@ PeakFigures store_peak(Device& device, PeakFigures p) {
   p.cache_file = file;
   p.from_cache = false;
   if (file.empty()) return p;
-  // Read, merge and write under the cache's lock: a concurrent process's higher figure is then
-  // read before this one is written, never overwritten by it.
-  std::error_code dir_error;
-  std::filesystem::create_directories(std::filesystem::path(file).parent_path(), dir_error);
-  const FileLock lock(file);
-  if (const auto before = read_peak_file(file)) {
-    // When each figure was measured (copy_measured_utc "" means with the FMA figure).
-    const auto copy_utc = [](const PeakFigures& f) {
-      return f.copy_measured_utc.empty() ? f.measured_utc : f.copy_measured_utc;
-    };
-    const std::string fma_utc = before->gflops > p.gflops ? before->measured_utc : p.measured_utc;
-    const std::string bw_utc = before->gbps > p.gbps ? copy_utc(*before) : copy_utc(p);
-    p.kept_stored_gflops = before->gflops > p.gflops;
-    p.kept_stored_gbps = before->gbps > p.gbps;
-    if (p.kept_stored_gflops) {
-      p.gflops = before->gflops;
-      p.gflops_median = before->gflops_median;
-      p.runs = before->runs;
-    }
-    if (p.kept_stored_gbps) {
-      p.gbps = before->gbps;
-      p.gbps_median = before->gbps_median;
-      p.copy_bytes = before->copy_bytes;
-    }
-    p.measured_utc = fma_utc;
-    p.copy_measured_utc = bw_utc == fma_utc ? std::string() : bw_utc;
-  }
-  const nlohmann::json j = {{"device", device.info().name},
-                            {"driver", device.info().driver_version},
-                            {"compute_units", device.info().compute_units},
-                            {"gflops", p.gflops},
-                            {"gflops_median", p.gflops_median},
-                            {"gbps", p.gbps},
-                            {"gbps_median", p.gbps_median},
-                            {"copy_bytes", p.copy_bytes},
-                            {"runs", p.runs},
-                            {"measured_utc", p.measured_utc},
-                            {"copy_measured_utc", p.copy_measured_utc}};
+  // Read, merged and written under the cache's lock (update_shared_file): a concurrent
+  // process's higher figure is then read before this one is written, never overwritten by it.
   // A cache that cannot be written costs a measurement next time, nothing more.
+  const auto merge = [&] {
+    if (const auto before = read_peak_file(file)) {
+      // When each figure was measured (copy_measured_utc "" means with the FMA figure).
+      const auto copy_utc = [](const PeakFigures& f) {
+        return f.copy_measured_utc.empty() ? f.measured_utc : f.copy_measured_utc;
+      };
+      const std::string fma_utc = before->gflops > p.gflops ? before->measured_utc : p.measured_utc;
+      const std::string bw_utc = before->gbps > p.gbps ? copy_utc(*before) : copy_utc(p);
+      p.kept_stored_gflops = before->gflops > p.gflops;
+      p.kept_stored_gbps = before->gbps > p.gbps;
+      if (p.kept_stored_gflops) {
+        p.gflops = before->gflops;
+        p.gflops_median = before->gflops_median;
+        p.runs = before->runs;
+      }
+      if (p.kept_stored_gbps) {
+        p.gbps = before->gbps;
+        p.gbps_median = before->gbps_median;
+        p.copy_bytes = before->copy_bytes;
+      }
+      p.measured_utc = fma_utc;
+      p.copy_measured_utc = bw_utc == fma_utc ? std::string() : bw_utc;
+    }
+    const nlohmann::json j = {{"device", device.info().name},
+                              {"driver", device.info().driver_version},
+                              {"compute_units", device.info().compute_units},
+                              {"gflops", p.gflops},
+                              {"gflops_median", p.gflops_median},
+                              {"gbps", p.gbps},
+                              {"gbps_median", p.gbps_median},
+                              {"copy_bytes", p.copy_bytes},
+                              {"runs", p.runs},
+                              {"measured_utc", p.measured_utc},
+                              {"copy_measured_utc", p.copy_measured_utc}};
+    return j.dump(1) + "\n";
+  };
   try {
-    if (dir_error) throw Error(file + ": " + dir_error.message());
-    write_atomically(file, std::to_string(::getpid()), [&](const std::string& tmp) {
-      std::ofstream o(tmp);
-      o << j.dump(1) << "\n";
-      if (!o) throw Error(tmp + ": cannot write");
-    });
+    update_shared_file(file, merge);
   } catch (const std::exception&) {
     p.cache_file.clear();
   }

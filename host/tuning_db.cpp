@@ -1,7 +1,5 @@
 #include "host/tuning_db.hpp"
 
-#include <unistd.h>
-
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -10,7 +8,6 @@
 #include <optional>
 #include <set>
 
-#include "host/atomic_file.hpp"
 #include "host/device.hpp"
 #include "host/file_lock.hpp"
 #include "host/kernel_source.hpp"
@@ -155,33 +152,30 @@ std::optional<nlohmann::json> TuningDb::find(const std::string& family, const st
 
 void TuningDb::store(const std::string& family, const std::string& key,
                      const nlohmann::json& value) {
-  std::lock_guard<std::mutex> lock(mutex_);
   const std::string k = family + " " + key;
-  // Read, merge and write under the cache's lock: another process tuning the same device then
-  // has its entries read before these are written, never overwritten by them.
-  std::optional<FileLock> file_lock;
-  std::error_code dir_error;
-  if (!path_.empty()) {
-    fs::create_directories(fs::path(path_).parent_path(), dir_error);
-    file_lock.emplace(path_);
-  }
-  nlohmann::json merged = load_file();
-  for (const auto& [kk, v] : entries_.items())
-    if (!merged.contains(kk)) merged[kk] = v;
-  merged[k] = {{"source", kernel_source_hash(family)}, {"value", value}};
-  measured_here_.insert(k);
-  entries_ = merged;
-  if (path_.empty()) return;
-  try {
-    if (dir_error) throw Error(fs::path(path_).parent_path().string() + ": " + dir_error.message());
+  const nlohmann::json entry = {{"source", kernel_source_hash(family)}, {"value", value}};
+  // The file is read, merged and written under the cache's lock (update_shared_file): another
+  // process tuning the same device then has its entries read before these are written, never
+  // overwritten by them. The lock is taken before this object's mutex, so that find() in other
+  // threads does not wait while another process holds the file.
+  const auto merge = [&] {
+    std::lock_guard<std::mutex> lock(mutex_);
+    nlohmann::json merged = load_file();
+    for (const auto& [kk, v] : entries_.items())
+      if (!merged.contains(kk)) merged[kk] = v;
+    merged[k] = entry;
+    measured_here_.insert(k);
+    entries_ = merged;
     const nlohmann::json doc = {
         {"device", device_key_}, {"hardware", hardware_}, {"entries", entries_}};
-    // pid in the temporary's name: processes sharing the cache never write the same file.
-    write_atomically(path_, "." + std::to_string(::getpid()), [&](const std::string& tmp) {
-      std::ofstream o(tmp);
-      o << doc.dump(1) << "\n";
-      if (!o) throw Error(tmp + ": cannot write");
-    });
+    return doc.dump(1) + "\n";
+  };
+  if (path_.empty()) {
+    merge();
+    return;
+  }
+  try {
+    update_shared_file(path_, merge);
   } catch (const std::exception& e) {
     std::cerr << "waft: cannot save the tuning cache " << path_ << " (" << e.what()
               << "); choices are kept for this process only\n";

@@ -121,18 +121,21 @@ class WaftBuilder {
       throw Error("tensor '" + p + ".weight' has shape " + w.shape_str() + ", expected (" +
                   std::to_string(out) + ", " + std::to_string(in) + "[, 1, 1])");
   }
-  ops::LinearWeights linear_w(const std::string& p, int in, int out, bool bias = true) {
+  // `act`: the activation of the layer's epilogue, which its GEMM tile is chosen for.
+  ops::LinearWeights linear_w(const std::string& p, int in, int out, bool bias = true,
+                              ops::Act act = ops::Act::None) {
     const HostTensor& w = m_.weight(p + ".weight");
     require_linear(p, w, in, out);
-    return ops::upload_linear(g_, p, w.data,
-                              bias ? values(p + ".bias", {out}) : std::vector<float>{}, out, in);
+    return ops::upload_linear(
+        g_, p, w.data, bias ? values(p + ".bias", {out}) : std::vector<float>{}, out, in, act);
   }
   // The linear map `outer` (in_o -> out) after the linear map `inner` (in_i -> n, with bias) on
   // outer's first n input columns, as one map from in_i + in_o - n inputs (two in a row, nothing
   // between): W = [Wo_a Wi | Wo_b], b = bo + Wo_a bi (Wo_a: outer's columns [0, n)), summed in
   // double at load time and uploaded as `name`.
   ops::LinearWeights composed_linear(const std::string& name, const std::string& outer, int in_o,
-                                     int out, const std::string& inner, int in_i, int n) {
+                                     int out, const std::string& inner, int in_i, int n,
+                                     ops::Act act = ops::Act::None) {
     const HostTensor &wo = m_.weight(outer + ".weight"), &wi = m_.weight(inner + ".weight");
     require_linear(outer, wo, in_o, out);
     require_linear(inner, wi, in_i, n);
@@ -163,7 +166,7 @@ class WaftBuilder {
             bv[o] = static_cast<float>(b);
           }
         },
-        true, out, in);
+        true, out, in, act);
   }
   // stride and pad of the convolution the weights are for (0 / -1: not said).
   ops::Conv2dWeights conv_w(const std::string& p, int cin, int cout, int k, bool bias = true,
@@ -201,11 +204,12 @@ class WaftBuilder {
     const int in = g_.shape(x).c;
     const int hid = static_cast<int>(dim0(p + ".fc1.weight"));
     const int outc = static_cast<int>(dim0(p + ".fc2.weight"));
-    const TensorId h = ops::linear(
-        g_, p + ".fc1", x,
-        pre.empty() ? linear_w(p + ".fc1", in, hid)
-                    : composed_linear(p + ".fc1+" + pre, p + ".fc1", in, hid, pre, pre_c, pre_c),
-        {ops::Act::Gelu});
+    const TensorId h =
+        ops::linear(g_, p + ".fc1", x,
+                    pre.empty() ? linear_w(p + ".fc1", in, hid, true, ops::Act::Gelu)
+                                : composed_linear(p + ".fc1+" + pre, p + ".fc1", in, hid, pre,
+                                                  pre_c, pre_c, ops::Act::Gelu),
+                    {ops::Act::Gelu});
     const auto w2 = linear_w(p + ".fc2", hid, outc);
     if (out == kNoTensor) return ops::linear(g_, p + ".fc2", h, w2);
     ops::gemm_into(g_, p + ".fc2", h, 0, w2, out, out_offset);
@@ -250,7 +254,8 @@ class WaftBuilder {
     const TensorId n2 =
         ops::layer_norm(g_, p + ".norm2", x1, ln_w(p + ".norm2", dim), kLayerNormEps);
     const TensorId h =
-        ops::linear(g_, p + ".mlp.fc1", n2, linear_w(p + ".mlp.fc1", dim, hid), {ops::Act::Gelu});
+        ops::linear(g_, p + ".mlp.fc1", n2,
+                    linear_w(p + ".mlp.fc1", dim, hid, true, ops::Act::Gelu), {ops::Act::Gelu});
     ops::GemmEpilogue e2;
     e2.residual = x1;
     if (layer_scale) e2.scale = layer_scale_vector(p + ".ls2.gamma", dim);

@@ -1,8 +1,13 @@
 // kernels/gemm.cl (both variants) against an Eigen reference computed in double.
 #include <Eigen/Dense>
 #include <cmath>
+#include <cstdlib>
+#include <nlohmann/json.hpp>
 
+#include "host/device.hpp"
 #include "host/ops/gemm.hpp"
+#include "host/tuning.hpp"
+#include "host/tuning_db.hpp"
 #include "tests/harness.hpp"
 
 using namespace waft;
@@ -318,4 +323,52 @@ TEST_CASE("gemm: derived weights upload once per pool and compute as the eager u
                            },
                            true, out, in),
                        doctest::Contains("upload_linear 'fc': derived weight"), Error);
+}
+
+TEST_CASE("gemm tuning: a GELU layer takes the tile tuned with its GELU, a bias-only one its own") {
+  // The tuner times each key's GEMM with the key's epilogue (host/ops/gemm.cpp): a 48 x 48 GELU
+  // GEMM and a bias-only one of the same shape are different kernels, so upload_linear must ask
+  // for the choice of the activation the layer applies. Two different tiles are stored under
+  // the two keys in a memory-only database; each upload must take its own.
+  CHECK(ops::gemm_tuning_key(48, 48) == "n=48 k=48");
+  CHECK(ops::gemm_tuning_key(48, 48, ops::Act::Gelu) == "n=48 k=48 gelu");
+  CHECK(ops::gemm_tuning_key(1536, 384, ops::Act::Silu) == "n=1536 k=384 silu");
+  if (tune_mode() == TuneMode::Off) {
+    MESSAGE("WAFT_TUNE=off: the heuristic serves both; nothing to route");
+    return;
+  }
+  const char* old = std::getenv("WAFT_CACHE_DIR");
+  const std::string keep = old ? old : "";
+  ::setenv("WAFT_CACHE_DIR", "off", 1);  // the device's choices in memory only
+  auto dev = std::make_shared<Device>(test::device()->info());
+  if (old)
+    ::setenv("WAFT_CACHE_DIR", keep.c_str(), 1);
+  else
+    ::unsetenv("WAFT_CACHE_DIR");
+  if (dev->tuning().gemm != KernelStyle::CPU) {
+    MESSAGE("the device runs the tiled GEMM: no CPU micro-tile to choose");
+    return;
+  }
+  const Tuning& tu = dev->tuning();
+  const std::vector<GemmTile> tiles = tu.gemm_cpu_candidates();
+  REQUIRE(tiles.size() >= 2);
+  const GemmTile plain = tiles.front(), gelu = tiles.back();
+  REQUIRE_FALSE(plain == gelu);
+  const auto entry = [&](const GemmTile& t, const std::string& key) {
+    return nlohmann::json{{"rows", t.rows},
+                          {"col_vectors", t.col_vectors},
+                          {"heuristic", tu.heuristic_name("gemm", key)}};
+  };
+  const std::string plain_key = ops::gemm_tuning_key(48, 48),
+                    gelu_key = ops::gemm_tuning_key(48, 48, ops::Act::Gelu);
+  dev->tuning_db().store("gemm", plain_key, entry(plain, plain_key));
+  dev->tuning_db().store("gemm", gelu_key, entry(gelu, gelu_key));
+  Graph g(dev);
+  const auto w = test::random_vector(48 * 48, 3), b = test::random_vector(48, 4);
+  const ops::LinearWeights lg = ops::upload_linear(g, "fc_gelu", w, b, 48, 48, ops::Act::Gelu);
+  const ops::LinearWeights lp = ops::upload_linear(g, "fc_plain", w, b, 48, 48);
+  CHECK(lg.tile == gelu);
+  CHECK(lg.panel == 16 * gelu.col_vectors);
+  CHECK(lp.tile == plain);
+  CHECK(lp.panel == 16 * plain.col_vectors);
 }

@@ -16,9 +16,15 @@ namespace {
 // DAv2S-4 at 272x480.
 constexpr long kTuneMinColumnsTimesDepth = 48 * 48;
 
-std::string gemm_key(int n, int k) {
-  return "n=" + std::to_string(n) + " k=" + std::to_string(k);
+}  // namespace
+
+std::string gemm_tuning_key(int n, int k, Act act) {
+  // The bias-only key has no suffix: the committed tables' entries keep serving it.
+  const char* suffix = act == Act::Gelu ? " gelu" : act == Act::Silu ? " silu" : "";
+  return "n=" + std::to_string(n) + " k=" + std::to_string(k) + suffix;
 }
+
+namespace {
 
 // Rows the tuner measures with: pixel-sized GEMMs (small n * k, one row per pixel of a
 // half-resolution map) and token-sized ones (a ViT's 34 x 60 tokens at 544 x 960, a multiple of
@@ -27,9 +33,10 @@ int tune_rows(int n, int k) {
   return long(n) * k <= 16384 ? 32768 : 2040;
 }
 
-// One GEMM with bias and this tile, compiled, its input written: a tuner candidate.
+// One GEMM with bias, the activation `act` and this tile, compiled, its input written: a tuner
+// candidate.
 std::unique_ptr<Graph> gemm_tile_graph(const std::shared_ptr<Device>& dev, int m, int n, int k,
-                                       const GemmTile& t) {
+                                       Act act, const GemmTile& t) {
   auto g = std::make_unique<Graph>(dev);
   Tuning tu = g->tuning();
   tu.gemm_cpu_rows = t.rows;
@@ -40,18 +47,18 @@ std::unique_ptr<Graph> gemm_tile_graph(const std::shared_ptr<Device>& dev, int m
   for (size_t i = 0; i < x.size(); ++i) x[i] = float(int(i * 5 % 11) - 5) * 0.1f;
   for (int i = 0; i < n; ++i) b[i] = 0.01f * i;
   const TensorId xi = g->input("x", Shape{1, 1, m, k});
-  const LinearWeights lw = upload_linear(*g, "tune", w, b, n, k);
-  const TensorId y = linear(*g, "tune", xi, lw);
+  const LinearWeights lw = upload_linear(*g, "tune", w, b, n, k, act);
+  const TensorId y = linear(*g, "tune", xi, lw, {act});
   g->mark_output(y);
   g->compile();
   g->write(xi, x);
   return g;
 }
 
-GemmTile tune_gemm_cpu(Graph& g, int n, int k) {
+GemmTile tune_gemm_cpu(Graph& g, int n, int k, Act act) {
   TuningDb& db = g.device().tuning_db();
   std::lock_guard<std::recursive_mutex> lock(db.measuring());
-  const std::string key = gemm_key(n, k);
+  const std::string key = gemm_tuning_key(n, k, act);
   const Tuning& tu = g.tuning();
   const GemmTile heuristic = tu.gemm_cpu_heuristic(n);
   if (auto v = db.find("gemm", key,
@@ -59,13 +66,18 @@ GemmTile tune_gemm_cpu(Graph& g, int n, int k) {
     return {v->value("rows", 0), v->value("col_vectors", 0)};
   const int m = tune_rows(n, k);
   const auto start = std::chrono::steady_clock::now();
-  std::cerr << "waft: tuning gemm " << m << "x" << n << "x" << k << " on " << g.device().info().name
-            << " (once per device; WAFT_TUNE=off skips) ..." << std::flush;
+  std::cerr << "waft: tuning gemm " << m << "x" << n << "x" << k
+            << (act == Act::Gelu   ? " + GELU"
+                : act == Act::Silu ? " + SiLU"
+                                   : "")
+            << " on " << g.device().info().name << " (once per device; WAFT_TUNE=off skips) ..."
+            << std::flush;
   std::vector<GemmTile> tiles{heuristic};
   for (const GemmTile& c : tu.gemm_cpu_candidates())
     if (!(c == heuristic)) tiles.push_back(c);
   std::vector<std::unique_ptr<Graph>> graphs;
-  for (const GemmTile& t : tiles) graphs.push_back(gemm_tile_graph(g.device_ptr(), m, n, k, t));
+  for (const GemmTile& t : tiles)
+    graphs.push_back(gemm_tile_graph(g.device_ptr(), m, n, k, act, t));
   // At least 3 runs and 30 ms of them each (small shapes are noisy), at most 20.
   std::vector<double> ms = tuner_race_ms(graphs, 3, 20, 30);
   const size_t best = tuner_confirmed_pick(graphs, ms, kTuneMargin);
@@ -86,18 +98,18 @@ GemmTile tune_gemm_cpu(Graph& g, int n, int k) {
 
 }  // namespace
 
-GemmTile gemm_cpu_tile(Graph& g, int n, int k) {
+GemmTile gemm_cpu_tile(Graph& g, int n, int k, Act act) {
   const Tuning& tu = g.tuning();
   if (tu.gemm_cpu_forced().valid()) return tu.gemm_cpu_forced();
   const TuneMode mode = tune_mode();
   if (mode != TuneMode::Off) {
     // Measured against today's heuristic (an entry measured against another is measured again).
-    if (auto v = g.device().tuning_db().find("gemm", gemm_key(n, k),
-                                             tu.heuristic_name("gemm", gemm_key(n, k)))) {
+    const std::string key = gemm_tuning_key(n, k, act);
+    if (auto v = g.device().tuning_db().find("gemm", key, tu.heuristic_name("gemm", key))) {
       const GemmTile t{v->value("rows", 0), v->value("col_vectors", 0)};
       if (t.valid()) return t;
     }
-    if (long(n) * k >= kTuneMinColumnsTimesDepth) return tune_gemm_cpu(g, n, k);
+    if (long(n) * k >= kTuneMinColumnsTimesDepth) return tune_gemm_cpu(g, n, k, act);
   }
   return tu.gemm_cpu_heuristic(n);
 }
@@ -143,12 +155,12 @@ namespace {
 LinearWeights upload_linear_from(Graph& g, const std::string& name,
                                  const std::function<const std::vector<float>&()>& weight,
                                  const std::function<const std::vector<float>&()>& bias,
-                                 bool has_bias, int out, int in) {
+                                 bool has_bias, int out, int in, Act act) {
   LinearWeights lw;
   lw.in = in;
   lw.out = out;
   if (g.tuning().gemm == KernelStyle::CPU) {
-    lw.tile = gemm_cpu_tile(g, out, in);
+    lw.tile = gemm_cpu_tile(g, out, in, act);
     lw.panel = 16 * lw.tile.col_vectors;
     const int panel = lw.panel;
     lw.w = g.constant(
@@ -169,16 +181,16 @@ LinearWeights upload_linear_from(Graph& g, const std::string& name,
 }  // namespace
 
 LinearWeights upload_linear(Graph& g, const std::string& name, const std::vector<float>& w_out_in,
-                            const std::vector<float>& bias, int out, int in) {
+                            const std::vector<float>& bias, int out, int in, Act act) {
   return upload_linear_from(
       g, name, [&]() -> const std::vector<float>& { return w_out_in; },
-      [&]() -> const std::vector<float>& { return bias; }, !bias.empty(), out, in);
+      [&]() -> const std::vector<float>& { return bias; }, !bias.empty(), out, in, act);
 }
 
 LinearWeights upload_linear(
     Graph& g, const std::string& name,
     const std::function<void(std::vector<float>& w_out_in, std::vector<float>& bias)>& make,
-    bool has_bias, int out, int in) {
+    bool has_bias, int out, int in, Act act) {
   std::vector<float> w, b;
   bool made = false;
   auto ensure = [&] {
@@ -200,7 +212,7 @@ LinearWeights upload_linear(
         ensure();
         return b;
       },
-      has_bias, out, in);
+      has_bias, out, in, act);
 }
 
 void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, const LinearWeights& w,

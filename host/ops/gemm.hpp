@@ -36,16 +36,24 @@ struct LinearWeights {
   GemmTile tile;  // the CPU micro-tile the panels were packed for (panel = 16 * col_vectors)
 };
 
-// The CPU micro-tile for a GEMM with n output columns and k inputs on this graph's device: the
-// tuning's forced tile, else the device's stored choice, else (WAFT_TUNE not off, and the shape
-// large enough to matter) measured now among Tuning::gemm_cpu_candidates() and stored, else
-// the heuristic.
-GemmTile gemm_cpu_tile(Graph& g, int n, int k);
+// The CPU micro-tile for a GEMM with n output columns and k inputs whose epilogue applies `act`
+// on this graph's device: the tuning's forced tile, else the device's stored choice, else
+// (WAFT_TUNE not off, and the shape large enough to matter) measured now among
+// Tuning::gemm_cpu_candidates() and stored, else the heuristic. A GELU or SiLU epilogue is
+// measured with its activation, under a key of its own (gemm_tuning_key): at 48 columns and 48
+// inputs the GELU costs about a third of the GEMM, so a tile timed without it is a choice for
+// another kernel.
+GemmTile gemm_cpu_tile(Graph& g, int n, int k, Act act = Act::None);
+
+// The tuning database's key of a CPU GEMM shape: "n=48 k=48", "n=48 k=48 gelu", "... silu".
+std::string gemm_tuning_key(int n, int k, Act act = Act::None);
 
 // Packs (in the layout of the graph's GEMM variant) and uploads as graph constants a
-// PyTorch-layout weight and optional bias.
+// PyTorch-layout weight and optional bias. `act` is the activation the layer's epilogue will
+// apply (GemmEpilogue::act): the CPU micro-tile is chosen for it (gemm_cpu_tile); any epilogue
+// still computes correctly with the weights.
 LinearWeights upload_linear(Graph& g, const std::string& name, const std::vector<float>& w_out_in,
-                            const std::vector<float>& bias, int out, int in);
+                            const std::vector<float>& bias, int out, int in, Act act = Act::None);
 
 // The same for weights derived at load time (two linear layers composed): `make` fills the
 // PyTorch-layout weight [out, in] and the bias (empty: none, which has_bias must say), and is
@@ -53,7 +61,7 @@ LinearWeights upload_linear(Graph& g, const std::string& name, const std::vector
 LinearWeights upload_linear(
     Graph& g, const std::string& name,
     const std::function<void(std::vector<float>& w_out_in, std::vector<float>& bias)>& make,
-    bool has_bias, int out, int in);
+    bool has_bias, int out, int in, Act act = Act::None);
 
 // Where a fused q|k|v projection's keys and values go instead of the output (CPU-style GEMM
 // only; ops::qkv_attention): attention_cpu's per-head layouts (kernels/attention.cl), for

@@ -4,6 +4,7 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
 #include <filesystem>
 #include <fstream>
@@ -36,13 +37,17 @@ FileLock::~FileLock() {
 }
 
 void update_shared_file(const std::string& path, const std::function<std::string()>& merge) {
+  const std::filesystem::path folder = std::filesystem::path(path).parent_path();
   std::error_code dir_error;
-  std::filesystem::create_directories(std::filesystem::path(path).parent_path(), dir_error);
+  if (!folder.empty()) std::filesystem::create_directories(folder, dir_error);
   const FileLock lock(path);
   const std::string content = merge();
-  if (dir_error)
-    throw Error(std::filesystem::path(path).parent_path().string() + ": " + dir_error.message());
-  write_atomically(path, "." + std::to_string(::getpid()), [&](const std::string& tmp) {
+  if (dir_error) throw Error(folder.string() + ": " + dir_error.message());
+  // pid and a counter: neither two processes nor two threads (where the lock could not be
+  // taken) write the same temporary.
+  static std::atomic<unsigned> serial{0};
+  const std::string suffix = "." + std::to_string(::getpid()) + "." + std::to_string(serial++);
+  write_atomically(path, suffix, [&](const std::string& tmp) {
     std::ofstream o(tmp);
     o << content;
     if (!o) throw Error(tmp + ": cannot write");

@@ -5,6 +5,7 @@
 // left in place (removing it would race with a process about to lock it). Not reentrant: the
 // lock belongs to the object's open file, so a second FileLock on the same path, in the same
 // process or another, waits for the first (threads are excluded as processes are).
+// update_shared_file (below) is the read-merge-write that both caches run under it.
 #pragma once
 
 #include <functional>
@@ -35,7 +36,7 @@ class FileLock {
 // temporary named with this process's id, so that processes sharing the cache never write the
 // same one). `merge` runs in any case, so that the caller's in-memory state is merged even where
 // the cache cannot be written; the folder or file failing then throws waft::Error naming it
-// (callers treat the cache as best effort).
+// (callers treat the cache as best effort). What `merge` throws propagates, nothing written.
 void update_shared_file(const std::string& path, const std::function<std::string()>& merge);
 
 }  // namespace waft

@@ -4,7 +4,6 @@
 #include <cstdint>
 #include <cstdio>
 #include <ctime>
-#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -12,6 +11,7 @@
 #include <vector>
 
 #include "host/device.hpp"
+#include "host/error.hpp"
 #include "host/file_lock.hpp"
 #include "host/graph.hpp"
 #include "host/kernel_source.hpp"

@@ -1,7 +1,6 @@
 #include "host/tuning_db.hpp"
 
 #include <cstdio>
-#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <map>
@@ -15,8 +14,6 @@
 #include "host/tuning.hpp"
 
 namespace waft {
-
-namespace fs = std::filesystem;
 
 namespace {
 
@@ -158,6 +155,7 @@ void TuningDb::store(const std::string& family, const std::string& key,
   // process tuning the same device then has its entries read before these are written, never
   // overwritten by them. The lock is taken before this object's mutex, so that find() in other
   // threads does not wait while another process holds the file.
+  // Returns the merged entries (the file's, this object's, the new one).
   const auto merge = [&] {
     std::lock_guard<std::mutex> lock(mutex_);
     nlohmann::json merged = load_file();
@@ -166,16 +164,18 @@ void TuningDb::store(const std::string& family, const std::string& key,
     merged[k] = entry;
     measured_here_.insert(k);
     entries_ = merged;
-    const nlohmann::json doc = {
-        {"device", device_key_}, {"hardware", hardware_}, {"entries", entries_}};
-    return doc.dump(1) + "\n";
+    return merged;
   };
   if (path_.empty()) {
     merge();
     return;
   }
   try {
-    update_shared_file(path_, merge);
+    update_shared_file(path_, [&] {
+      const nlohmann::json doc = {
+          {"device", device_key_}, {"hardware", hardware_}, {"entries", merge()}};
+      return doc.dump(1) + "\n";
+    });
   } catch (const std::exception& e) {
     std::cerr << "waft: cannot save the tuning cache " << path_ << " (" << e.what()
               << "); choices are kept for this process only\n";

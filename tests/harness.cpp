@@ -24,6 +24,18 @@ std::shared_ptr<Device> device() {
   return d;
 }
 
+std::shared_ptr<Device> device_with_memory_tuning() {
+  const char* old = std::getenv("WAFT_CACHE_DIR");
+  const std::string keep = old ? old : "";
+  ::setenv("WAFT_CACHE_DIR", "off", 1);
+  auto dev = std::make_shared<Device>(device()->info());
+  if (old)
+    ::setenv("WAFT_CACHE_DIR", keep.c_str(), 1);
+  else
+    ::unsetenv("WAFT_CACHE_DIR");
+  return dev;
+}
+
 void release_device() {
   device_slot().reset();
 }

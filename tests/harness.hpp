@@ -20,6 +20,10 @@ std::shared_ptr<Device> device();
 // its OpenCL objects are released before exit() rather than by a static destructor: Oclgrind
 // 21.10 corrupts its heap on an OpenCL call made after exit() began (scripts/test_oclgrind.sh).
 void release_device();
+// Another device object for the suite's device whose tuning choices stay in this process's memory
+// (WAFT_CACHE_DIR=off while it opens): a test may store choices there without touching the
+// cache. Its programs are then built without the engine's disk cache (PoCL's still serves).
+std::shared_ptr<Device> device_with_memory_tuning();
 
 // WAFT_TEST_SMALL=1 (set by scripts/test_oclgrind.sh): the GPU simulator runs a work-item about
 // four orders of magnitude slower than PoCL, so the kernel tests keep the cases whose work

@@ -144,7 +144,8 @@ TEST_CASE("file lock: the tuning cache's lookups do not wait while another proce
     ::_exit(0);
   }
   REQUIRE(child.receive() == 'L');
-  // A store in another thread waits for the child's lock ...
+  // A store in another thread waits for the child's lock (300 ms to get there: a writer slower
+  // than that would let a broken store pass, never fail a correct one) ...
   std::thread writer([&] { db.store("gemm", "n=2 k=2", {{"rows", 2}, {"col_vectors", 1}}); });
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   // ... and a lookup meanwhile answers at once.
@@ -152,7 +153,8 @@ TEST_CASE("file lock: the tuning cache's lookups do not wait while another proce
       std::async(std::launch::async, [&] { return db.find("gemm", "n=1 k=1").has_value(); });
   const bool answered = lookup.wait_for(std::chrono::seconds(5)) == std::future_status::ready;
   CHECK(answered);
-  REQUIRE(child.send('r'));  // the child lets go: the store goes on
+  // The child lets go and the store goes on. CHECK, not REQUIRE: the writer must be joined.
+  CHECK(child.send('r'));
   writer.join();
   CHECK(lookup.get());
   CHECK(db.find("gemm", "n=2 k=2").has_value());

@@ -1,7 +1,6 @@
 // kernels/gemm.cl (both variants) against an Eigen reference computed in double.
 #include <Eigen/Dense>
 #include <cmath>
-#include <cstdlib>
 #include <nlohmann/json.hpp>
 
 #include "host/device.hpp"
@@ -337,14 +336,7 @@ TEST_CASE("gemm tuning: a GELU layer takes the tile tuned with its GELU, a bias-
     MESSAGE("WAFT_TUNE=off: the heuristic serves both; nothing to route");
     return;
   }
-  const char* old = std::getenv("WAFT_CACHE_DIR");
-  const std::string keep = old ? old : "";
-  ::setenv("WAFT_CACHE_DIR", "off", 1);  // the device's choices in memory only
-  auto dev = std::make_shared<Device>(test::device()->info());
-  if (old)
-    ::setenv("WAFT_CACHE_DIR", keep.c_str(), 1);
-  else
-    ::unsetenv("WAFT_CACHE_DIR");
+  auto dev = test::device_with_memory_tuning();
   if (dev->tuning().gemm != KernelStyle::CPU) {
     MESSAGE("the device runs the tiled GEMM: no CPU micro-tile to choose");
     return;

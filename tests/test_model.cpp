@@ -5,12 +5,17 @@
 // (checks.json): within kFactor times that distance, plus a floor of kFloor times the
 // reference's largest magnitude (for the values whose float32 distance is not recorded).
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 
 #include "host/image_io.hpp"
 #include "host/npy.hpp"
+#include "host/ops/gemm.hpp"
+#include "host/tuning.hpp"
+#include "host/tuning_db.hpp"
 #include "model/waft.hpp"
 #include "tests/harness.hpp"
 
@@ -204,4 +209,84 @@ TEST_CASE("model: official tiny-a with half storage (Middlebury crops, ../shared
   }
   // The official half run's errors on these crops (numbers only; the crops stay in ../shared).
   check_fixture_half(root, test::data_dir() + "/official-tiny-a-lowp.json");
+}
+
+TEST_CASE("model: every GELU layer's GEMM takes the tile tuned with its GELU") {
+  // model/waft.cpp must name the activation when it uploads a GELU layer's weights (the tile
+  // is chosen there, ops::upload_linear). The tiny-s model's graph is described twice on a
+  // device whose choices stay in memory: first with the heuristics (WAFT_TUNE=off), to list its
+  // CPU GEMMs; then with a stored choice for each GELU GEMM's key that is not the heuristic,
+  // and the heuristic for every other key. Each GELU GEMM must take the stored tile.
+  if (tune_mode() == TuneMode::Off) {
+    MESSAGE("WAFT_TUNE=off: the heuristic serves every layer; nothing to route");
+    return;
+  }
+  auto dev = test::device_with_memory_tuning();
+  if (dev->tuning().gemm != KernelStyle::CPU) {
+    MESSAGE("the device runs the tiled GEMM: no CPU micro-tile to choose");
+    return;
+  }
+  const std::string root = test::data_dir() + "/official-tiny-s";
+  LoadOptions lo;
+  lo.config_path = root + "/config.yaml";
+  WaftGraphOptions describe;
+  describe.compile = false;
+  struct Gemm {
+    int n, k;
+    bool gelu;
+  };
+  const auto gemms_of = [](WaftGraph& wg) {
+    std::vector<std::pair<Gemm, std::string>> out;  // with the node's build options
+    for (const NodeDesc& node : wg.graph().nodes())
+      if (node.kernel == "gemm_cpu")
+        out.push_back({{node.args.at(1).i, node.args.at(2).i,
+                        node.options.find("-DACT=1") != std::string::npos},
+                       node.options});
+    return out;
+  };
+  std::vector<std::pair<Gemm, std::string>> first;
+  {
+    const char* old = std::getenv("WAFT_TUNE");
+    const std::string keep = old ? old : "";
+    ::setenv("WAFT_TUNE", "off", 1);
+    auto model = WaftModel::load(dev, root + "/model.pth", lo);
+    WaftGraph wg(*model, 64, 96, describe);
+    first = gemms_of(wg);
+    ::setenv("WAFT_TUNE", keep.c_str(), 1);
+    if (!old) ::unsetenv("WAFT_TUNE");
+  }
+  const Tuning& tu = dev->tuning();
+  int gelu_layers = 0;
+  std::map<std::string, GemmTile> stored;
+  for (const auto& [gm, options] : first) {
+    const std::string key =
+        ops::gemm_tuning_key(gm.n, gm.k, gm.gelu ? ops::Act::Gelu : ops::Act::None);
+    const GemmTile heuristic = tu.gemm_cpu_heuristic(gm.n);
+    GemmTile t = heuristic;
+    if (gm.gelu) {
+      ++gelu_layers;
+      for (const GemmTile& c : tu.gemm_cpu_candidates())
+        if (!(c == heuristic)) {
+          t = c;
+          break;
+        }
+    }
+    stored[key] = t;
+    dev->tuning_db().store("gemm", key,
+                           {{"rows", t.rows},
+                            {"col_vectors", t.col_vectors},
+                            {"heuristic", tu.heuristic_name("gemm", key)}});
+  }
+  REQUIRE(gelu_layers > 0);
+  auto model = WaftModel::load(dev, root + "/model.pth", lo);
+  WaftGraph wg(*model, 64, 96, describe);
+  const auto second = gemms_of(wg);
+  REQUIRE(second.size() == first.size());
+  for (const auto& [gm, options] : second) {
+    if (!gm.gelu) continue;
+    const GemmTile t = stored.at(ops::gemm_tuning_key(gm.n, gm.k, ops::Act::Gelu));
+    CAPTURE(options);
+    CHECK(options.find("-DRM=" + std::to_string(t.rows) + " ") != std::string::npos);
+    CHECK(options.find("-DCB=" + std::to_string(t.col_vectors)) != std::string::npos);
+  }
 }

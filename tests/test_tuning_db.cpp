@@ -9,6 +9,7 @@
 #include <fstream>
 
 #include "host/device.hpp"
+#include "host/ops/gemm.hpp"
 #include "host/tuning.hpp"
 #include "host/tuning_db.hpp"
 #include "tests/harness.hpp"
@@ -161,6 +162,11 @@ TEST_CASE("tuning db: every committed table was measured against today's heurist
       if (family == "gemm") {
         int n = 0, kk = 0;
         REQUIRE(std::sscanf(key.c_str(), "n=%d k=%d", &n, &kk) == 2);
+        // The key is one that ops::gemm_tuning_key makes (a misspelt activation would never
+        // be looked up).
+        CHECK((key == ops::gemm_tuning_key(n, kk) ||
+               key == ops::gemm_tuning_key(n, kk, ops::Act::Gelu) ||
+               key == ops::gemm_tuning_key(n, kk, ops::Act::Silu)));
         const GemmTile h = tu.gemm_cpu_heuristic(n);
         want = name16(h.rows, h.col_vectors);
       } else if (family == "attention") {

@@ -20,8 +20,8 @@ constexpr long kTuneMinColumnsTimesDepth = 48 * 48;
 
 std::string gemm_tuning_key(int n, int k, Act act) {
   // The bias-only key has no suffix: the committed tables' entries keep serving it.
-  const char* suffix = act == Act::Gelu ? " gelu" : act == Act::Silu ? " silu" : "";
-  return "n=" + std::to_string(n) + " k=" + std::to_string(k) + suffix;
+  const std::string key = "n=" + std::to_string(n) + " k=" + std::to_string(k);
+  return act == Act::None ? key : key + " " + act_name(act);
 }
 
 namespace {
@@ -67,10 +67,8 @@ GemmTile tune_gemm_cpu(Graph& g, int n, int k, Act act) {
   const int m = tune_rows(n, k);
   const auto start = std::chrono::steady_clock::now();
   std::cerr << "waft: tuning gemm " << m << "x" << n << "x" << k
-            << (act == Act::Gelu   ? " + GELU"
-                : act == Act::Silu ? " + SiLU"
-                                   : "")
-            << " on " << g.device().info().name << " (once per device; WAFT_TUNE=off skips) ..."
+            << (act == Act::None ? "" : std::string(" + ") + act_name(act)) << " on "
+            << g.device().info().name << " (once per device; WAFT_TUNE=off skips) ..."
             << std::flush;
   std::vector<GemmTile> tiles{heuristic};
   for (const GemmTile& c : tu.gemm_cpu_candidates())

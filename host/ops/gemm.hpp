@@ -41,8 +41,9 @@ struct LinearWeights {
 // (WAFT_TUNE not off, and the shape large enough to matter) measured now among
 // Tuning::gemm_cpu_candidates() and stored, else the heuristic. A GELU or SiLU epilogue is
 // measured with its activation, under a key of its own (gemm_tuning_key): at 48 columns and 48
-// inputs the GELU costs about a third of the GEMM, so a tile timed without it is a choice for
-// another kernel.
+// inputs the GELU costs about a third of the GEMM (DAv2S-4 at 272x480 on a Zen 3, both 1 x 48,
+// 1376 x 1 x 24 work-items: init.fc1 with GELU 84.6 GFLOP/s, out_conv without 121.6), so a tile
+// timed without it is a choice for another kernel.
 GemmTile gemm_cpu_tile(Graph& g, int n, int k, Act act = Act::None);
 
 // The tuning database's key of a CPU GEMM shape: "n=48 k=48", "n=48 k=48 gelu", "... silu".

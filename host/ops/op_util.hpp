@@ -13,6 +13,19 @@ namespace waft::ops {
 
 enum class Act { None = 0, Gelu = 1, Silu = 2 };  // matches ACT_* in kernels/common.cl
 
+// "gelu", "silu"; "" for none (tuning keys, listings).
+inline const char* act_name(Act a) {
+  switch (a) {
+    case Act::None:
+      return "";
+    case Act::Gelu:
+      return "gelu";
+    case Act::Silu:
+      return "silu";
+  }
+  return "";
+}
+
 inline size_t round_up(size_t v, size_t m) {
   return (v + m - 1) / m * m;
 }

@@ -28,6 +28,7 @@
 #include "host/ops/instancenorm.hpp"
 #include "host/ops/layernorm.hpp"
 #include "host/ops/layout.hpp"
+#include "host/ops/op_util.hpp"
 #include "host/ops/resize.hpp"
 #include "host/ops/softmax.hpp"
 #include "host/ops/upconv.hpp"
@@ -168,15 +169,13 @@ void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options&
   const TensorId x = g.input("x", Shape{1, 1, M, K});
   const auto w = ops::upload_linear(g, "w", std::vector<float>(size_t(N) * K, 0.01f),
                                     std::vector<float>(N, 0.f), N, K, o.act);
-  g.mark_output(ops::linear(g, "gemm", x, w, {o.act}));
+  g.mark_output(ops::linear(g, "gemm", x, w));
   g.compile();
   g.write(x, std::vector<float>(size_t(M) * K, 1.f));
   const double ms = time_graph(g, o.repeat);
   const double flop = 2.0 * M * N * K;
   std::printf("gemm %dx%dx%d%s (%s %s): %.3f ms, %.1f GFLOP/s", M, N, K,
-              o.act == ops::Act::Gelu   ? " + GELU"
-              : o.act == ops::Act::Silu ? " + SiLU"
-                                        : "",
+              o.act == ops::Act::None ? "" : (std::string(" + ") + ops::act_name(o.act)).c_str(),
               style_name(g.tuning().gemm), w.tile.valid() ? w.tile.str().c_str() : "tiled", ms,
               flop / ms * 1e-6);
   const double blas = bench_blas(M, N, K, o.repeat);
@@ -859,7 +858,7 @@ int bench_demo(const std::shared_ptr<Device>& dev, int tokens, int width, int re
   const auto fc2 =
       ops::upload_linear(g, "fc2", std::vector<float>(size_t(4) * width * width, 0.01f),
                          std::vector<float>(width, 0.f), width, 4 * width);
-  const TensorId h = ops::linear(g, "mlp.fc1", x, fc1, {ops::Act::Gelu});
+  const TensorId h = ops::linear(g, "mlp.fc1", x, fc1);
   ops::GemmEpilogue res;
   res.residual = x;
   const TensorId y = ops::linear(g, "mlp.fc2", h, fc2, res);

@@ -121,7 +121,7 @@ class WaftBuilder {
       throw Error("tensor '" + p + ".weight' has shape " + w.shape_str() + ", expected (" +
                   std::to_string(out) + ", " + std::to_string(in) + "[, 1, 1])");
   }
-  // `act`: the activation of the layer's epilogue, which its GEMM tile is chosen for.
+  // `act`: the activation the layer applies after its bias (ops::LinearWeights::act).
   ops::LinearWeights linear_w(const std::string& p, int in, int out, bool bias = true,
                               ops::Act act = ops::Act::None) {
     const HostTensor& w = m_.weight(p + ".weight");
@@ -208,8 +208,7 @@ class WaftBuilder {
         ops::linear(g_, p + ".fc1", x,
                     pre.empty() ? linear_w(p + ".fc1", in, hid, true, ops::Act::Gelu)
                                 : composed_linear(p + ".fc1+" + pre, p + ".fc1", in, hid, pre,
-                                                  pre_c, pre_c, ops::Act::Gelu),
-                    {ops::Act::Gelu});
+                                                  pre_c, pre_c, ops::Act::Gelu));
     const auto w2 = linear_w(p + ".fc2", hid, outc);
     if (out == kNoTensor) return ops::linear(g_, p + ".fc2", h, w2);
     ops::gemm_into(g_, p + ".fc2", h, 0, w2, out, out_offset);
@@ -253,9 +252,8 @@ class WaftBuilder {
         ops::linear(g_, p + ".attn.proj", att, linear_w(p + ".attn.proj", dim, dim), e1);
     const TensorId n2 =
         ops::layer_norm(g_, p + ".norm2", x1, ln_w(p + ".norm2", dim), kLayerNormEps);
-    const TensorId h =
-        ops::linear(g_, p + ".mlp.fc1", n2,
-                    linear_w(p + ".mlp.fc1", dim, hid, true, ops::Act::Gelu), {ops::Act::Gelu});
+    const TensorId h = ops::linear(g_, p + ".mlp.fc1", n2,
+                                   linear_w(p + ".mlp.fc1", dim, hid, true, ops::Act::Gelu));
     ops::GemmEpilogue e2;
     e2.residual = x1;
     if (layer_scale) e2.scale = layer_scale_vector(p + ".ls2.gamma", dim);

@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <random>
+#include <utility>
 
 #include "host/half.hpp"
 
@@ -24,16 +25,25 @@ std::shared_ptr<Device> device() {
   return d;
 }
 
-std::shared_ptr<Device> device_with_memory_tuning() {
-  const char* old = std::getenv("WAFT_CACHE_DIR");
-  const std::string keep = old ? old : "";
-  ::setenv("WAFT_CACHE_DIR", "off", 1);
-  auto dev = std::make_shared<Device>(device()->info());
-  if (old)
-    ::setenv("WAFT_CACHE_DIR", keep.c_str(), 1);
+ScopedEnv::ScopedEnv(std::string name, const char* value) : name_(std::move(name)) {
+  if (const char* old = std::getenv(name_.c_str())) old_ = old;
+  set(value);
+}
+
+ScopedEnv::~ScopedEnv() {
+  set(old_ ? old_->c_str() : nullptr);
+}
+
+void ScopedEnv::set(const char* value) {
+  if (value)
+    ::setenv(name_.c_str(), value, 1);
   else
-    ::unsetenv("WAFT_CACHE_DIR");
-  return dev;
+    ::unsetenv(name_.c_str());
+}
+
+std::shared_ptr<Device> device_caching_in(const std::string& dir) {
+  const ScopedEnv cache("WAFT_CACHE_DIR", dir.c_str());
+  return std::make_shared<Device>(device()->info());
 }
 
 void release_device() {

@@ -6,6 +6,7 @@
 
 #include <array>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -20,10 +21,30 @@ std::shared_ptr<Device> device();
 // its OpenCL objects are released before exit() rather than by a static destructor: Oclgrind
 // 21.10 corrupts its heap on an OpenCL call made after exit() began (scripts/test_oclgrind.sh).
 void release_device();
-// Another device object for the suite's device whose tuning choices stay in this process's memory
-// (WAFT_CACHE_DIR=off while it opens): a test may store choices there without touching the
-// cache. Its programs are then built without the engine's disk cache (PoCL's still serves).
-std::shared_ptr<Device> device_with_memory_tuning();
+// An environment variable set (or, with nullptr, unset) for the object's lifetime: the old value,
+// or its absence, comes back when the scope ends, a failing CHECK_THROWS or an exception
+// included. set() changes it again within the scope.
+class ScopedEnv {
+ public:
+  ScopedEnv(std::string name, const char* value);
+  ~ScopedEnv();
+  ScopedEnv(const ScopedEnv&) = delete;
+  ScopedEnv& operator=(const ScopedEnv&) = delete;
+  void set(const char* value);
+
+ private:
+  std::string name_;
+  std::optional<std::string> old_;
+};
+
+// Another device object for the suite's device that caches in `dir` (WAFT_CACHE_DIR while it
+// opens): its programs, peak file and tuning choices. "off" keeps the choices in this process's
+// memory, so a test may store choices without touching the cache; its programs are then built
+// without the engine's disk cache (PoCL's still serves).
+std::shared_ptr<Device> device_caching_in(const std::string& dir);
+inline std::shared_ptr<Device> device_with_memory_tuning() {
+  return device_caching_in("off");
+}
 
 // WAFT_TEST_SMALL=1 (set by scripts/test_oclgrind.sh): the GPU simulator runs a work-item about
 // four orders of magnitude slower than PoCL, so the kernel tests keep the cases whose work

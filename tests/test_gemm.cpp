@@ -76,9 +76,8 @@ void run_case(const Case& c, const Variant& variant) {
   const auto rv = test::random_vector(size_t(c.m) * c.n, 15);
   const TensorId x = g.input("x", Shape{1, 1, c.m, c.k});
   const ops::LinearWeights w =
-      ops::upload_linear(g, "fc", wv, c.bias ? bv : std::vector<float>{}, c.n, c.k);
+      ops::upload_linear(g, "fc", wv, c.bias ? bv : std::vector<float>{}, c.n, c.k, c.act);
   ops::GemmEpilogue e;
-  e.act = c.act;
   if (c.scale)
     e.scale = g.constant("ls", Shape{1, 1, 1, ops::gemm_ldb(c.n)},
                          ops::pack_channel_vector(sv, c.n), DType::F32);

@@ -32,8 +32,8 @@ Chain build_chain(Graph& g) {
   TensorId d = ops::silu(g, "d", b);
   TensorId e = ops::add(g, "e", d, a);  // keeps `a` alive across b and d
   const auto w = ops::upload_linear(g, "fc", test::random_vector(40 * 40, 5),
-                                    test::random_vector(40, 6), 40, 40);
-  TensorId f = ops::linear(g, "f", e, w, {ops::Act::Gelu});
+                                    test::random_vector(40, 6), 40, 40, ops::Act::Gelu);
+  TensorId f = ops::linear(g, "f", e, w);
   TensorId h = ops::unary(g, "h", f, ops::Act::Silu, 2.f, 0.f);
   c.out = ops::add(g, "out", h, e);
   g.mark_output(c.out);
@@ -139,15 +139,16 @@ TEST_CASE("program cache: a build failure carries the build log") {
   std::ofstream(dir / "common.cl") << "\n";
   std::ofstream(dir / "broken.cl")
       << "__kernel void k(__global float* x) { x[0] = undefined_name; }\n";
-  ::setenv("WAFT_KERNELS_DIR", dir.c_str(), 1);
-  ProgramCache cache(*test::device(), "");
   std::string what;
-  try {
-    cache.get("broken");
-  } catch (const Error& e) {
-    what = e.what();
+  {
+    const test::ScopedEnv kernels("WAFT_KERNELS_DIR", dir.c_str());
+    ProgramCache cache(*test::device(), "");
+    try {
+      cache.get("broken");
+    } catch (const Error& e) {
+      what = e.what();
+    }
   }
-  ::unsetenv("WAFT_KERNELS_DIR");
   fs::remove_all(dir);
   CHECK(what.find("kernels/broken.cl") != std::string::npos);
   CHECK(what.find("CL_BUILD_PROGRAM_FAILURE") != std::string::npos);

@@ -246,14 +246,10 @@ TEST_CASE("model: every GELU layer's GEMM takes the tile tuned with its GELU") {
   };
   std::vector<std::pair<Gemm, std::string>> first;
   {
-    const char* old = std::getenv("WAFT_TUNE");
-    const std::string keep = old ? old : "";
-    ::setenv("WAFT_TUNE", "off", 1);
+    const test::ScopedEnv heuristic("WAFT_TUNE", "off");
     auto model = WaftModel::load(dev, root + "/model.pth", lo);
     WaftGraph wg(*model, 64, 96, describe);
     first = gemms_of(wg);
-    ::setenv("WAFT_TUNE", keep.c_str(), 1);
-    if (!old) ::unsetenv("WAFT_TUNE");
   }
   const Tuning& tu = dev->tuning();
   int gelu_layers = 0;

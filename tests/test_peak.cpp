@@ -97,27 +97,10 @@ TEST_CASE("exp_floor: the exponentials and SiLUs of the block, summed") {
   }
 }
 
-namespace {
-
-// A device of its own whose program cache (and so the peak file) lives in `dir`.
-std::unique_ptr<Device> device_caching_in(const fs::path& dir) {
-  fs::remove_all(dir);
-  const char* old = std::getenv("WAFT_CACHE_DIR");
-  const std::string keep = old ? old : "";
-  ::setenv("WAFT_CACHE_DIR", dir.string().c_str(), 1);
-  auto dev = std::make_unique<Device>(test::device()->info());
-  if (old)
-    ::setenv("WAFT_CACHE_DIR", keep.c_str(), 1);
-  else
-    ::unsetenv("WAFT_CACHE_DIR");
-  return dev;
-}
-
-}  // namespace
-
 TEST_CASE("peak: figures are cached per device and measured again on request") {
   const fs::path dir = fs::temp_directory_path() / ("waft-peak-" + std::to_string(::getpid()));
-  const auto owned = device_caching_in(dir);
+  fs::remove_all(dir);
+  const auto owned = test::device_caching_in(dir.string());
   Device& dev = *owned;
   PeakOptions small;
   small.repeat = 2;
@@ -166,7 +149,8 @@ TEST_CASE("peak: the cache keeps each figure's highest measurement") {
   // Other load only lowers a measured ceiling, so a lower figure does not replace a higher one;
   // the FMA and copy figures are kept apart (one busy moment need not hit both).
   const fs::path dir = fs::temp_directory_path() / ("waft-peak-max-" + std::to_string(::getpid()));
-  const auto owned = device_caching_in(dir);
+  fs::remove_all(dir);
+  const auto owned = test::device_caching_in(dir.string());
   Device& dev = *owned;
   const auto figures = [](double gflops, double gbps, const char* utc) {
     PeakFigures p;

@@ -213,20 +213,14 @@ TEST_CASE("tuning: WAFT_WINOGRAD takes 0 or a transform size and names the sizes
   CHECK(winograd_sizes_text() == "2, 4 or 6");
   DeviceInfo cpu = fake_device(0);
   cpu.device_class = DeviceClass::CPU;
-  const char* old = std::getenv("WAFT_WINOGRAD");
-  const std::string keep = old ? old : "";
-  ::setenv("WAFT_WINOGRAD", "4", 1);
+  test::ScopedEnv winograd("WAFT_WINOGRAD", "4");
   CHECK(Tuning::for_device(cpu).conv_winograd == 4);
-  ::setenv("WAFT_WINOGRAD", "0", 1);
+  winograd.set("0");
   CHECK(Tuning::for_device(cpu).conv_winograd == 0);
   for (const char* bad : {"3", "8", "44", "x"}) {
-    ::setenv("WAFT_WINOGRAD", bad, 1);
+    winograd.set(bad);
     const std::string want =
         std::string("WAFT_WINOGRAD='") + bad + "': expected 0 (direct), 2, 4 or 6";
     CHECK_THROWS_WITH_AS(Tuning::for_device(cpu), doctest::Contains(want.c_str()), Error);
   }
-  if (old)
-    ::setenv("WAFT_WINOGRAD", keep.c_str(), 1);
-  else
-    ::unsetenv("WAFT_WINOGRAD");
 }

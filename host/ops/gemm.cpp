@@ -48,7 +48,7 @@ std::unique_ptr<Graph> gemm_tile_graph(const std::shared_ptr<Device>& dev, int m
   for (int i = 0; i < n; ++i) b[i] = 0.01f * i;
   const TensorId xi = g->input("x", Shape{1, 1, m, k});
   const LinearWeights lw = upload_linear(*g, "tune", w, b, n, k, act);
-  const TensorId y = linear(*g, "tune", xi, lw, {act});
+  const TensorId y = linear(*g, "tune", xi, lw);
   g->mark_output(y);
   g->compile();
   g->write(xi, x);
@@ -157,6 +157,7 @@ LinearWeights upload_linear_from(Graph& g, const std::string& name,
   LinearWeights lw;
   lw.in = in;
   lw.out = out;
+  lw.act = act;
   if (g.tuning().gemm == KernelStyle::CPU) {
     lw.tile = gemm_cpu_tile(g, out, in, act);
     lw.panel = 16 * lw.tile.col_vectors;
@@ -255,7 +256,7 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
   const KeyValuePack& kv = e.kv;
   if (kv.kt != kNoTensor) {
     require(!tiled, "gemm", name, "the key/value pack is for the CPU-style kernel only");
-    require(e.act == Act::None && e.scale == kNoTensor && e.residual == kNoTensor, "gemm", name,
+    require(w.act == Act::None && e.scale == kNoTensor && e.residual == kNoTensor, "gemm", name,
             "the key/value pack takes no activation, scale or residual");
     require(N % (3 * 64) == 0 && out_offset == 0, "gemm", name,
             "the key/value pack needs 3D columns, D a multiple of 64, at output channel 0");
@@ -277,7 +278,7 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
   node.options = "-DHAS_BIAS=" + std::to_string(w.bias != kNoTensor) +
                  " -DHAS_SCALE=" + std::to_string(e.scale != kNoTensor) +
                  " -DHAS_RES=" + std::to_string(e.residual != kNoTensor) +
-                 " -DACT=" + std::to_string(static_cast<int>(e.act));
+                 " -DACT=" + std::to_string(static_cast<int>(w.act));
   const TensorId dummy = w.w;  // a valid buffer for operands the variant never reads
   const bool in_place = e.residual == out;
   node.args = {Arg::integer(M),
@@ -342,7 +343,7 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
     }
   }
   node.flops = 2.0 * M * N * K;
-  node.fused_ops = (w.bias != kNoTensor) + (e.act != Act::None) + (e.scale != kNoTensor) +
+  node.fused_ops = (w.bias != kNoTensor) + (w.act != Act::None) + (e.scale != kNoTensor) +
                    (e.residual != kNoTensor);
   node.fused_bytes = node.fused_ops * 2.0 * M * N * g.storage_bytes();
   if (kv.kt != kNoTensor) {  // attention_pack's pass: the keys and values read and written

@@ -34,6 +34,9 @@ struct LinearWeights {
   int in = 0, out = 0;
   int panel = 0;  // 0: row-major (the tiled kernel's layout), else the CPU kernel's panel width
   GemmTile tile;  // the CPU micro-tile the panels were packed for (panel = 16 * col_vectors)
+  // The activation of the layer's epilogue (gemm_into applies it): part of the weights, because
+  // the CPU micro-tile above was chosen for it (gemm_cpu_tile).
+  Act act = Act::None;
 };
 
 // The CPU micro-tile for a GEMM with n output columns and k inputs whose epilogue applies `act`
@@ -50,9 +53,8 @@ GemmTile gemm_cpu_tile(Graph& g, int n, int k, Act act = Act::None);
 std::string gemm_tuning_key(int n, int k, Act act = Act::None);
 
 // Packs (in the layout of the graph's GEMM variant) and uploads as graph constants a
-// PyTorch-layout weight and optional bias. `act` is the activation the layer's epilogue will
-// apply (GemmEpilogue::act): the CPU micro-tile is chosen for it (gemm_cpu_tile); any epilogue
-// still computes correctly with the weights.
+// PyTorch-layout weight and optional bias. `act` is the activation the layer applies after the
+// bias (LinearWeights::act): its CPU micro-tile is chosen for it (gemm_cpu_tile).
 LinearWeights upload_linear(Graph& g, const std::string& name, const std::vector<float>& w_out_in,
                             const std::vector<float>& bias, int out, int in, Act act = Act::None);
 
@@ -72,8 +74,8 @@ struct KeyValuePack {
   int tokens = 0, padded = 0;
 };
 
+// After the bias and the weights' activation (LinearWeights::act):
 struct GemmEpilogue {
-  Act act = Act::None;
   TensorId scale = kNoTensor;     // [.., gemm_ldb(out)] per-channel scale (layer-scale), after act
   TensorId residual = kNoTensor;  // same rows as x, channels >= out; added last; may be `out`
   KeyValuePack kv{};              // with kv.kt set: bias only, out = 3D columns, D % 64 == 0

@@ -82,7 +82,7 @@ Options:
   --style cpu|tiled force the kernel style (default: the device's)
   --gemm-tile RxC   CPU GEMM micro-tile, R in 1..12 rows, C in {16, 32, 48, 64} columns
   --attn-block QxK  CPU attention blocking: Q in {4, 6, 8, 12} queries x K in {16, 32} keys
-  --act A           gemm: the epilogue's activation, none (default), gelu or silu
+  --act A           gemm: the layer's activation, none (default), gelu or silu
   --winograd M      conv3x3: also Winograd F(M x M, 3x3), M = 2, 4 or 6, timed interleaved with
                     the direct kernel (GFLOP/s are direct-equivalent: direct FLOPs / time)
   --stride S        conv3x3: stride 1 (default) or 2 (pad 1 either way)
@@ -109,7 +109,7 @@ struct Options {
   std::vector<int> conv_px;             // conv3x3: direct kernel at each of these pixel blockings
   std::vector<int> wino_groups;         // conv3x3 --winograd: runs a pass over U, one path each
   int attn_queries = 0, attn_keys = 0;  // CPU attention blocking override (0: the device's)
-  ops::Act act = ops::Act::None;        // gemm: the activation of the epilogue (--act)
+  ops::Act act = ops::Act::None;        // gemm: the layer's activation (--act)
 };
 
 // Runs the graph once to warm up, then `repeat` times; returns the median device time of the

@@ -42,8 +42,11 @@ void ScopedEnv::set(const char* value) {
 }
 
 std::shared_ptr<Device> device_caching_in(const std::string& dir) {
+  // The suite's device first: opened while WAFT_CACHE_DIR is changed, it would cache there for
+  // the rest of the process.
+  const DeviceInfo info = device()->info();
   const ScopedEnv cache("WAFT_CACHE_DIR", dir.c_str());
-  return std::make_shared<Device>(device()->info());
+  return std::make_shared<Device>(info);
 }
 
 void release_device() {

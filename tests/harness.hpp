@@ -22,8 +22,8 @@ std::shared_ptr<Device> device();
 // 21.10 corrupts its heap on an OpenCL call made after exit() began (scripts/test_oclgrind.sh).
 void release_device();
 // An environment variable set (or, with nullptr, unset) for the object's lifetime: the old value,
-// or its absence, comes back when the scope ends, a failing CHECK_THROWS or an exception
-// included. set() changes it again within the scope.
+// or its absence, comes back when the scope ends, a failing REQUIRE or an exception included.
+// set() changes it again within the scope.
 class ScopedEnv {
  public:
   ScopedEnv(std::string name, const char* value);

@@ -228,3 +228,20 @@ TEST_CASE("attention: shape errors are reported") {
   CHECK_THROWS_WITH_AS(ops::attention(g2, "attn", qkv2),
                        doctest::Contains(ops::kAttentionCpuBlockingRule), Error);
 }
+
+TEST_CASE("attention: the q|k|v projection refuses an activation, on either path") {
+  for (const KernelStyle style : {KernelStyle::CPU, KernelStyle::Tiled}) {
+    Graph g(test::device(), test::graph_options());
+    Tuning t = g.tuning();
+    t.gemm = t.attention = style;
+    t.gemm_cpu_rows = 6;  // a forced tile: nothing is tuned for the GELU key
+    t.gemm_cpu_col_vectors = 1;
+    g.set_tuning(t);
+    const TensorId x = g.input("x", Shape{1, 1, 4, 64});
+    const auto w = ops::upload_linear(g, "attn.qkv", test::random_vector(192 * 64, 1),
+                                      test::random_vector(192, 2), 192, 64, ops::Act::Gelu);
+    CAPTURE(style_name(style));
+    CHECK_THROWS_WITH_AS(ops::qkv_attention(g, "attn", x, w),
+                         doctest::Contains("takes no activation"), Error);
+  }
+}

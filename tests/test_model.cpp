@@ -5,7 +5,6 @@
 // (checks.json): within kFactor times that distance, plus a floor of kFloor times the
 // reference's largest magnitude (for the values whose float32 distance is not recorded).
 #include <cmath>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -212,8 +211,10 @@ TEST_CASE("model: official tiny-a with half storage (Middlebury crops, ../shared
 }
 
 TEST_CASE("model: every GELU layer's GEMM takes the tile tuned with its GELU") {
-  // model/waft.cpp must name the activation when it uploads a GELU layer's weights (the tile
-  // is chosen there, ops::upload_linear). The tiny-s model's graph is described twice on a
+  // The activation is part of a layer's weights (ops::LinearWeights::act): model/waft.cpp names
+  // it where it uploads them, and the tile is chosen there for it. Every MLP of the network is
+  // fc1 -> GELU -> fc2 and nothing else applies a GELU (../shared/MODEL.md), so the GEMMs named
+  // *.fc1 and only those must apply one. The tiny-s model's graph is described twice on a
   // device whose choices stay in memory: first with the heuristics (WAFT_TUNE=off), to list its
   // CPU GEMMs; then with a stored choice for each GELU GEMM's key that is not the heuristic,
   // and the heuristic for every other key. Each GELU GEMM must take the stored tile.
@@ -238,10 +239,14 @@ TEST_CASE("model: every GELU layer's GEMM takes the tile tuned with its GELU") {
   const auto gemms_of = [](WaftGraph& wg) {
     std::vector<std::pair<Gemm, std::string>> out;  // with the node's build options
     for (const NodeDesc& node : wg.graph().nodes())
-      if (node.kernel == "gemm_cpu")
-        out.push_back({{node.args.at(1).i, node.args.at(2).i,
-                        node.options.find("-DACT=1") != std::string::npos},
-                       node.options});
+      if (node.kernel == "gemm_cpu") {
+        const bool gelu = node.options.find("-DACT=1") != std::string::npos;
+        const bool fc1 =
+            node.name.size() > 4 && node.name.compare(node.name.size() - 4, 4, ".fc1") == 0;
+        CAPTURE(node.name);
+        CHECK(gelu == fc1);
+        out.push_back({{node.args.at(1).i, node.args.at(2).i, gelu}, node.options});
+      }
     return out;
   };
   std::vector<std::pair<Gemm, std::string>> first;

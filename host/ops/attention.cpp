@@ -206,6 +206,8 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
 }
 
 TensorId qkv_attention(Graph& g, const std::string& name, TensorId x, const LinearWeights& w) {
+  // On either path: the CPU one's key/value pack refuses an activation too (gemm_into).
+  require(w.act == Act::None, "attention", name, "the q|k|v projection takes no activation");
   const Shape xs = g.shape(x);
   const Tuning& t = g.tuning();
   if (t.attention == KernelStyle::Tiled || t.gemm == KernelStyle::Tiled) {

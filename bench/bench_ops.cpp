@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <functional>
 #include <iostream>
 #include <map>
@@ -92,6 +93,15 @@ Options:
                     runs of tiles sharing one pass over the transformed weights (1 to 16, e.g.
                     1,2,3,4; default: the device's rule, ops::winograd_run_group), interleaved;
                     the count asked, fewer where a row has fewer runs or the scratch is full
+  --kernels-b DIR   gemm, conv3x3, attention: each path again with the kernel sources of DIR (as
+                    WAFT_KERNELS_DIR=DIR gives them, on a second context with its own
+                    programs), labelled [B] and timed interleaved with the built-in ones: an A/B
+                    of a kernel edit in one process, where two processes' timings differ by
+                    more than the edit on a loaded host
+  --residual        conv3x3: add a residual map (a second input, as the network's ResNet blocks'
+                    skips) in the epilogue of every path; the host writes it before each run
+  --in-place        conv3x3 with --residual: each path also writing its output over the residual
+                    (as the memory plan does where the residual dies), labelled [in place]
 )";
 
 double median(std::vector<double> v) {
@@ -110,6 +120,10 @@ struct Options {
   std::vector<int> wino_groups;         // conv3x3 --winograd: runs a pass over U, one path each
   int attn_queries = 0, attn_keys = 0;  // CPU attention blocking override (0: the device's)
   ops::Act act = ops::Act::None;        // gemm: the layer's activation (--act)
+  bool residual = false;                // conv3x3: a residual input added in the epilogue
+  bool in_place = false;                // conv3x3 --residual: also the output over the residual
+  std::string kernels_b;                // --kernels-b: a folder of kernel sources for [B] paths
+  std::shared_ptr<Device> device_b;     // their device (its own context and program cache)
 };
 
 // Runs the graph once to warm up, then `repeat` times; returns the median device time of the
@@ -163,41 +177,74 @@ double bench_blas(int M, int N, int K, int repeat) {
 #endif
 }
 
-void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options& o) {
-  Graph g(dev);
-  apply_style(g, o);
-  const TensorId x = g.input("x", Shape{1, 1, M, K});
-  const auto w = ops::upload_linear(g, "w", std::vector<float>(size_t(N) * K, 0.01f),
-                                    std::vector<float>(N, 0.f), N, K, o.act);
-  g.mark_output(ops::linear(g, "gemm", x, w));
-  g.compile();
-  g.write(x, std::vector<float>(size_t(M) * K, 1.f));
-  const double ms = time_graph(g, o.repeat);
-  const double flop = 2.0 * M * N * K;
-  std::printf("gemm %dx%dx%d%s (%s %s): %.3f ms, %.1f GFLOP/s", M, N, K,
-              o.act == ops::Act::None ? "" : (std::string(" + ") + ops::act_name(o.act)).c_str(),
-              style_name(g.tuning().gemm), w.tile.valid() ? w.tile.str().c_str() : "tiled", ms,
-              flop / ms * 1e-6);
-  const double blas = bench_blas(M, N, K, o.repeat);
-  if (blas > 0)
-    std::printf(" | OpenBLAS %.3f ms, %.1f GFLOP/s | ratio %.2fx", blas, flop / blas * 1e-6,
-                blas / ms);
-  std::printf("\n");
-}
+// Host data for an input of a path's graph.
+using InputData = std::vector<std::pair<TensorId, const std::vector<float>*>>;
 
-// One variant of a kernel comparison: its own graph on the same data, output y, device times.
+// One variant of a kernel comparison: its own graph on the same data, output y, device times;
+// kernels_dir: the folder of kernel sources its graph builds (empty: the built-in ones); rewrite:
+// inputs the host writes again before each run (a residual that an in-place path overwrites).
 struct Path {
+  Path(std::string label_, const std::shared_ptr<Device>& dev, std::string kernels_dir_ = {})
+      : label(std::move(label_)),
+        g(std::make_unique<Graph>(dev)),
+        kernels_dir(std::move(kernels_dir_)) {}
   std::string label;
   std::unique_ptr<Graph> g;
   TensorId y = kNoTensor;
   std::vector<double> ms;
+  std::string kernels_dir;
+  InputData rewrite;
 };
 
-// Finishes a path's graph (y marked, compiled, x written, one warm-up run) and adds it.
-void add_path(std::vector<Path>& paths, Path p, TensorId x, const std::vector<float>& xv) {
+// Sets WAFT_KERNELS_DIR (kernel_source() reads it at each program build) for its lifetime, then
+// restores the former value or its absence.
+class KernelsDirOverride {
+ public:
+  explicit KernelsDirOverride(const std::string& dir) {
+    if (dir.empty()) return;
+    active_ = true;
+    if (const char* v = std::getenv("WAFT_KERNELS_DIR")) old_ = v, had_ = true;
+    setenv("WAFT_KERNELS_DIR", dir.c_str(), 1);
+  }
+  ~KernelsDirOverride() {
+    if (!active_) return;
+    if (had_)
+      setenv("WAFT_KERNELS_DIR", old_.c_str(), 1);
+    else
+      unsetenv("WAFT_KERNELS_DIR");
+  }
+  KernelsDirOverride(const KernelsDirOverride&) = delete;
+  KernelsDirOverride& operator=(const KernelsDirOverride&) = delete;
+
+ private:
+  bool active_ = false, had_ = false;
+  std::string old_;
+};
+
+// The sides of an A/B: the built-in kernels on `dev`, and with --kernels-b those of that folder
+// on its own device (whose program cache is not the first one's, which keys programs by family
+// and options only).
+struct Side {
+  std::shared_ptr<Device> dev;
+  std::string kernels_dir, suffix;
+};
+std::vector<Side> sides(std::shared_ptr<Device> dev, const Options& o) {
+  std::vector<Side> v{{std::move(dev), "", ""}};
+  if (!o.kernels_b.empty()) v.push_back({o.device_b, o.kernels_b, " [B]"});
+  return v;
+}
+
+// Finishes a path's graph (y marked, compiled, x and the extra inputs written, one warm-up run)
+// and adds it.
+void add_path(std::vector<Path>& paths, Path p, TensorId x, const std::vector<float>& xv,
+              const InputData& extra = {}) {
   p.g->mark_output(p.y);
-  p.g->compile();
+  {
+    const KernelsDirOverride dir(p.kernels_dir);
+    p.g->compile();
+  }
   p.g->write(x, xv);
+  for (const auto& [t, v] : extra) p.g->write(t, *v);
   p.g->run();
   paths.push_back(std::move(p));
 }
@@ -207,6 +254,7 @@ void add_path(std::vector<Path>& paths, Path p, TensorId x, const std::vector<fl
 void time_paths(std::vector<Path>& paths, int repeat) {
   for (int r = 0; r < repeat; ++r)
     for (auto& p : paths) {
+      for (const auto& [t, v] : p.rewrite) p.g->write(t, *v);
       p.g->run();
       double ms = 0;
       for (const auto& t : p.g->node_timings()) ms += t.ms;
@@ -237,14 +285,60 @@ void print_paths(const std::vector<Path>& paths, double flop, bool with_peak) {
   std::printf("\n");
 }
 
+void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options& o) {
+  const double flop = 2.0 * M * N * K;
+  const std::string act = o.act == ops::Act::None ? "" : std::string(" + ") + ops::act_name(o.act);
+  if (!o.kernels_b.empty()) {  // the built-in kernels and the folder's, interleaved
+    const std::vector<float> xv(size_t(M) * K, 1.f);
+    std::vector<Path> paths;
+    std::string tile;
+    for (const Side& side : sides(dev, o)) {
+      Path p("gemm" + side.suffix, side.dev, side.kernels_dir);
+      apply_style(*p.g, o);
+      const TensorId x = p.g->input("x", Shape{1, 1, M, K});
+      const auto w = ops::upload_linear(*p.g, "w", std::vector<float>(size_t(N) * K, 0.01f),
+                                        std::vector<float>(N, 0.f), N, K, o.act);
+      tile = w.tile.valid() ? w.tile.str() : "tiled";
+      p.y = ops::linear(*p.g, "gemm", x, w);
+      add_path(paths, std::move(p), x, xv);
+    }
+    time_paths(paths, o.repeat);
+    std::printf("gemm %dx%dx%d%s (%s %s):", M, N, K, act.c_str(),
+                style_name(paths[0].g->tuning().gemm), tile.c_str());
+    print_paths(paths, flop, true);
+    return;
+  }
+  Graph g(dev);
+  apply_style(g, o);
+  const TensorId x = g.input("x", Shape{1, 1, M, K});
+  const auto w = ops::upload_linear(g, "w", std::vector<float>(size_t(N) * K, 0.01f),
+                                    std::vector<float>(N, 0.f), N, K, o.act);
+  g.mark_output(ops::linear(g, "gemm", x, w));
+  g.compile();
+  g.write(x, std::vector<float>(size_t(M) * K, 1.f));
+  const double ms = time_graph(g, o.repeat);
+  std::printf("gemm %dx%dx%d%s (%s %s): %.3f ms, %.1f GFLOP/s", M, N, K, act.c_str(),
+              style_name(g.tuning().gemm), w.tile.valid() ? w.tile.str().c_str() : "tiled", ms,
+              flop / ms * 1e-6);
+  const double blas = bench_blas(M, N, K, o.repeat);
+  if (blas > 0)
+    std::printf(" | OpenBLAS %.3f ms, %.1f GFLOP/s | ratio %.2fx", blas, flop / blas * 1e-6,
+                blas / ms);
+  std::printf("\n");
+}
+
 // With --winograd M, the direct kernel and F(M x M, 3x3) on the same data; with --conv-px, the
-// direct kernel at each pixel blocking. All paths are timed interleaved in one run; GFLOP/s are
-// direct-equivalent (the direct convolution's FLOPs over the time).
+// direct kernel at each pixel blocking; with --residual, each adds a residual map (as large as
+// the output, so that it comes from memory as the network's skips do). All paths are timed
+// interleaved in one run; GFLOP/s are direct-equivalent (the direct convolution's FLOPs over the
+// time).
 void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, const Options& o) {
   const int S = o.stride, Ho = ops::conv2d_out_size(H, 3, S, 1),
             Wo = ops::conv2d_out_size(W, 3, S, 1);
-  std::vector<float> xv(size_t(H) * W * CI), wv(size_t(CO) * CI * 9);
+  std::vector<float> xv(size_t(H) * W * CI), wv(size_t(CO) * CI * 9), rv;
   for (size_t i = 0; i < xv.size(); ++i) xv[i] = float((i * 7919) % 1000) * 1e-3f - 0.5f;
+  if (o.residual) rv.resize(size_t(Ho) * Wo * CO);
+  for (size_t i = 0; i < rv.size(); ++i) rv[i] = float((i * 6151) % 1000) * 1e-3f - 0.5f;
   for (size_t i = 0; i < wv.size(); ++i) wv[i] = (float((i * 104729) % 1000) * 1e-3f - 0.5f) * 0.1f;
   std::vector<Path> paths;
   // One path each: the direct kernel (at each --conv-px blocking, else the device's) and the
@@ -261,31 +355,46 @@ void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, co
     if (o.wino_groups.empty()) variants.push_back({o.winograd, 0, 0});
     for (int group : o.wino_groups) variants.push_back({o.winograd, 0, group});
   }
-  for (const auto& [m, px, group] : variants) {
-    Path p{m ? "winograd F(" + std::to_string(m) + ",3)" +
-                   (group ? " runs " + std::to_string(group) : std::string())
-           : px ? "direct px " + std::to_string(px)
-                : "direct",
-           std::make_unique<Graph>(dev),
-           kNoTensor,
-           {}};
-    apply_style(*p.g, o);
-    Tuning t = p.g->tuning();
-    t.conv_winograd = m;
-    t.winograd_run_group = group;
-    if (px && !m) {
-      for (int& v : t.conv_cpu_pixels) v = px;
-      t.conv_cpu_pixels_forced = true;
-    }
-    p.g->set_tuning(t);
-    const TensorId x = p.g->input("x", Shape{1, H, W, CI});
-    const auto w = ops::upload_conv2d(*p.g, "w", wv, std::vector<float>(CO, 0.f), CO, CI, 3, S, 1);
-    p.y = ops::conv2d(*p.g, "conv", x, w, S, 1);
-    add_path(paths, std::move(p), x, xv);
-  }
+  for (const Side& side : sides(dev, o))
+    for (bool in_place : {false, true})
+      for (const auto& [m, px, group] : variants) {
+        if (in_place && !o.in_place) continue;
+        Path p((m ? "winograd F(" + std::to_string(m) + ",3)" +
+                        (group ? " runs " + std::to_string(group) : std::string())
+                : px ? "direct px " + std::to_string(px)
+                     : "direct") +
+                   (in_place ? " [in place]" : "") + side.suffix,
+               side.dev, side.kernels_dir);
+        apply_style(*p.g, o);
+        Tuning t = p.g->tuning();
+        t.conv_winograd = m;
+        t.winograd_run_group = group;
+        if (px && !m) {
+          for (int& v : t.conv_cpu_pixels) v = px;
+          t.conv_cpu_pixels_forced = true;
+        }
+        p.g->set_tuning(t);
+        const TensorId x = p.g->input("x", Shape{1, H, W, CI});
+        const auto w =
+            ops::upload_conv2d(*p.g, "w", wv, std::vector<float>(CO, 0.f), CO, CI, 3, S, 1);
+        ops::ConvEpilogue e;
+        InputData extra;
+        if (o.residual) {
+          e.residual = p.g->input("r", Shape{1, Ho, Wo, CO});
+          extra.push_back({e.residual, &rv});
+          p.rewrite = extra;
+        }
+        if (in_place) {
+          ops::conv2d_into(*p.g, "conv", x, 0, w, S, 1, e.residual, 0, e);
+          p.y = e.residual;
+        } else {
+          p.y = ops::conv2d(*p.g, "conv", x, w, S, 1, e);
+        }
+        add_path(paths, std::move(p), x, xv, extra);
+      }
   time_paths(paths, o.repeat);
-  std::printf("conv3x3 %dx%d %d->%d stride %d (%s):", H, W, CI, CO, S,
-              style_name(paths[0].g->tuning().conv));
+  std::printf("conv3x3 %dx%d %d->%d stride %d%s (%s):", H, W, CI, CO, S,
+              o.residual ? " + residual" : "", style_name(paths[0].g->tuning().conv));
   print_paths(paths, 2.0 * Ho * Wo * CO * CI * 9, false);
 }
 
@@ -302,10 +411,7 @@ void bench_upconv(std::shared_ptr<Device> dev, int H, int W, int C, int F, int S
   for (size_t i = 0; i < w3.size(); ++i) w3[i] = (float((i * 7727) % 1000) * 1e-3f - 0.5f) * 0.1f;
   std::vector<Path> paths;
   for (bool fused : {false, true}) {
-    Path p{fused ? "upconv3x3" : "conv_transpose + conv3x3",
-           std::make_unique<Graph>(dev),
-           kNoTensor,
-           {}};
+    Path p(fused ? "upconv3x3" : "conv_transpose + conv3x3", dev);
     apply_style(*p.g, o);
     const TensorId x = p.g->input("x", Shape{1, H, W, C});
     if (fused) {
@@ -325,28 +431,30 @@ void bench_upconv(std::shared_ptr<Device> dev, int H, int W, int C, int F, int S
   print_paths(paths, 2.0 * pixels * C * C + 2.0 * pixels * 9.0 * C * F, true);
 }
 
+// The attention node is the last of its graph (a packing step may come first): a path's time is
+// both together. With --kernels-b, the built-in kernels and the folder's, interleaved.
 void bench_attention(std::shared_ptr<Device> dev, int B, int T, int D, const Options& o) {
-  Graph g(dev);
-  apply_style(g, o);
-  const TensorId qkv = g.input("qkv", Shape{B, 1, T, 3 * D});
-  g.mark_output(ops::attention(g, "attn", qkv));
-  g.compile();
   std::vector<float> v(size_t(B) * T * 3 * D);
   for (size_t i = 0; i < v.size(); ++i) v[i] = float((i * 7919) % 1000) * 1e-3f - 0.5f;
-  g.write(qkv, v);
-  // The attention node is the last (a packing step may come first); report both together.
-  g.run();
-  std::vector<double> ms;
-  for (int r = 0; r < o.repeat; ++r) {
-    g.run();
-    double t = 0;
-    for (const auto& n : g.node_timings()) t += n.ms;
-    ms.push_back(t);
+  std::vector<Path> paths;
+  for (const Side& side : sides(dev, o)) {
+    Path p("attention" + side.suffix, side.dev, side.kernels_dir);
+    apply_style(*p.g, o);
+    const TensorId qkv = p.g->input("qkv", Shape{B, 1, T, 3 * D});
+    p.y = ops::attention(*p.g, "attn", qkv);
+    add_path(paths, std::move(p), qkv, v);
   }
-  const double m = median(ms);
+  time_paths(paths, o.repeat);
   const double flop = 4.0 * B * (D / 64) * double(T) * T * 64;
-  std::printf("attention B=%d T=%d D=%d (%s): %.3f ms, %.1f GFLOP/s\n", B, T, D,
-              style_name(g.tuning().attention), m, flop / m * 1e-6);
+  const char* style = style_name(paths[0].g->tuning().attention);
+  if (paths.size() == 1) {
+    const double m = median(paths[0].ms);
+    std::printf("attention B=%d T=%d D=%d (%s): %.3f ms, %.1f GFLOP/s\n", B, T, D, style, m,
+                flop / m * 1e-6);
+    return;
+  }
+  std::printf("attention B=%d T=%d D=%d (%s):", B, T, D, style);
+  print_paths(paths, flop, true);
 }
 
 // A ViT block's q|k|v projection and attention over B x T tokens of width D: the linear op then
@@ -359,10 +467,7 @@ void bench_qkv(std::shared_ptr<Device> dev, int B, int T, int D, const Options& 
   for (size_t i = 0; i < bv.size(); ++i) bv[i] = float(i % 7) * 0.01f;
   std::vector<Path> paths;
   for (bool fused : {false, true}) {
-    Path p{fused ? "qkv_attention" : "linear + attention",
-           std::make_unique<Graph>(dev),
-           kNoTensor,
-           {}};
+    Path p(fused ? "qkv_attention" : "linear + attention", dev);
     apply_style(*p.g, o);
     const TensorId x = p.g->input("x", Shape{B, 1, T, D});
     const auto w = ops::upload_linear(*p.g, "attn.qkv", wv, bv, 3 * D, D);
@@ -949,6 +1054,12 @@ int main(int argc, char** argv) {
           if (n < 1 || n > 16) throw Error("--wino-runs: runs a pass are 1 to 16, not '" + v + "'");
           o.wino_groups.push_back(n);
         }
+      } else if (a == "--kernels-b") {
+        o.kernels_b = value();
+      } else if (a == "--residual") {
+        o.residual = true;
+      } else if (a == "--in-place") {
+        o.in_place = true;
       } else if (a == "--winograd") {
         o.winograd = to_int(value());
         if (!winograd_size_valid(o.winograd))
@@ -963,12 +1074,21 @@ int main(int argc, char** argv) {
       std::fputs(kUsage, stderr);
       return 2;
     }
+    if (o.in_place && !o.residual) throw Error("--in-place needs --residual (what it writes over)");
     if (!o.wino_groups.empty() && !o.winograd)
       throw Error("--wino-runs needs --winograd M (the Winograd paths it splits)");
     if (o.stride != 1 && o.winograd)
       throw Error("--winograd takes stride-1 convolutions only (--stride " +
                   std::to_string(o.stride) + " asked)");
     auto dev = Device::open(o.device);
+    if (!o.kernels_b.empty()) {
+      if (pos[0] != "conv3x3" && pos[0] != "attention" && pos[0] != "gemm")
+        throw Error("--kernels-b is for gemm, conv3x3 and attention");
+      if (!std::ifstream(o.kernels_b + "/common.cl"))
+        throw Error("--kernels-b " + o.kernels_b +
+                    ": not a folder of kernel sources (no common.cl there; copy kernels/)");
+      o.device_b = Device::open(o.device);
+    }
     std::printf("device: %s | %s | driver %s\n", dev->info().name.c_str(),
                 dev->info().platform_name.c_str(), dev->info().driver_version.c_str());
     if (pos[0] == "gemm" && pos.size() == 4) {

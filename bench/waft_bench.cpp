@@ -247,9 +247,10 @@ int main(int argc, char** argv) {
         first_build_ms, program_ms, after.builds - before.builds,
         after.disk_hits - before.disk_hits, cached_build_ms);
     std::printf(
-        "device memory: %.1f MiB activations planned (%.1f MiB if every tensor had its own), "
-        "%.1f MiB weights\n",
-        plan.peak_bytes / 1048576.0, plan.sum_bytes / 1048576.0, plan.external_bytes / 1048576.0);
+        "device memory: %.1f MiB activations planned (%.1f MiB if every tensor had its own; %d "
+        "outputs written over their residual), %.1f MiB weights\n",
+        plan.peak_bytes / 1048576.0, plan.sum_bytes / 1048576.0, plan.residual_aliases,
+        plan.external_bytes / 1048576.0);
 
     std::vector<float> left(size_t(H) * W * 3), right(left.size());
     for (size_t i = 0; i < left.size(); ++i) {
@@ -450,6 +451,7 @@ int main(int argc, char** argv) {
     j["launches"] = launches;
     j["peak_device_bytes"] = plan.peak_bytes;
     j["sum_tensor_bytes"] = plan.sum_bytes;
+    j["residual_aliases"] = plan.residual_aliases;
     j["weight_bytes"] = plan.external_bytes;
     j["graph_build_ms"] = {{"first", first_build_ms}, {"cached_programs", cached_build_ms}};
     j["program_build_ms"] = program_ms;

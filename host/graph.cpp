@@ -238,7 +238,63 @@ int Graph::add_node(NodeDesc node) {
   return index;
 }
 
+// In-place residual adds. A node that adds a residual R into its output Y (NodeDesc::
+// residual_arg) and is R's last use writes Y over R: Y becomes a full view of R (of R's base when
+// R is itself such a view, so that a chain of residual blocks, the ViT's token stream or the
+// ResNet blocks', runs in one tensor's bytes). Besides the memory, the output's cache lines are
+// then the ones the residual just brought in, where a separate output had each line fetched
+// before its first write: Zen 3, a 272x480 48 -> 48 Winograd convolution with a residual,
+// 9-17 % faster in place, the direct one 3-4 % (`waft-bench-ops conv3x3 272 480 48 48
+// --winograd 6 --residual --in-place`, bench/RESULTS.md, 2026-12-24). Inputs, outputs,
+// external tensors and tensors with other views stay as they are, as do pairs whose tensors
+// appear in other arguments of the node.
+void Graph::alias_residual_outputs() {
+  if (!options_.reuse_memory) return;
+  const size_t count = tensors_.size();
+  auto root = [&](TensorId t) {
+    return tensors_[t].view_of == kNoTensor ? t : tensors_[t].view_of;
+  };
+  std::vector<int> group_last(count, -1);
+  std::vector<bool> other_views(count, false), has_views(count, false);
+  for (TensorId id = 0; id < tensor_count(); ++id) {
+    const TensorDesc& t = tensors_[id];
+    const TensorId r = root(id);
+    group_last[r] = std::max(group_last[r], t.last_use);
+    if (t.view_of != kNoTensor) {
+      has_views[r] = true;
+      if (!t.residual_alias) other_views[r] = true;
+    }
+  }
+  auto kept = [](const TensorDesc& t) { return t.is_input || t.is_output || t.is_external; };
+  for (int i = 0; i < static_cast<int>(nodes_.size()); ++i) {
+    const NodeDesc& n = nodes_[i];
+    if (n.residual_arg < 0 || n.residual_out_arg < 0) continue;
+    const TensorId r = n.args.at(n.residual_arg).tensor, y = n.args.at(n.residual_out_arg).tensor;
+    const TensorId base = root(r);
+    TensorDesc& Y = tensors_[y];
+    const TensorDesc& B = tensors_[base];
+    if (y == base || Y.view_of != kNoTensor || has_views[y] || kept(Y) || kept(B) ||
+        other_views[base] || (r != base && !tensors_[r].residual_alias) || group_last[base] != i ||
+        Y.first_use != i || Y.bytes() != B.bytes() || Y.dtype != B.dtype)
+      continue;
+    bool alone = true;  // neither tensor in any other argument of the node
+    for (size_t a = 0; a < n.args.size(); ++a) {
+      if (!n.args[a].is_tensor() || int(a) == n.residual_arg || int(a) == n.residual_out_arg)
+        continue;
+      const TensorId t = n.args[a].tensor;
+      if (root(t) == base || root(t) == y) alone = false;
+    }
+    if (!alone) continue;
+    Y.view_of = base;
+    Y.view_offset = 0;
+    Y.residual_alias = true;
+    has_views[base] = true;
+    group_last[base] = std::max(group_last[base], Y.last_use);
+  }
+}
+
 void Graph::plan_memory() {
+  alias_residual_outputs();
   const int last = std::max(0, static_cast<int>(nodes_.size()) - 1);
   const size_t align = std::max<size_t>(device_->info().base_addr_align_bytes, 64);
   std::vector<TensorId> planned;
@@ -269,6 +325,7 @@ void Graph::plan_memory() {
     plan_.sum_bytes += align_up(t.bytes(), align);
   }
   plan_.tensors = static_cast<int>(planned.size());
+  for (const TensorDesc& t : tensors_) plan_.residual_aliases += t.residual_alias;
   if (!options_.reuse_memory) {
     size_t next = 0;
     for (TensorId id : planned) {

@@ -1,7 +1,8 @@
 // The host graph: kernel launches over named tensors, built once for a given input size and
 // replayed for every inference. compile() plans memory (tensors whose lifetimes do not overlap
-// share bytes of one arena), builds the programs, creates one cl::Kernel per node and sets its
-// arguments and work sizes; run() only enqueues. Per-node timing comes from OpenCL events.
+// share bytes of one arena, and an output whose residual dies at its node is written over it),
+// builds the programs, creates one cl::Kernel per node and sets its arguments and work sizes;
+// run() only enqueues. Per-node timing comes from OpenCL events.
 #pragma once
 
 #include <functional>
@@ -58,6 +59,13 @@ struct NodeDesc {
   // those launches would have cost (a read and a write of their tensor each).
   int fused_ops = 0;
   double fused_bytes = 0;
+  // A residual input and the output it is added into (indices into args), where the kernel reads
+  // each residual element only just before it writes the output element at the same place, in
+  // the same work-item (the GEMM and convolution epilogues), so that the two may share bytes:
+  // the memory plan then writes the output over the residual when this node is the residual's
+  // last use (Graph::plan_memory). -1: no such pair. The launcher sets them only where the two
+  // tensors have one shape and the residual's channels are the output's.
+  int residual_arg = -1, residual_out_arg = -1;
 };
 
 struct TensorDesc {
@@ -67,6 +75,7 @@ struct TensorDesc {
   bool is_input = false, is_output = false, is_external = false;
   TensorId view_of = kNoTensor;       // a view shares the bytes of another tensor
   size_t view_offset = 0;             // byte offset of the view in that tensor
+  bool residual_alias = false;        // made a view by the memory plan: an in-place residual add
   int first_use = -1, last_use = -1;  // node indices; inputs start at 0, outputs end at the last
   size_t offset = 0;                  // byte offset in the arena (planned tensors)
   size_t bytes() const { return shape.numel() * dtype_bytes(dtype); }
@@ -107,6 +116,7 @@ struct MemoryPlan {
   size_t sum_bytes = 0;       // every planned tensor with its own bytes
   size_t external_bytes = 0;  // weights and other tensors outside the arena
   int tensors = 0;
+  int residual_aliases = 0;  // outputs written over their residual's bytes (in-place adds)
 };
 
 struct NodeTiming {
@@ -205,6 +215,7 @@ class Graph {
   size_t check(TensorId t) const;
   TensorId add_tensor(TensorDesc d);
   void plan_memory();
+  void alias_residual_outputs();
 
   std::shared_ptr<Device> device_;
   GraphOptions options_;

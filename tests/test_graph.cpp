@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "host/ops/conv2d.hpp"
 #include "host/ops/eltwise.hpp"
 #include "host/ops/gemm.hpp"
 #include "host/program_cache.hpp"
@@ -81,6 +82,135 @@ TEST_CASE("graph: results with reuse equal results without, and replays are iden
   test::run_graph(g2, {{c2.x, xv}});
   CHECK(g2.memory_plan().peak_bytes == g2.memory_plan().sum_bytes);
   CHECK(g2.read(c2.out) == first);  // same kernels, same order: bit-identical
+}
+
+namespace {
+
+// y[m, o] = sum_k a[m, k] w[o, k] + bias[o] + r[m, o]: the plain-loop form of a linear layer
+// with a residual, in double.
+std::vector<float> linear_residual_ref(const std::vector<float>& a, const std::vector<float>& w,
+                                       const std::vector<float>& bias, const std::vector<float>& r,
+                                       int rows, int in, int out) {
+  std::vector<float> y(size_t(rows) * out);
+  for (int m = 0; m < rows; ++m)
+    for (int o = 0; o < out; ++o) {
+      double acc = bias[o] + double(r[size_t(m) * out + o]);
+      for (int k = 0; k < in; ++k) acc += double(a[size_t(m) * in + k]) * w[size_t(o) * in + k];
+      y[size_t(m) * out + o] = float(acc);
+    }
+  return y;
+}
+
+// Residual blocks as the network has them: b and a from x; y1 = fc1(a) + b, where b dies
+// (written over); y2 = fc2(a) + y1, where y1 dies (a chain: the same bytes again); z = fc3(a) +
+// c, where c lives on (kept); u = fc4(y2) + x, x an input (kept); out = z + c + u.
+struct ResidualGraph {
+  TensorId x, b, c, y1, y2, z, u, out;
+};
+ResidualGraph build_residuals(Graph& g, int rows, int width) {
+  ResidualGraph r;
+  auto fc = [&](const char* name, unsigned seed) {
+    return ops::upload_linear(g, name,
+                              test::random_vector(size_t(width) * width, seed, -0.3f, 0.3f),
+                              test::random_vector(width, seed + 1), width, width);
+  };
+  r.x = g.input("x", Shape{1, 1, rows, width});
+  const TensorId a = ops::linear(g, "a", r.x, fc("a", 11));
+  r.b = ops::linear(g, "b", r.x, fc("b", 13));
+  r.c = ops::linear(g, "c", r.x, fc("c", 15));
+  auto with_residual = [&](const char* name, TensorId in, TensorId res, unsigned seed) {
+    ops::GemmEpilogue e;
+    e.residual = res;
+    return ops::linear(g, name, in, fc(name, seed), e);
+  };
+  r.y1 = with_residual("y1", a, r.b, 17);
+  r.y2 = with_residual("y2", a, r.y1, 19);
+  r.z = with_residual("z", a, r.c, 21);
+  r.u = with_residual("u", r.y2, r.x, 23);
+  r.out = ops::add(g, "out", ops::add(g, "zc", r.z, r.c), r.u);
+  g.mark_output(r.out);
+  return r;
+}
+
+}  // namespace
+
+TEST_CASE("graph: an output is written over its residual only where the residual dies there") {
+  const int rows = 37, width = 48;
+  const auto xv = test::random_vector(size_t(rows) * width, 9);
+  Graph g(test::device(), test::graph_options());
+  const ResidualGraph r = build_residuals(g, rows, width);
+  test::run_graph(g, {{r.x, xv}});
+  // y1 over b, y2 over b too (through y1); z keeps its own bytes (c is read later), u too (x is
+  // an input, which a replay must find unchanged).
+  CHECK(g.memory_plan().residual_aliases == 2);
+  CHECK(g.desc(r.y1).view_of == r.b);
+  CHECK(g.desc(r.y2).view_of == r.b);
+  CHECK(g.desc(r.z).view_of == kNoTensor);
+  CHECK(g.desc(r.u).view_of == kNoTensor);
+  CHECK_FALSE(g.share_memory(r.z, r.c));
+  const auto first = g.read(r.out);
+  g.run();  // a replay recomputes b before y1 overwrites it, and x is intact
+  CHECK(g.read(r.out) == first);
+
+  // Without reuse nothing is aliased, and the same kernels in the same order give the same bits.
+  GraphOptions no_reuse = test::graph_options();
+  no_reuse.reuse_memory = false;
+  Graph plain(test::device(), no_reuse);
+  const ResidualGraph p = build_residuals(plain, rows, width);
+  test::run_graph(plain, {{p.x, xv}});
+  CHECK(plain.memory_plan().residual_aliases == 0);
+  CHECK(plain.read(p.out) == first);
+
+  // And against plain loops, layer by layer from the device's own inputs of each layer.
+  auto w_of = [&](unsigned seed) {
+    return test::random_vector(size_t(width) * width, seed, -0.3f, 0.3f);
+  };
+  auto b_of = [&](unsigned seed) { return test::random_vector(width, seed + 1); };
+  const std::vector<float> zero(size_t(rows) * width, 0.f);
+  const auto a = linear_residual_ref(xv, w_of(11), b_of(11), zero, rows, width, width);
+  const auto b = linear_residual_ref(xv, w_of(13), b_of(13), zero, rows, width, width);
+  const auto y1 = linear_residual_ref(a, w_of(17), b_of(17), b, rows, width, width);
+  const auto y2 = linear_residual_ref(a, w_of(19), b_of(19), y1, rows, width, width);
+  const auto u = linear_residual_ref(y2, w_of(23), b_of(23), xv, rows, width, width);
+  Graph check(test::device(), test::graph_options());
+  const ResidualGraph q = build_residuals(check, rows, width);
+  check.mark_output(q.u);  // kept to the end: read after the run
+  test::run_graph(check, {{q.x, xv}});
+  test::check_close(check.read(q.u), u, 1e-4, 1e-4, "y2 and u after two in-place residual adds");
+}
+
+TEST_CASE("graph: convolutions write over a dying residual, directly and by Winograd") {
+  const int H = 13, W = 17, C = 16;
+  const auto xv = test::random_vector(size_t(H) * W * C, 3);
+  const auto wv = test::random_vector(size_t(C) * C * 9, 4, -0.2f, 0.2f);
+  const auto bv = test::random_vector(C, 5);
+  for (int winograd : {0, 4}) {
+    CAPTURE(winograd);
+    std::vector<float> results[2];
+    for (bool reuse : {true, false}) {
+      GraphOptions o = test::graph_options();
+      o.reuse_memory = reuse;
+      Graph g(test::device(), o);
+      Tuning t = g.tuning();
+      t.conv_winograd = winograd;
+      g.set_tuning(t);
+      const TensorId x = g.input("x", Shape{1, H, W, C});
+      const auto w = ops::upload_conv2d(g, "w", wv, bv, C, C, 3, 1, 1);
+      const TensorId a = ops::conv2d(g, "a", x, w, 1, 1);
+      const TensorId b = ops::conv2d(g, "b", x, w, 1, 1);
+      ops::ConvEpilogue e;
+      e.residual = b;
+      const TensorId y = ops::conv2d(g, "y", a, w, 1, 1, e);  // b dies here
+      const TensorId out = ops::add(g, "out", y, a);          // y is no output itself
+      g.mark_output(out);
+      test::run_graph(g, {{x, xv}});
+      CHECK(g.memory_plan().residual_aliases == (reuse ? 1 : 0));
+      CHECK(g.nodes().at(2).name == "y");
+      CHECK(g.nodes().at(2).family == (winograd ? "winograd" : "conv2d"));
+      results[reuse] = g.read(out);
+    }
+    CHECK(results[1] == results[0]);
+  }
 }
 
 TEST_CASE("graph: per-node and per-family timings come from events") {

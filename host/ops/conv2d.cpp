@@ -397,6 +397,7 @@ void conv2d_into(Graph& g, const std::string& name, TensorId x, int x_offset,
     node.local = {kConvCpuGroup, 1, 1};
     node.global = {round_up(xblocks, kConvCpuGroup), cblocks, rows};
   }
+  allow_residual_in_place(g, node, e.residual, e.residual_offset, out, out_offset);
   node.flops = 2.0 * M * Cout * Cin * K * K;
   node.fused_ops = (w.bias != kNoTensor) + (e.act != Act::None) + (e.residual != kNoTensor);
   node.fused_bytes = node.fused_ops * 2.0 * M * Cout * g.storage_bytes();

@@ -342,6 +342,7 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
       }
     }
   }
+  allow_residual_in_place(g, node, e.residual, 0, out, out_offset);
   node.flops = 2.0 * M * N * K;
   node.fused_ops = (w.bias != kNoTensor) + (w.act != Act::None) + (e.scale != kNoTensor) +
                    (e.residual != kNoTensor);

@@ -50,6 +50,27 @@ inline size_t group_1d(Graph& g, size_t preferred) {
   return n;
 }
 
+// Lets the memory plan write `out` over `residual` (NodeDesc::residual_arg) where the two are one
+// shape and the residual's channels are the output's: for the launchers whose kernels add the
+// residual in the epilogue, each element read just before the same work-item writes it. The
+// pair's arguments are found among node.args (the residual as an input, the output as an
+// output, each exactly once); nothing is marked otherwise, or when the add is already in place.
+inline void allow_residual_in_place(Graph& g, NodeDesc& node, TensorId residual,
+                                    int residual_offset, TensorId out, int out_offset) {
+  if (residual == kNoTensor || residual == out || residual_offset != out_offset ||
+      !(g.shape(residual) == g.shape(out)))
+    return;
+  int r = -1, o = -1, found_r = 0, found_o = 0;
+  for (size_t i = 0; i < node.args.size(); ++i) {
+    const Arg& a = node.args[i];
+    if (a.kind == Arg::Kind::In && a.tensor == residual) r = int(i), ++found_r;
+    if (a.kind == Arg::Kind::Out && a.tensor == out) o = int(i), ++found_o;
+  }
+  if (found_r != 1 || found_o != 1) return;
+  node.residual_arg = r;
+  node.residual_out_arg = o;
+}
+
 // Throws waft::Error("<op> '<name>': <what>") when cond is false.
 inline void require(bool cond, const std::string& op, const std::string& name,
                     const std::string& what) {

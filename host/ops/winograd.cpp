@@ -254,6 +254,7 @@ void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_
                Arg::integer(out_offset),
                Arg::integer(os.c),
                Arg::local(rg * run_scratch)};
+  allow_residual_in_place(g, node, e.residual, e.residual_offset, out, out_offset);
   node.local = {1, 1, 1};
   node.global = {size_t(items_x), size_t(tiles_y), size_t(xs.n)};
   // Counted as the direct convolution's arithmetic, so that GFLOP/s compare with conv2d's.

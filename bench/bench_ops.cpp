@@ -293,6 +293,7 @@ void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options&
     std::vector<Path> paths;
     std::string tile;
     for (const Side& side : sides(dev, o)) {
+      const KernelsDirOverride dir(side.kernels_dir);  // uploads may build (tuning) too
       Path p("gemm" + side.suffix, side.dev, side.kernels_dir);
       apply_style(*p.g, o);
       const TensorId x = p.g->input("x", Shape{1, 1, M, K});
@@ -359,6 +360,7 @@ void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, co
     for (bool in_place : {false, true})
       for (const auto& [m, px, group] : variants) {
         if (in_place && !o.in_place) continue;
+        const KernelsDirOverride dir(side.kernels_dir);  // uploads may build (tuning) too
         Path p((m ? "winograd F(" + std::to_string(m) + ",3)" +
                         (group ? " runs " + std::to_string(group) : std::string())
                 : px ? "direct px " + std::to_string(px)
@@ -438,6 +440,7 @@ void bench_attention(std::shared_ptr<Device> dev, int B, int T, int D, const Opt
   for (size_t i = 0; i < v.size(); ++i) v[i] = float((i * 7919) % 1000) * 1e-3f - 0.5f;
   std::vector<Path> paths;
   for (const Side& side : sides(dev, o)) {
+    const KernelsDirOverride dir(side.kernels_dir);
     Path p("attention" + side.suffix, side.dev, side.kernels_dir);
     apply_style(*p.g, o);
     const TensorId qkv = p.g->input("qkv", Shape{B, 1, T, 3 * D});

@@ -170,6 +170,7 @@ TensorId Graph::constant(const std::string& name, Shape shape,
 }
 
 TensorId Graph::view(const std::string& name, TensorId base, Shape shape, size_t byte_offset) {
+  unplan();  // a residual alias may be the base: the view must see the tensor's own bytes
   TensorId root = base;
   while (tensors_.at(check(root)).view_of != kNoTensor) {
     byte_offset += tensors_[root].view_offset;
@@ -189,7 +190,32 @@ TensorId Graph::view(const std::string& name, TensorId base, Shape shape, size_t
 }
 
 void Graph::mark_output(TensorId t) {
-  tensors_.at(check(t)).is_output = true;
+  check(t);
+  unplan();
+  tensors_[t].is_output = true;
+}
+
+// plan() may run before the graph is complete (to see whether it fits a device). Its residual
+// aliases assumed the uses known then, and it lengthened lifetimes (views' uses, inputs, outputs):
+// a later node, output mark or view undoes them, and the next plan starts from the nodes again.
+void Graph::unplan() {
+  if (!planned_) return;
+  planned_ = false;
+  for (TensorDesc& t : tensors_) {
+    if (t.residual_alias) {
+      t.view_of = kNoTensor;
+      t.view_offset = 0;
+      t.residual_alias = false;
+    }
+    t.first_use = t.last_use = -1;
+  }
+  for (int i = 0; i < static_cast<int>(nodes_.size()); ++i)
+    for (const Arg& a : nodes_[i].args) {
+      if (!a.is_tensor()) continue;
+      TensorDesc& t = tensors_[a.tensor];
+      if (t.first_use < 0) t.first_use = i;
+      t.last_use = i;
+    }
 }
 
 TensorId Graph::find(const std::string& name) const {
@@ -199,6 +225,7 @@ TensorId Graph::find(const std::string& name) const {
 
 int Graph::add_node(NodeDesc node) {
   if (compiled_) throw Error("graph: cannot add node '" + node.name + "' after compile()");
+  unplan();
   if (node.global.empty() || node.global.size() > 3)
     throw Error("graph: node '" + node.name + "' needs 1 to 3 global dimensions");
   if (!node.local.empty()) {
@@ -251,6 +278,8 @@ int Graph::add_node(NodeDesc node) {
 void Graph::alias_residual_outputs() {
   if (!options_.reuse_memory) return;
   const size_t count = tensors_.size();
+  // One level: Graph::view resolves a view of a view to its root, and the aliases below point at
+  // a root too.
   auto root = [&](TensorId t) {
     return tensors_[t].view_of == kNoTensor ? t : tensors_[t].view_of;
   };
@@ -326,6 +355,7 @@ void Graph::plan_memory() {
   }
   plan_.tensors = static_cast<int>(planned.size());
   for (const TensorDesc& t : tensors_) plan_.residual_aliases += t.residual_alias;
+  planned_ = true;
   if (!options_.reuse_memory) {
     size_t next = 0;
     for (TensorId id : planned) {

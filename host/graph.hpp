@@ -207,7 +207,9 @@ class Graph {
   // once, each in/out tensor both. An estimate for the roofline: kernels that touch part of a
   // tensor (a channel slice) or read an input twice are counted as one full pass.
   double node_bytes(size_t i) const;
-  // True when a and b were given overlapping bytes of the arena.
+  // True when a and b were given overlapping bytes of the arena as tensors of their own; a view
+  // and its base, or two views of one base (residual aliases included), share bytes by
+  // construction and give false.
   bool share_memory(TensorId a, TensorId b) const;
   double compile_seconds() const { return compile_seconds_; }
 
@@ -216,6 +218,7 @@ class Graph {
   TensorId add_tensor(TensorDesc d);
   void plan_memory();
   void alias_residual_outputs();
+  void unplan();
 
   std::shared_ptr<Device> device_;
   GraphOptions options_;
@@ -231,6 +234,7 @@ class Graph {
   cl::Buffer arena_;
   MemoryPlan plan_;
   bool compiled_ = false;
+  bool planned_ = false;  // plan_memory() ran and nothing changed since (unplan())
   bool ran_ = false;
   double compile_seconds_ = 0;
 };

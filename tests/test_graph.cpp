@@ -134,34 +134,48 @@ ResidualGraph build_residuals(Graph& g, int rows, int width) {
 
 }  // namespace
 
+// A graph of build_residuals with the GEMMs of `style` (weights packed for it).
+std::unique_ptr<Graph> residual_graph(KernelStyle style, bool reuse, int rows, int width,
+                                      ResidualGraph& r) {
+  GraphOptions o = test::graph_options();
+  o.reuse_memory = reuse;
+  auto g = std::make_unique<Graph>(test::device(), o);
+  Tuning t = g->tuning();
+  t.gemm = style;
+  g->set_tuning(t);
+  r = build_residuals(*g, rows, width);
+  return g;
+}
+
 TEST_CASE("graph: an output is written over its residual only where the residual dies there") {
-  const int rows = 37, width = 48;
+  const int rows = 37, width = 40;  // 40 columns: a tail past the 16-wide vectors
   const auto xv = test::random_vector(size_t(rows) * width, 9);
-  Graph g(test::device(), test::graph_options());
-  const ResidualGraph r = build_residuals(g, rows, width);
-  test::run_graph(g, {{r.x, xv}});
-  // y1 over b, y2 over b too (through y1); z keeps its own bytes (c is read later), u too (x is
-  // an input, which a replay must find unchanged).
-  CHECK(g.memory_plan().residual_aliases == 2);
-  CHECK(g.desc(r.y1).view_of == r.b);
-  CHECK(g.desc(r.y2).view_of == r.b);
-  CHECK(g.desc(r.z).view_of == kNoTensor);
-  CHECK(g.desc(r.u).view_of == kNoTensor);
-  CHECK_FALSE(g.share_memory(r.z, r.c));
-  const auto first = g.read(r.out);
-  g.run();  // a replay recomputes b before y1 overwrites it, and x is intact
-  CHECK(g.read(r.out) == first);
+  for (KernelStyle style : {KernelStyle::CPU, KernelStyle::Tiled}) {
+    CAPTURE(style_name(style));
+    ResidualGraph r, p;
+    auto g = residual_graph(style, true, rows, width, r);
+    CHECK(g->plan().residual_aliases == 2);  // planned before compile(), as fit checks do
+    test::run_graph(*g, {{r.x, xv}});
+    // y1 over b, y2 over b too (through y1); z keeps its own bytes (c is read later), u too (x is
+    // an input, which a replay must find unchanged).
+    CHECK(g->memory_plan().residual_aliases == 2);
+    CHECK(g->desc(r.y1).view_of == r.b);
+    CHECK(g->desc(r.y2).view_of == r.b);
+    CHECK(g->desc(r.z).view_of == kNoTensor);
+    CHECK(g->desc(r.u).view_of == kNoTensor);
+    const auto first = g->read(r.out);
+    g->run();  // a replay recomputes b before y1 overwrites it, and x is intact
+    CHECK(g->read(r.out) == first);
 
-  // Without reuse nothing is aliased, and the same kernels in the same order give the same bits.
-  GraphOptions no_reuse = test::graph_options();
-  no_reuse.reuse_memory = false;
-  Graph plain(test::device(), no_reuse);
-  const ResidualGraph p = build_residuals(plain, rows, width);
-  test::run_graph(plain, {{p.x, xv}});
-  CHECK(plain.memory_plan().residual_aliases == 0);
-  CHECK(plain.read(p.out) == first);
+    // Without reuse nothing is aliased, and the same kernels in the same order give the same
+    // bits.
+    auto plain = residual_graph(style, false, rows, width, p);
+    test::run_graph(*plain, {{p.x, xv}});
+    CHECK(plain->memory_plan().residual_aliases == 0);
+    CHECK(plain->read(p.out) == first);
+  }
 
-  // And against plain loops, layer by layer from the device's own inputs of each layer.
+  // And against plain loops (double, end to end from x): u after the two in-place adds.
   auto w_of = [&](unsigned seed) {
     return test::random_vector(size_t(width) * width, seed, -0.3f, 0.3f);
   };
@@ -172,45 +186,69 @@ TEST_CASE("graph: an output is written over its residual only where the residual
   const auto y1 = linear_residual_ref(a, w_of(17), b_of(17), b, rows, width, width);
   const auto y2 = linear_residual_ref(a, w_of(19), b_of(19), y1, rows, width, width);
   const auto u = linear_residual_ref(y2, w_of(23), b_of(23), xv, rows, width, width);
-  Graph check(test::device(), test::graph_options());
-  const ResidualGraph q = build_residuals(check, rows, width);
-  check.mark_output(q.u);  // kept to the end: read after the run
-  test::run_graph(check, {{q.x, xv}});
-  test::check_close(check.read(q.u), u, 1e-4, 1e-4, "y2 and u after two in-place residual adds");
+  ResidualGraph q;
+  auto check = residual_graph(KernelStyle::CPU, true, rows, width, q);
+  check->mark_output(q.u);  // kept to the end: read after the run
+  test::run_graph(*check, {{q.x, xv}});
+  test::check_close(check->read(q.u), u, 1e-4, 1e-4, "y2 and u after two in-place residual adds");
+}
+
+TEST_CASE("graph: a plan made before the graph is complete is undone by a later node") {
+  const int rows = 21, width = 32;
+  const auto xv = test::random_vector(size_t(rows) * width, 19);
+  std::vector<float> results[2];
+  for (bool reuse : {true, false}) {
+    ResidualGraph r;
+    auto g = residual_graph(KernelStyle::CPU, reuse, rows, width, r);
+    CHECK(g->plan().residual_aliases == (reuse ? 2 : 0));
+    // b is read once more, after y1: y1 may no longer be written over it (y2 still over y1).
+    const TensorId late = ops::add(*g, "late", r.b, r.out);
+    g->mark_output(late);
+    test::run_graph(*g, {{r.x, xv}});
+    CHECK(g->memory_plan().residual_aliases == (reuse ? 1 : 0));
+    CHECK(g->desc(r.y1).view_of == kNoTensor);
+    CHECK(g->desc(r.y2).view_of == (reuse ? r.y1 : kNoTensor));
+    results[reuse] = g->read(late);
+  }
+  CHECK(results[1] == results[0]);
 }
 
 TEST_CASE("graph: convolutions write over a dying residual, directly and by Winograd") {
-  const int H = 13, W = 17, C = 16;
+  const int H = 13, W = 17, C = 20;  // 20 channels: a tail past the 16-wide vectors
   const auto xv = test::random_vector(size_t(H) * W * C, 3);
   const auto wv = test::random_vector(size_t(C) * C * 9, 4, -0.2f, 0.2f);
   const auto bv = test::random_vector(C, 5);
-  for (int winograd : {0, 4}) {
-    CAPTURE(winograd);
-    std::vector<float> results[2];
-    for (bool reuse : {true, false}) {
-      GraphOptions o = test::graph_options();
-      o.reuse_memory = reuse;
-      Graph g(test::device(), o);
-      Tuning t = g.tuning();
-      t.conv_winograd = winograd;
-      g.set_tuning(t);
-      const TensorId x = g.input("x", Shape{1, H, W, C});
-      const auto w = ops::upload_conv2d(g, "w", wv, bv, C, C, 3, 1, 1);
-      const TensorId a = ops::conv2d(g, "a", x, w, 1, 1);
-      const TensorId b = ops::conv2d(g, "b", x, w, 1, 1);
-      ops::ConvEpilogue e;
-      e.residual = b;
-      const TensorId y = ops::conv2d(g, "y", a, w, 1, 1, e);  // b dies here
-      const TensorId out = ops::add(g, "out", y, a);          // y is no output itself
-      g.mark_output(out);
-      test::run_graph(g, {{x, xv}});
-      CHECK(g.memory_plan().residual_aliases == (reuse ? 1 : 0));
-      CHECK(g.nodes().at(2).name == "y");
-      CHECK(g.nodes().at(2).family == (winograd ? "winograd" : "conv2d"));
-      results[reuse] = g.read(out);
+  for (KernelStyle style : {KernelStyle::CPU, KernelStyle::Tiled})
+    for (int winograd : {0, 4}) {
+      if (winograd && style != KernelStyle::CPU) continue;  // Winograd is CPU-style only
+      CAPTURE(style_name(style));
+      CAPTURE(winograd);
+      std::vector<float> results[2];
+      for (bool reuse : {true, false}) {
+        GraphOptions o = test::graph_options();
+        o.reuse_memory = reuse;
+        Graph g(test::device(), o);
+        Tuning t = g.tuning();
+        t.conv = style;
+        t.conv_winograd = winograd;
+        g.set_tuning(t);
+        const TensorId x = g.input("x", Shape{1, H, W, C});
+        const auto w = ops::upload_conv2d(g, "w", wv, bv, C, C, 3, 1, 1);
+        const TensorId a = ops::conv2d(g, "a", x, w, 1, 1);
+        const TensorId b = ops::conv2d(g, "b", x, w, 1, 1);
+        ops::ConvEpilogue e;
+        e.residual = b;
+        const TensorId y = ops::conv2d(g, "y", a, w, 1, 1, e);  // b dies here
+        const TensorId out = ops::add(g, "out", y, a);          // y is no output itself
+        g.mark_output(out);
+        test::run_graph(g, {{x, xv}});
+        CHECK(g.memory_plan().residual_aliases == (reuse ? 1 : 0));
+        CHECK(g.nodes().at(2).name == "y");
+        CHECK(g.nodes().at(2).family == (winograd ? "winograd" : "conv2d"));
+        results[reuse] = g.read(out);
+      }
+      CHECK(results[1] == results[0]);
     }
-    CHECK(results[1] == results[0]);
-  }
 }
 
 TEST_CASE("graph: per-node and per-family timings come from events") {

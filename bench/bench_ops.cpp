@@ -35,6 +35,7 @@
 #include "host/ops/upconv.hpp"
 #include "host/ops/warp.hpp"
 #include "host/peak.hpp"
+#include "host/scoped_env.hpp"
 #if defined(__x86_64__) || defined(__i386__)
 #include <immintrin.h>
 #endif
@@ -93,11 +94,12 @@ Options:
                     runs of tiles sharing one pass over the transformed weights (1 to 16, e.g.
                     1,2,3,4; default: the device's rule, ops::winograd_run_group), interleaved;
                     the count asked, fewer where a row has fewer runs or the scratch is full
-  --kernels-b DIR   gemm, conv3x3, attention: each path again with the kernel sources of DIR (as
-                    WAFT_KERNELS_DIR=DIR gives them, on a second context with its own
-                    programs), labelled [B] and timed interleaved with the built-in ones: an A/B
-                    of a kernel edit in one process, where two processes' timings differ by
-                    more than the edit on a loaded host
+  --kernels-b DIR   gemm, conv3x3, attention, memory: each path again with the kernel sources
+                    of DIR (as WAFT_KERNELS_DIR=DIR gives them, on a second context with its
+                    own programs), labelled [B] and timed interleaved with the built-in ones
+                    (memory: with its time against the built-in one's, B/A): an A/B of a
+                    kernel edit in one process, where two processes' timings differ by more
+                    than the edit on a loaded host
   --residual        conv3x3: add a residual map (a second input, as the network's ResNet blocks'
                     skips) in the epilogue of every path; the host writes it before each run
   --in-place        conv3x3 with --residual: each path also writing its output over the residual
@@ -125,18 +127,6 @@ struct Options {
   std::string kernels_b;                // --kernels-b: a folder of kernel sources for [B] paths
   std::shared_ptr<Device> device_b;     // their device (its own context and program cache)
 };
-
-// Runs the graph once to warm up, then `repeat` times; returns the median device time of the
-// node at `node` in ms.
-double time_graph(Graph& g, int repeat, size_t node = 0) {
-  g.run();
-  std::vector<double> ms;
-  for (int r = 0; r < repeat; ++r) {
-    g.run();
-    ms.push_back(g.node_timings().at(node).ms);
-  }
-  return median(ms);
-}
 
 void apply_style(Graph& g, const Options& o) {
   Tuning t = g.tuning();
@@ -181,45 +171,24 @@ double bench_blas(int M, int N, int K, int repeat) {
 using InputData = std::vector<std::pair<TensorId, const std::vector<float>*>>;
 
 // One variant of a kernel comparison: its own graph on the same data, output y, device times;
-// kernels_dir: the folder of kernel sources its graph builds (empty: the built-in ones); rewrite:
-// inputs the host writes again before each run (a residual that an in-place path overwrites).
+// rewrite: inputs the host writes again before each run (a residual that an in-place path
+// overwrites). A path of kernels from another folder (--kernels-b) is built, add_path()
+// included, within that folder's kernels_dir_scope().
 struct Path {
-  Path(std::string label_, const std::shared_ptr<Device>& dev, std::string kernels_dir_ = {})
-      : label(std::move(label_)),
-        g(std::make_unique<Graph>(dev)),
-        kernels_dir(std::move(kernels_dir_)) {}
+  Path(std::string label_, const std::shared_ptr<Device>& dev)
+      : label(std::move(label_)), g(std::make_unique<Graph>(dev)) {}
   std::string label;
   std::unique_ptr<Graph> g;
   TensorId y = kNoTensor;
   std::vector<double> ms;
-  std::string kernels_dir;
   InputData rewrite;
 };
 
-// Sets WAFT_KERNELS_DIR (kernel_source() reads it at each program build) for its lifetime, then
-// restores the former value or its absence.
-class KernelsDirOverride {
- public:
-  explicit KernelsDirOverride(const std::string& dir) {
-    if (dir.empty()) return;
-    active_ = true;
-    if (const char* v = std::getenv("WAFT_KERNELS_DIR")) old_ = v, had_ = true;
-    setenv("WAFT_KERNELS_DIR", dir.c_str(), 1);
-  }
-  ~KernelsDirOverride() {
-    if (!active_) return;
-    if (had_)
-      setenv("WAFT_KERNELS_DIR", old_.c_str(), 1);
-    else
-      unsetenv("WAFT_KERNELS_DIR");
-  }
-  KernelsDirOverride(const KernelsDirOverride&) = delete;
-  KernelsDirOverride& operator=(const KernelsDirOverride&) = delete;
-
- private:
-  bool active_ = false, had_ = false;
-  std::string old_;
-};
+// WAFT_KERNELS_DIR = dir for the scope (kernel_source() reads it at each program build, an
+// upload's tuning included); an empty dir leaves it as it is.
+ScopedEnv kernels_dir_scope(const std::string& dir) {
+  return ScopedEnv("WAFT_KERNELS_DIR", dir.empty() ? std::getenv("WAFT_KERNELS_DIR") : dir.c_str());
+}
 
 // The sides of an A/B: the built-in kernels on `dev`, and with --kernels-b those of that folder
 // on its own device (whose program cache is not the first one's, which keys programs by family
@@ -239,10 +208,7 @@ std::vector<Side> sides(std::shared_ptr<Device> dev, const Options& o) {
 void add_path(std::vector<Path>& paths, Path p, TensorId x, const std::vector<float>& xv,
               const InputData& extra = {}) {
   p.g->mark_output(p.y);
-  {
-    const KernelsDirOverride dir(p.kernels_dir);
-    p.g->compile();
-  }
+  p.g->compile();
   p.g->write(x, xv);
   for (const auto& [t, v] : extra) p.g->write(t, *v);
   p.g->run();
@@ -288,39 +254,29 @@ void print_paths(const std::vector<Path>& paths, double flop, bool with_peak) {
 void bench_gemm(std::shared_ptr<Device> dev, int M, int N, int K, const Options& o) {
   const double flop = 2.0 * M * N * K;
   const std::string act = o.act == ops::Act::None ? "" : std::string(" + ") + ops::act_name(o.act);
-  if (!o.kernels_b.empty()) {  // the built-in kernels and the folder's, interleaved
-    const std::vector<float> xv(size_t(M) * K, 1.f);
-    std::vector<Path> paths;
-    std::string tile;
-    for (const Side& side : sides(dev, o)) {
-      const KernelsDirOverride dir(side.kernels_dir);  // uploads may build (tuning) too
-      Path p("gemm" + side.suffix, side.dev, side.kernels_dir);
-      apply_style(*p.g, o);
-      const TensorId x = p.g->input("x", Shape{1, 1, M, K});
-      const auto w = ops::upload_linear(*p.g, "w", std::vector<float>(size_t(N) * K, 0.01f),
-                                        std::vector<float>(N, 0.f), N, K, o.act);
-      tile = w.tile.valid() ? w.tile.str() : "tiled";
-      p.y = ops::linear(*p.g, "gemm", x, w);
-      add_path(paths, std::move(p), x, xv);
-    }
-    time_paths(paths, o.repeat);
-    std::printf("gemm %dx%dx%d%s (%s %s):", M, N, K, act.c_str(),
-                style_name(paths[0].g->tuning().gemm), tile.c_str());
+  const std::vector<float> xv(size_t(M) * K, 1.f);
+  std::vector<Path> paths;  // with --kernels-b: the built-in kernels and the folder's, interleaved
+  std::string tile;
+  for (const Side& side : sides(dev, o)) {
+    const ScopedEnv dir = kernels_dir_scope(side.kernels_dir);  // uploads may build (tuning) too
+    Path p("gemm" + side.suffix, side.dev);
+    apply_style(*p.g, o);
+    const TensorId x = p.g->input("x", Shape{1, 1, M, K});
+    const auto w = ops::upload_linear(*p.g, "w", std::vector<float>(size_t(N) * K, 0.01f),
+                                      std::vector<float>(N, 0.f), N, K, o.act);
+    if (tile.empty()) tile = w.tile.valid() ? w.tile.str() : "tiled";
+    p.y = ops::linear(*p.g, "gemm", x, w);
+    add_path(paths, std::move(p), x, xv);
+  }
+  time_paths(paths, o.repeat);
+  std::printf("gemm %dx%dx%d%s (%s %s):", M, N, K, act.c_str(),
+              style_name(paths[0].g->tuning().gemm), tile.c_str());
+  if (paths.size() > 1) {
     print_paths(paths, flop, true);
     return;
   }
-  Graph g(dev);
-  apply_style(g, o);
-  const TensorId x = g.input("x", Shape{1, 1, M, K});
-  const auto w = ops::upload_linear(g, "w", std::vector<float>(size_t(N) * K, 0.01f),
-                                    std::vector<float>(N, 0.f), N, K, o.act);
-  g.mark_output(ops::linear(g, "gemm", x, w));
-  g.compile();
-  g.write(x, std::vector<float>(size_t(M) * K, 1.f));
-  const double ms = time_graph(g, o.repeat);
-  std::printf("gemm %dx%dx%d%s (%s %s): %.3f ms, %.1f GFLOP/s", M, N, K, act.c_str(),
-              style_name(g.tuning().gemm), w.tile.valid() ? w.tile.str().c_str() : "tiled", ms,
-              flop / ms * 1e-6);
+  const double ms = median(paths[0].ms);
+  std::printf(" %.3f ms, %.1f GFLOP/s", ms, flop / ms * 1e-6);
   const double blas = bench_blas(M, N, K, o.repeat);
   if (blas > 0)
     std::printf(" | OpenBLAS %.3f ms, %.1f GFLOP/s | ratio %.2fx", blas, flop / blas * 1e-6,
@@ -360,13 +316,14 @@ void bench_conv3x3(std::shared_ptr<Device> dev, int H, int W, int CI, int CO, co
     for (bool in_place : {false, true})
       for (const auto& [m, px, group] : variants) {
         if (in_place && !o.in_place) continue;
-        const KernelsDirOverride dir(side.kernels_dir);  // uploads may build (tuning) too
+        const ScopedEnv dir =
+            kernels_dir_scope(side.kernels_dir);  // uploads may build (tuning) too
         Path p((m ? "winograd F(" + std::to_string(m) + ",3)" +
                         (group ? " runs " + std::to_string(group) : std::string())
                 : px ? "direct px " + std::to_string(px)
                      : "direct") +
                    (in_place ? " [in place]" : "") + side.suffix,
-               side.dev, side.kernels_dir);
+               side.dev);
         apply_style(*p.g, o);
         Tuning t = p.g->tuning();
         t.conv_winograd = m;
@@ -440,8 +397,8 @@ void bench_attention(std::shared_ptr<Device> dev, int B, int T, int D, const Opt
   for (size_t i = 0; i < v.size(); ++i) v[i] = float((i * 7919) % 1000) * 1e-3f - 0.5f;
   std::vector<Path> paths;
   for (const Side& side : sides(dev, o)) {
-    const KernelsDirOverride dir(side.kernels_dir);
-    Path p("attention" + side.suffix, side.dev, side.kernels_dir);
+    const ScopedEnv dir = kernels_dir_scope(side.kernels_dir);
+    Path p("attention" + side.suffix, side.dev);
     apply_style(*p.g, o);
     const TensorId qkv = p.g->input("qkv", Shape{B, 1, T, 3 * D});
     p.y = ops::attention(*p.g, "attn", qkv);
@@ -709,7 +666,7 @@ int bench_peak(const std::shared_ptr<Device>& dev, int repeat) {
   return 0;
 }
 
-// Nanoseconds per value of kernels/exp_floor.cl with FLOOR_FN = fn (exp16_poly or silu16) on
+// Nanoseconds per value of kernels/exp_floor.cl with FLOOR_FN = fn (exp16_nonpos or silu16) on
 // this device: the best of `repeat` runs of a launch calibrated to some 20 ms, every compute
 // unit busy.
 double exp_floor_ns(const std::shared_ptr<Device>& dev, const std::string& fn, int repeat) {
@@ -748,7 +705,10 @@ double exp_floor_ns(const std::shared_ptr<Device>& dev, const std::string& fn, i
 // rounds beside a plain channel copy of the same map (the machine's load changes from second to
 // second; ratios within a round do not). Bytes as waft-bench counts them: the tensor arguments
 // of every node of the graph (inputs once, outputs once).
-int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int repeat) {
+// With --kernels-b, every case again with the kernel sources of that folder ([B], its own
+// device), each right after its built-in twin in the rounds, and its time against the twin's.
+int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int repeat,
+                 const Options& o) {
   if (H < 8 || W < 8 || C < 1) throw Error("memory: H and W at least 8, C at least 1");
   struct Case {
     std::string what;
@@ -758,6 +718,7 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
     // Exponentials and SiLUs the kernels evaluate (their formulas: kernels/*.cl), for the
     // arithmetic floor beside the copy's.
     double exps = 0, silus = 0;
+    int twin = -1;  // a [B] case: the index of its built-in twin
   };
   std::vector<Case> cases;
   // The exponential counts below follow the variant the device gets: the *_cpu kernels compute
@@ -772,11 +733,21 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
   };
   auto add_case = [&](const std::string& what, const std::function<void(Graph&)>& build,
                       double exps = 0, double silus = 0) {
-    Case c{what, std::make_unique<Graph>(dev), {}, 0, exps, silus};
-    build(*c.g);
-    c.g->compile();
-    for (size_t i = 0; i < c.g->nodes().size(); ++i) c.bytes += c.g->node_bytes(i);
-    cases.push_back(std::move(c));
+    const int first = int(cases.size());
+    for (const Side& side : sides(dev, o)) {
+      const ScopedEnv dir = kernels_dir_scope(side.kernels_dir);
+      Case c{what + side.suffix,
+             std::make_unique<Graph>(side.dev),
+             {},
+             0,
+             exps,
+             silus,
+             side.kernels_dir.empty() ? -1 : first};
+      build(*c.g);
+      c.g->compile();
+      for (size_t i = 0; i < c.g->nodes().size(); ++i) c.bytes += c.g->node_bytes(i);
+      cases.push_back(std::move(c));
+    }
   };
   const std::string map = std::to_string(H) + "x" + std::to_string(W);
   const std::string full = std::to_string(2 * H) + "x" + std::to_string(2 * W);
@@ -924,16 +895,16 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
   const double copy_gbps = cases[0].bytes / median(cases[0].ms) * 1e-6;
   // The arithmetic floor: a kernel whose exponentials alone take longer than the copy of its
   // bytes at half the copy's speed cannot reach half the copy bandwidth without cheaper ones.
-  const double exp_ns = exp_floor_ns(dev, "exp16_poly", repeat);
+  const double exp_ns = exp_floor_ns(dev, "exp16_nonpos", repeat);
   const double silu_ns = exp_floor_ns(dev, "silu16", repeat);
   std::printf("median of %d interleaved rounds; device copy bandwidth %.1f GB/s (%s)\n", repeat,
               peak.gbps, peak.from_cache ? "cached" : "measured now");
   std::printf(
-      "arithmetic floor (kernels/exp_floor.cl, best of %d): exp16_poly %.3f ns, silu16 "
+      "arithmetic floor (kernels/exp_floor.cl, best of %d): exp16_nonpos %.3f ns, silu16 "
       "%.3f ns a value\n",
       repeat, exp_ns, silu_ns);
-  std::printf("%-48s %9s %9s %8s %8s %9s %8s\n", "kernel(s)", "ms", "GB/s", "of copy", "of peak",
-              "floor ms", "reach");
+  std::printf("%-48s %9s %9s %8s %8s %9s %8s%s\n", "kernel(s)", "ms", "GB/s", "of copy", "of peak",
+              "floor ms", "reach", o.kernels_b.empty() ? "" : "  B/A time");
   for (const auto& c : cases) {
     const double ms = median(c.ms), gbps = c.bytes / ms * 1e-6;
     std::printf("%-48s %9.3f %9.1f %7.0f%% %7.0f%%", c.what.c_str(), ms, gbps,
@@ -945,6 +916,11 @@ int bench_memory(const std::shared_ptr<Device>& dev, int H, int W, int C, int re
       const double floor_ms = (c.exps * exp_ns + c.silus * silu_ns) * 1e-6;
       const double copy_ms = c.bytes / copy_gbps * 1e-6;
       std::printf(" %9.3f %7.0f%%", floor_ms, 100 * std::min(1.0, copy_ms / floor_ms));
+    }
+    if (c.twin >= 0) {  // the median of the rounds' ratios: each round's twins ran side by side
+      std::vector<double> ratio;
+      for (size_t r = 0; r < c.ms.size(); ++r) ratio.push_back(c.ms[r] / cases[c.twin].ms[r]);
+      std::printf("%*s %9.2f", c.exps + c.silus > 0 ? 0 : 19, "", median(ratio));
     }
     std::printf("\n");
     if (std::getenv("WAFT_BENCH_NODES") && c.g->nodes().size() > 1)  // the last round's nodes
@@ -1085,8 +1061,8 @@ int main(int argc, char** argv) {
                   std::to_string(o.stride) + " asked)");
     auto dev = Device::open(o.device);
     if (!o.kernels_b.empty()) {
-      if (pos[0] != "conv3x3" && pos[0] != "attention" && pos[0] != "gemm")
-        throw Error("--kernels-b is for gemm, conv3x3 and attention");
+      if (pos[0] != "conv3x3" && pos[0] != "attention" && pos[0] != "gemm" && pos[0] != "memory")
+        throw Error("--kernels-b is for gemm, conv3x3, attention and memory");
       if (!std::ifstream(o.kernels_b + "/common.cl"))
         throw Error("--kernels-b " + o.kernels_b +
                     ": not a folder of kernel sources (no common.cl there; copy kernels/)");
@@ -1110,7 +1086,7 @@ int main(int argc, char** argv) {
     } else if (pos[0] == "memory" && (pos.size() == 1 || pos.size() == 4)) {
       return bench_memory(dev, pos.size() == 4 ? to_int(pos[1]) : 136,
                           pos.size() == 4 ? to_int(pos[2]) : 240,
-                          pos.size() == 4 ? to_int(pos[3]) : 48, std::max(o.repeat, 9));
+                          pos.size() == 4 ? to_int(pos[3]) : 48, std::max(o.repeat, 9), o);
     } else if (pos[0] == "demo" && (pos.size() == 1 || pos.size() == 3)) {
       return bench_demo(dev, pos.size() == 3 ? to_int(pos[1]) : 2040,
                         pos.size() == 3 ? to_int(pos[2]) : 384, o.repeat);

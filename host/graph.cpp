@@ -209,13 +209,16 @@ void Graph::unplan() {
     }
     t.first_use = t.last_use = -1;
   }
-  for (int i = 0; i < static_cast<int>(nodes_.size()); ++i)
-    for (const Arg& a : nodes_[i].args) {
-      if (!a.is_tensor()) continue;
-      TensorDesc& t = tensors_[a.tensor];
-      if (t.first_use < 0) t.first_use = i;
-      t.last_use = i;
-    }
+  for (int i = 0; i < static_cast<int>(nodes_.size()); ++i) note_uses(nodes_[i], i);
+}
+
+void Graph::note_uses(const NodeDesc& node, int index) {
+  for (const Arg& a : node.args) {
+    if (!a.is_tensor()) continue;
+    TensorDesc& t = tensors_.at(check(a.tensor));
+    if (t.first_use < 0) t.first_use = index;
+    t.last_use = index;
+  }
 }
 
 TensorId Graph::find(const std::string& name) const {
@@ -255,12 +258,7 @@ int Graph::add_node(NodeDesc node) {
                   std::to_string(info.max_work_group_size) + " of " + info.name);
   }
   const int index = static_cast<int>(nodes_.size());
-  for (const Arg& a : node.args) {
-    if (!a.is_tensor()) continue;
-    TensorDesc& t = tensors_.at(check(a.tensor));
-    if (t.first_use < 0) t.first_use = index;
-    t.last_use = index;
-  }
+  note_uses(node, index);
   nodes_.push_back(std::move(node));
   return index;
 }

@@ -219,6 +219,8 @@ class Graph {
   void plan_memory();
   void alias_residual_outputs();
   void unplan();
+  // Widens the lifetimes (first_use, last_use) of node `index`'s tensor arguments to include it.
+  void note_uses(const NodeDesc& node, int index);
 
   std::shared_ptr<Device> device_;
   GraphOptions options_;

@@ -272,8 +272,8 @@ PeakFigures store_peak(Device& device, PeakFigures p) {
 
 void add_exp_floor(Graph& g, const std::string& fn, int iters, TensorId src, TensorId out,
                    size_t items, size_t local) {
-  if (fn != "exp16_poly" && fn != "silu16")
-    throw Error("exp_floor: unknown function '" + fn + "' (exp16_poly or silu16)");
+  if (fn != "exp16_nonpos" && fn != "silu16")
+    throw Error("exp_floor: unknown function '" + fn + "' (exp16_nonpos or silu16)");
   NodeDesc n;
   n.name = "exp_floor." + fn;
   n.family = "exp_floor";

@@ -63,8 +63,8 @@ PeakFigures store_peak(Device& device, PeakFigures figures);
 // The arithmetic floor beside the copy's (waft-bench-ops memory): one node of
 // kernels/exp_floor.cl, `items` work-items in groups of `local`, each summing fn(src value - i
 // 1e-6) over `iters` passes of src's 1024 floats (a float16 a lane group: iters x 64 x 16
-// values) into its float16 of out. fn: exp16_poly or silu16. src and out are float tensors of
-// 1024 and 16 x items values.
+// values) into its float16 of out. fn: exp16_nonpos (values <= 0) or silu16. src and out are float
+// tensors of 1024 and 16 x items values.
 void add_exp_floor(Graph& g, const std::string& fn, int iters, TensorId src, TensorId out,
                    size_t items, size_t local);
 

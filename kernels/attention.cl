@@ -23,7 +23,7 @@
 
 #define HEAD_DIM 64
 #define SCALE 0.125f
-// attention_cpu's scores are in base 2 (softmax_exp2_16): 1/8 * log2(e).
+// attention_cpu's scores are in base 2 (exp2_nonpos16): 1/8 * log2(e).
 #define SCALE_LOG2E 0.18033688011112042f
 
 // Per-head copies that attention_cpu streams sequentially (Tp = T rounded up to a multiple of
@@ -77,16 +77,13 @@ __kernel void attention_pack(int T, int Tp, int D, int heads, __global const sto
   }
 }
 
-// 2^x for attention_cpu's softmax, x = score - running maximum <= 0 (-inf for masked keys), in
-// base 2: the kernel folds log2(e) into the queries' scale, so that no ln 2 range reduction is
-// needed (EXP2_POLY_BODY, kernels/common.cl; 13 vector instructions per 16 lanes against 18 for
-// exp16_poly). Clamped at -126 only: masked keys get 2^-126 instead of 0, which changes
+// attention_cpu's softmax takes exp2_nonpos16 (kernels/common.cl) of score - running maximum
+// <= 0 (-inf for masked keys), in base 2: the kernel folds log2(e) into the queries' scale, so
+// that no ln 2 range reduction is needed. Masked keys get 2^-126 instead of 0, which changes
 // nothing: the running sum holds the maximum's 2^0 = 1, to which 2^-126 rounds away, and phase B
 // below reads no value past the last key. The clamp and the block maxima below are comparisons
 // and selects, which x86 does in one vmaxps, where fmax's NaN rule added a compare and a blend
 // per vector (PoCL): the same results (a NaN score gives -126, and is ignored by the maxima).
-WAFT_INLINE float16 softmax_exp2_16(float16 x)
-    EXP2_POLY_BODY(float16, int16, as_int16, as_float16, (x > -126.0f ? x : (float16)(-126.0f)))
 
 // attention_cpu: per work-item NQ sub-blocks of QB queries (QB = 4, 6, 8 or 12, a build option;
 // 24 queries in all, below) of one head, keys in blocks of KB (below), each block and sub-block
@@ -97,7 +94,7 @@ WAFT_INLINE float16 softmax_exp2_16(float16 x)
 // AVX2: 16 of half the width): the tuner picks among those that do (host/ops/attention.cpp).
 //  A. scores of QB queries x KB keys, 16 * KV keys at a time (entries of the pre-scaled private
 //     queries broadcast, 16 keys' d-th components one vload16 of kt); masked, and turned into
-//     probabilities (in base 2, softmax_exp2_16 above) with the block's new running maxima, into
+//     probabilities (in base 2, exp2_nonpos16) with the block's new running maxima, into
 //     the private array p.
 //  B. o = o * alpha + p @ v, 16 * KV output channels at a time: QB x KV accumulators loaded
 //     from the private array o, KV vload16 of v per key.
@@ -181,7 +178,7 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
 #define OV(off) (*(float16*)(o + (off)))
   const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   // Queries converted (from half storage) and scaled once, into private floats, so that the
-  // score loop has no multiply: by log2(e) / 8, scores in base 2 for softmax_exp2_16 (the
+  // score loop has no multiply: by log2(e) / 8, scores in base 2 for exp2_nonpos16 (the
   // product rounds once more than q/8 alone: 6e-8 of a score, 2^-24 relative). Queries past T
   // repeat the last one; their results are not stored.
   float qs[NQ * QB * HEAD_DIM] __attribute__((aligned(64)));
@@ -246,7 +243,7 @@ __kernel void attention_cpu(int T, int Tp, int D, int heads, __global const stor
     alpha##i = exp2(m##i - mn);                                \
     float16 sum = (float16)(0.0f);                             \
     for (int jb = 0; jb < nkp; jb += 16) {                     \
-      const float16 e = softmax_exp2_16(PV(i * KB + jb) - mn); \
+      const float16 e = exp2_nonpos16(PV(i * KB + jb) - mn);   \
       sum += e;                                                \
       PV(i * KB + jb) = e;                                     \
     }                                                          \

@@ -236,6 +236,24 @@ inline float exp2_poly(float x) EXP2_POLY_BODY(float, int, as_int, as_float, cla
 WAFT_INLINE float16 exp2_16_poly(float16 x)
     EXP2_POLY_BODY(float16, int16, as_int16, as_float16, clamp(x, -126.0f, 126.0f))
 
+// The softmaxes' exponentials, of max-subtracted logits (x <= 0), through base 2:
+//  - exp2_nonpos16: 2^x for x <= 0, clamped at -126 only (no upper clamp, no select for
+//    underflow): -inf and x < -126 give 2^-126 where exp*_poly gives 0, which a softmax's sum
+//    (it holds the maximum's 1) rounds away. The attention (its scores already in base 2) and
+//    the CPU softmax kernels take it; about 13 vector instructions per 16 lanes against 18.
+//  - exp16_nonpos / exp4_nonpos: e^x for x <= 0 as 2^(x log2 e). The product rounds once
+//    after the subtraction (exp*_poly's reduction is exact): e^x off by up to |x| 2^-24
+//    relatively, 6e-8 near the maximum where the weights count, 2e-6 at x = -30 (e^-30 = 1e-13).
+//    Zen 3, `waft-bench-ops memory 272 480 48`, 3 alternating rounds against exp16_poly:
+//    soft_argmax_cpu 2.72 -> 2.20 ms, convex_upsample_cpu (1 channel) 3.13 -> 2.66 ms.
+#define EXP2_NONPOS_CLAMP(T) (x > -126.0f ? x : (T)(-126.0f))
+WAFT_INLINE float16 exp2_nonpos16(float16 x)
+    EXP2_POLY_BODY(float16, int16, as_int16, as_float16, EXP2_NONPOS_CLAMP(float16))
+WAFT_INLINE float4 exp2_nonpos4(float4 x)
+    EXP2_POLY_BODY(float4, int4, as_int4, as_float4, EXP2_NONPOS_CLAMP(float4))
+WAFT_INLINE float16 exp16_nonpos(float16 x) { return exp2_nonpos16(x * EXP_LOG2E); }
+WAFT_INLINE float4 exp4_nonpos(float4 x) { return exp2_nonpos4(x * EXP_LOG2E); }
+
 // SiLU x / (1 + e^-x) with e^-x = 2^(-x log2(e)): 4 fewer FMA-pipe instructions per vector than
 // through exp_poly, the cost of the InstanceNorm + SiLU apply (an FMA-bound kernel: 1.20 ms
 // against 0.63 ms without the SiLU for a 136x240x48 map on a Zen 3). The product x log2(e)

@@ -22,30 +22,16 @@
       int y_ld
 
 // One target of convex_upsample_cpu: channels [x_off, x_off + C) of x blended with the nine
-// neighbours' unnormalised weights ea, eb, ec (the sub-pixels side by side, see below) over their
-// sums den, times mult, into channel y_off of y. WAFT_INLINE: PoCL left it a call, its float16
-// arguments passed through the stack (the 1-channel case 3.9 ms against 3.2 inline, Zen 3).
-WAFT_INLINE void convex_blend_cpu(
-    float16 ea, float16 eb, float4 ec, float4 den, float mult, int n, int yy, int xx, int H, int W,
-    __global const store_t* x, int x_off, int x_ld, int C, __global store_t* y, int y_off,
-    int y_ld) {
-  const float4 norm = mult / den;
-  float4 w0 = ea.s0123, w1 = ea.s4567, w2 = ea.s89ab, w3 = ea.scdef;
-  float4 w4 = eb.s0123, w5 = eb.s4567, w6 = eb.s89ab, w7 = eb.scdef, w8 = ec;
-
-  // Neighbours outside the map: weight 0 after the normalisation (the padded zeros keep their
-  // share of the denominator) and a clamped, valid address.
-  const float rv0 = yy > 0 ? 1.f : 0.f, rv2 = yy < H - 1 ? 1.f : 0.f;
-  const float cv0 = xx > 0 ? 1.f : 0.f, cv2 = xx < W - 1 ? 1.f : 0.f;
-  w0 *= norm * (rv0 * cv0);
-  w1 *= norm * rv0;
-  w2 *= norm * (rv0 * cv2);
-  w3 *= norm * cv0;
-  w4 *= norm;
-  w5 *= norm * cv2;
-  w6 *= norm * (rv2 * cv0);
-  w7 *= norm * rv2;
-  w8 *= norm * (rv2 * cv2);
+// neighbours' normalised weights wa, wb, wc (the sub-pixels side by side, see below; 0 for
+// neighbours outside the map), times mult, into channel y_off of y. WAFT_INLINE: PoCL left it a
+// call, its float16 arguments passed through the stack (the 1-channel case 3.9 ms against 3.2
+// inline, Zen 3).
+WAFT_INLINE void convex_blend_cpu(float16 wa, float16 wb, float4 wc, float mult, int n, int yy,
+                                  int xx, int H, int W, __global const store_t* x, int x_off,
+                                  int x_ld, int C, __global store_t* y, int y_off, int y_ld) {
+  const float4 w0 = wa.s0123, w1 = wa.s4567, w2 = wa.s89ab, w3 = wa.scdef;
+  const float4 w4 = wb.s0123, w5 = wb.s4567, w6 = wb.s89ab, w7 = wb.scdef, w8 = wc;
+  // Neighbours outside the map: a clamped, valid address (their weight is 0).
   const int ya = max(yy - 1, 0), yb = min(yy + 1, H - 1);
   const int xa = max(xx - 1, 0), xb = min(xx + 1, W - 1);
   __global const store_t* img = x + (size_t)n * H * W * x_ld + x_off;
@@ -75,10 +61,10 @@ WAFT_INLINE void convex_blend_cpu(
     TAP(0, VT, LOAD)                                                                     \
     TAP(1, VT, LOAD)                                                                     \
     TAP(2, VT, LOAD) TAP(3, VT, LOAD) TAP(4, VT, LOAD) TAP(5, VT, LOAD) TAP(6, VT, LOAD) \
-        TAP(7, VT, LOAD) TAP(8, VT, LOAD) STORE(o0, 0, d0 + c);                          \
-    STORE(o1, 0, d1 + c);                                                                \
-    STORE(o2, 0, d2 + c);                                                                \
-    STORE(o3, 0, d3 + c);                                                                \
+        TAP(7, VT, LOAD) TAP(8, VT, LOAD) STORE(o0 * mult, 0, d0 + c);                   \
+    STORE(o1 * mult, 0, d1 + c);                                                         \
+    STORE(o2 * mult, 0, d2 + c);                                                         \
+    STORE(o3 * mult, 0, d3 + c);                                                         \
   }
   int c = 0;
   for (; c + 16 <= C; c += 16) CONVEX_BLEND(float16, loadv16, storev16)
@@ -98,6 +84,7 @@ WAFT_INLINE void convex_blend_cpu(
 #define TAP4(k) o = fma(REP4(w##k), VAL4(k), o);
     TAP4(1) TAP4(2) TAP4(3) TAP4(4) TAP4(5) TAP4(6) TAP4(7) TAP4(8)
 #undef TAP4
+    o *= mult;
     storev4(o.s0123, 0, d0 + c);
     storev4(o.s4567, 0, d1 + c);
     storev4(o.s89ab, 0, d2 + c);
@@ -105,18 +92,21 @@ WAFT_INLINE void convex_blend_cpu(
   }
 #undef REP4
 #undef VAL4
-  // Single channels (the disparity, C = 1, and the tails): the weights stay in the softmaxes'
-  // layout (neighbour-major, the four sub-pixels side by side), each neighbour's value is
-  // repeated over its four lanes, and two float16 products plus a fold give the four outputs,
-  // where blending each sub-pixel alone took 36 lane extractions and 36 scalar products.
-  const float16 wa = (float16)(w0, w1, w2, w3), wb = (float16)(w4, w5, w6, w7);
+  // Single channels (the disparity, C = 1, and the tails): the four sub-pixels at once, each
+  // neighbour's float4 of weights times its value (a broadcast load), in two chains of FMAs.
+  // Blending each sub-pixel alone took 36 lane extractions and 36 scalar products; two float16
+  // products over the neighbours' values repeated 4 times, then a fold, were 5-10 % slower than
+  // this in the network's pair (Zen 3, 8 alternating runs of waft-bench-ops memory 272 480 48).
   for (; c < C; ++c) {
-#define NBV(k) (float4)(load1(nb##k, c))
-    const float16 va = (float16)(NBV(0), NBV(1), NBV(2), NBV(3));
-    const float16 vb = (float16)(NBV(4), NBV(5), NBV(6), NBV(7));
-    const float16 pa = fma(wb, vb, wa * va);
-    const float4 o = fma(w8, NBV(8), (pa.s0123 + pa.s4567) + (pa.s89ab + pa.scdef));
-#undef NBV
+    float4 o = w0 * load1(nb0, c), o2 = w1 * load1(nb1, c);
+    o = fma(w2, (float4)(load1(nb2, c)), o);
+    o2 = fma(w3, (float4)(load1(nb3, c)), o2);
+    o = fma(w4, (float4)(load1(nb4, c)), o);
+    o2 = fma(w5, (float4)(load1(nb5, c)), o2);
+    o = fma(w6, (float4)(load1(nb6, c)), o);
+    o2 = fma(w7, (float4)(load1(nb7, c)), o2);
+    o = fma(w8, (float4)(load1(nb8, c)), o);
+    o = (o + o2) * mult;
     store1(d0, c, o.s0);
     store1(d1, c, o.s1);
     store1(d2, c, o.s2);
@@ -138,6 +128,17 @@ WAFT_INLINE void convex_blend_cpu(
 #define CONVEX_PAIR_ARGS
 #endif
 
+// The targets' channel counts as build options, -DCONVEX_C (and -DCONVEX_C2 with PAIR; the
+// launcher sets them, equal to the C and C2 arguments): the blends' chunk loops then resolve at
+// compile time, and the weights stay in registers across them. Zen 3, the network's pair
+// (1 + 4 channels at 272x480), 6 alternating runs: median 3.8 ms against 5.2 with the counts as
+// arguments. Without the options the arguments serve.
+#ifndef CONVEX_C
+#define CONVEX_C C
+#endif
+#ifndef CONVEX_C2
+#define CONVEX_C2 C2
+#endif
 __kernel void convex_upsample_cpu(CONVEX_ARGS CONVEX_PAIR_ARGS) {
   // Grid (column, row, image): no divisions of a flat index.
   const int xx = get_global_id(0), yy = get_global_id(1), n = get_global_id(2);
@@ -152,18 +153,30 @@ __kernel void convex_upsample_cpu(CONVEX_ARGS CONVEX_PAIR_ARGS) {
   // made the 1-channel disparity upsampling run at 14 % of the copy bandwidth (Zen 3).
   const float16 la = scale * loadv16(0, mp), lb = scale * loadv16(0, mp + 16);
   const float4 lc = scale * loadv4(0, mp + 32);
-  const float8 ma8 = fmax(la.lo, la.hi), mb8 = fmax(lb.lo, lb.hi);
-  const float4 mx = fmax(fmax(fmax(ma8.lo, ma8.hi), fmax(mb8.lo, mb8.hi)), lc);
+  // Maxima as compares and selects (one vmaxps each; fmax's NaN rule adds a compare and a blend).
+#define MAX_SEL(a, b) ((a) > (b) ? (a) : (b))
+  const float8 ma8 = MAX_SEL(la.lo, la.hi), mb8 = MAX_SEL(lb.lo, lb.hi);
+  const float4 mx = MAX_SEL(MAX_SEL(MAX_SEL(ma8.lo, ma8.hi), MAX_SEL(mb8.lo, mb8.hi)), lc);
+#undef MAX_SEL
   const float16 mx16 = (float16)(mx, mx, mx, mx);
-  const float16 ea = exp16_poly(la - mx16), eb = exp16_poly(lb - mx16);
-  const float4 ec = exp4_poly(lc - mx);
+  const float16 ea = exp16_nonpos(la - mx16), eb = exp16_nonpos(lb - mx16);
+  const float4 ec = exp4_nonpos(lc - mx);
   // The sum in the same order as before: ((w0 + w1) + (w2 + w3)) + ((w4 + w5) + (w6 + w7)) + w8.
   const float4 den = (((ea.s0123 + ea.s4567) + (ea.s89ab + ea.scdef)) +
                       ((eb.s0123 + eb.s4567) + (eb.s89ab + eb.scdef))) +
                      ec;
-  convex_blend_cpu(ea, eb, ec, den, mult, n, yy, xx, H, W, x, x_off, x_ld, C, y, y_off, y_ld);
+  // The normalised weights, once for both targets (each multiplies its sums by its own mult:
+  // for the network's 2 and 1 the same bits as weights scaled by mult / den). Neighbours outside
+  // the map get 0: the padded zeros keep their share of the denominator.
+  const float4 inv = 1.0f / den;
+  const float rv0 = yy > 0 ? 1.f : 0.f, rv2 = yy < H - 1 ? 1.f : 0.f;
+  const float cv0 = xx > 0 ? 1.f : 0.f, cv2 = xx < W - 1 ? 1.f : 0.f;
+  const float16 wa = ea * (float16)(inv * (rv0 * cv0), inv * rv0, inv * (rv0 * cv2), inv * cv0);
+  const float16 wb = eb * (float16)(inv, inv * cv2, inv * (rv2 * cv0), inv * rv2);
+  const float4 wc = ec * (inv * (rv2 * cv2));
+  convex_blend_cpu(wa, wb, wc, mult, n, yy, xx, H, W, x, x_off, x_ld, CONVEX_C, y, y_off, y_ld);
 #if PAIR
-  convex_blend_cpu(ea, eb, ec, den, mult2, n, yy, xx, H, W, x2, x2_off, x2_ld, C2, y2, y2_off,
+  convex_blend_cpu(wa, wb, wc, mult2, n, yy, xx, H, W, x2, x2_off, x2_ld, CONVEX_C2, y2, y2_off,
                    y2_ld);
 #endif
 }

@@ -117,8 +117,13 @@ inline float16 gather16(__global const store_t* x, size_t ld) {
     return;                                                               \
   }
 
-// The 16 pixels' results, one float each, ld apart.
+// The 16 pixels' results, one float each, ld apart (one vector store when they are adjacent: a
+// single-channel output, the network's disparity and uncertainty).
 inline void scatter16(float16 r, __global store_t* yp, int ld) {
+  if (ld == 1) {
+    storev16(r, 0, yp);
+    return;
+  }
   store1(yp, 0, r.s0);
   store1(yp, ld, r.s1);
   store1(yp, 2 * ld, r.s2);
@@ -137,14 +142,21 @@ inline void scatter16(float16 r, __global store_t* yp, int ld) {
   store1(yp, 15 * ld, r.sf);
 }
 
+#define PICK_KEPT 8
 __kernel void softmax_pick_cpu(__global const store_t* x, int x_off, int x_ld, int n, int pick,
                                __global store_t* y, int y_off, int y_ld, int pixels) {
   PIXEL_BLOCK_HEAD(pick_pixel(xp, n, pick))
-  float16 m = gather16(xp, x_ld);
-  for (int j = 1; j < n; ++j) m = fmax(m, gather16(xp + j, x_ld));
+  // The range's values are gathered once (kept for the second pass, up to PICK_KEPT of them).
+  float16 kept[PICK_KEPT];
+  float16 m = (float16)(-INFINITY);
+  for (int j = 0; j < n; ++j) {
+    const float16 v = gather16(xp + j, x_ld);
+    if (j < PICK_KEPT) kept[j] = v;
+    m = v > m ? v : m;  // one vmaxps, where fmax's NaN rule adds a compare and a blend (PoCL)
+  }
   float16 s = (float16)(0.0f), picked = (float16)(0.0f);
   for (int j = 0; j < n; ++j) {
-    const float16 e = exp16_poly(gather16(xp + j, x_ld) - m);
+    const float16 e = exp16_nonpos((j < PICK_KEPT ? kept[j] : gather16(xp + j, x_ld)) - m);
     s += e;
     if (j == pick) picked = e;
   }
@@ -161,27 +173,57 @@ __kernel void soft_argmax(__global const store_t* x, int x_off, int x_ld, int n,
 }
 
 // soft_argmax_cpu: soft_argmax's contract for CPU drivers, 16 pixels a work-item vectorised
-// across the pixels like softmax_pick_cpu: bin j of the 16 pixels is gathered into one float16
-// (kept in a private array for the second pass, up to SOFT_ARGMAX_KEPT bins; more are gathered
-// again), so that every exponential fills its lanes and no horizontal reduction remains. Per
-// pixel, the 41 bins were two float16, two float4 and one scalar exponential plus three
-// horizontal sums and a maximum: 6 GB/s, 20 % of the copy bandwidth on a Zen 3 (waft-bench-ops
-// memory). The last, partial block takes soft_argmax's per-pixel path.
+// across the pixels like softmax_pick_cpu: bin j of the 16 pixels is one float16 (kept in a
+// private array for the second pass, up to SOFT_ARGMAX_KEPT bins; more are gathered again), so
+// that every exponential fills its lanes and no horizontal reduction remains. Per pixel, the 41
+// bins were two float16, two float4 and one scalar exponential plus three horizontal sums and a
+// maximum: 6 GB/s, 20 % of the copy bandwidth on a Zen 3 (waft-bench-ops memory). The bins are
+// read four at a time: one float4 load per pixel, and 4 x 4 transposes (pixels 4g .. 4g + 3 by
+// bins j .. j + 3) give the four bins' float16, where gathering a float16 took 16 scalar loads
+// and as many inserts (Zen 3, 272x480x41, 8 alternating runs: median 2.07 ms against 2.32).
+// The last, partial block takes soft_argmax's per-pixel path.
 #define SOFT_ARGMAX_KEPT 64
 __kernel void soft_argmax_cpu(__global const store_t* x, int x_off, int x_ld, int n, float step,
                               __global store_t* y, int y_off, int y_ld, int pixels) {
   PIXEL_BLOCK_HEAD(soft_argmax_pixel(xp, n, step))
   float16 kept[SOFT_ARGMAX_KEPT];
   float16 m = (float16)(-INFINITY);
-  for (int j = 0; j < n; ++j) {
+  int j = 0;
+  for (; j + 4 <= n && j + 4 <= SOFT_ARGMAX_KEPT; j += 4) {
+    // Group g: pixels 4g .. 4g + 3 (a, b, c, d); tk##g: bin j + k of the four.
+#define LOAD_TRANSPOSED(g)                                                  \
+  const float4 a##g = loadv4(0, xp + (size_t)(4 * g) * x_ld + j);           \
+  const float4 b##g = loadv4(0, xp + (size_t)(4 * g + 1) * x_ld + j);       \
+  const float4 c##g = loadv4(0, xp + (size_t)(4 * g + 2) * x_ld + j);       \
+  const float4 d##g = loadv4(0, xp + (size_t)(4 * g + 3) * x_ld + j);       \
+  const float4 abl##g = (float4)(a##g.s0, b##g.s0, a##g.s1, b##g.s1);       \
+  const float4 abh##g = (float4)(a##g.s2, b##g.s2, a##g.s3, b##g.s3);       \
+  const float4 cdl##g = (float4)(c##g.s0, d##g.s0, c##g.s1, d##g.s1);       \
+  const float4 cdh##g = (float4)(c##g.s2, d##g.s2, c##g.s3, d##g.s3);       \
+  const float4 t0##g = (float4)(abl##g.s01, cdl##g.s01);                    \
+  const float4 t1##g = (float4)(abl##g.s23, cdl##g.s23);                    \
+  const float4 t2##g = (float4)(abh##g.s01, cdh##g.s01);                    \
+  const float4 t3##g = (float4)(abh##g.s23, cdh##g.s23);
+    LOAD_TRANSPOSED(0) LOAD_TRANSPOSED(1) LOAD_TRANSPOSED(2) LOAD_TRANSPOSED(3)
+#undef LOAD_TRANSPOSED
+#define KEEP(k)                                                        \
+  {                                                                    \
+    const float16 v = (float16)(t##k##0, t##k##1, t##k##2, t##k##3); \
+    kept[j + k] = v;                                                   \
+    m = v > m ? v : m;                                                 \
+  }
+    KEEP(0) KEEP(1) KEEP(2) KEEP(3)
+#undef KEEP
+  }
+  for (; j < n; ++j) {
     const float16 v = gather16(xp + j, x_ld);
     if (j < SOFT_ARGMAX_KEPT) kept[j] = v;
-    m = fmax(m, v);
+    m = v > m ? v : m;
   }
   float16 s = (float16)(0.0f), t = (float16)(0.0f);
-  for (int j = 0; j < n; ++j) {
+  for (j = 0; j < n; ++j) {
     const float16 v = j < SOFT_ARGMAX_KEPT ? kept[j] : gather16(xp + j, x_ld);
-    const float16 e = exp16_poly(v - m);
+    const float16 e = exp16_nonpos(v - m);
     s += e;
     t = fma(e, (float16)((float)j), t);
   }

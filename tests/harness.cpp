@@ -25,22 +25,6 @@ std::shared_ptr<Device> device() {
   return d;
 }
 
-ScopedEnv::ScopedEnv(std::string name, const char* value) : name_(std::move(name)) {
-  if (const char* old = std::getenv(name_.c_str())) old_ = old;
-  set(value);
-}
-
-ScopedEnv::~ScopedEnv() {
-  set(old_ ? old_->c_str() : nullptr);
-}
-
-void ScopedEnv::set(const char* value) {
-  if (value)
-    ::setenv(name_.c_str(), value, 1);
-  else
-    ::unsetenv(name_.c_str());
-}
-
 std::shared_ptr<Device> device_caching_in(const std::string& dir) {
   // The suite's device first: opened while WAFT_CACHE_DIR is changed, it would cache there for
   // the rest of the process.

@@ -12,6 +12,7 @@
 
 #include "host/device.hpp"
 #include "host/graph.hpp"
+#include "host/scoped_env.hpp"
 
 namespace waft::test {
 
@@ -21,21 +22,9 @@ std::shared_ptr<Device> device();
 // its OpenCL objects are released before exit() rather than by a static destructor: Oclgrind
 // 21.10 corrupts its heap on an OpenCL call made after exit() began (scripts/test_oclgrind.sh).
 void release_device();
-// An environment variable set (or, with nullptr, unset) for the object's lifetime: the old value,
-// or its absence, comes back when the scope ends, a failing REQUIRE or an exception included.
-// set() changes it again within the scope.
-class ScopedEnv {
- public:
-  ScopedEnv(std::string name, const char* value);
-  ~ScopedEnv();
-  ScopedEnv(const ScopedEnv&) = delete;
-  ScopedEnv& operator=(const ScopedEnv&) = delete;
-  void set(const char* value);
-
- private:
-  std::string name_;
-  std::optional<std::string> old_;
-};
+// An environment variable set (or, with nullptr, unset) for a scope (host/scoped_env.hpp): the
+// old value, or its absence, comes back when the scope ends, a failing REQUIRE included.
+using waft::ScopedEnv;
 
 // Another device object for the suite's device that caches in `dir` (WAFT_CACHE_DIR while it
 // opens): its programs, peak file and tuning choices. "off" keeps the choices in this process's

@@ -74,8 +74,10 @@ TEST_CASE("exp_floor: the exponentials and SiLUs of the block, summed") {
   // and i < iters.
   auto dev = test::device();
   const int items = 2, iters = 3;
-  const auto src_v = test::random_vector(1024, 21, -8.f, 8.f);  // both signs, inside the clamps
-  for (const std::string fn : {"exp16_poly", "silu16"}) {
+  for (const std::string fn : {"exp16_nonpos", "silu16"}) {
+    // exp16_nonpos serves max-subtracted logits (<= 0); the SiLU takes both signs.
+    const bool exp = fn == "exp16_nonpos";
+    const auto src_v = test::random_vector(1024, 21, -8.f, exp ? 0.f : 8.f);
     Graph g(dev);
     const TensorId src = g.input("src", Shape{1, 1, 1, 1024}, DType::F32);
     const TensorId out = g.tensor("out", Shape{1, 1, 1, 16 * items}, DType::F32);
@@ -88,7 +90,7 @@ TEST_CASE("exp_floor: the exponentials and SiLUs of the block, summed") {
       for (int i = 0; i < iters; ++i)
         for (int j = 0; j < 64; ++j) {
           const double x = double(src_v[16 * j + l] - float(i) * 1e-6f);
-          t += fn == "exp16_poly" ? std::exp(x) : x / (1 + std::exp(-x));
+          t += exp ? std::exp(x) : x / (1 + std::exp(-x));
         }
       for (int w = 0; w < items; ++w) want[16 * w + l] = float(t);
     }

@@ -90,6 +90,7 @@ TEST_CASE("resize: bilinear align_corners=True, shapes and edges, both variants"
       {{1, 32, 48, 48}, 14, 21},  // one moderately sized case
       {{1, 3, 1, 2}, 4, 9},       // a single input column enlarged (no column step)
       {{1, 2, 120, 3}, 2, 105},   // 120 -> 105 as 960 -> 840: runs of 8 stepping past whole columns
+      {{1, 4, 200, 3}, 3, 9},     // a strong downscale: a run of 8 spans 175 source columns
   };
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
     for (const Case& k : cases) {

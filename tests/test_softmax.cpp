@@ -121,6 +121,7 @@ TEST_CASE("softmax: soft-argmax over 41 bins and the uncertainty pick") {
 TEST_CASE("softmax: soft-argmax over more bins than soft_argmax_cpu keeps between its passes") {
   // SOFT_ARGMAX_KEPT = 64 in kernels/softmax.cl: bins past it are gathered again in the second
   // pass. 80 bins over channels [3, 83) of 86; 35 pixels: two whole blocks of 16 and a cut one.
+  // Beside it, a pick over 12 channels, past softmax_pick_cpu's PICK_KEPT = 8.
   const int bins = 80;
   const Shape s{1, 5, 7, 86};
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
@@ -134,18 +135,25 @@ TEST_CASE("softmax: soft-argmax over more bins than soft_argmax_cpu keeps betwee
       // keep their values.
       const TensorId d = g.input("d", Shape{s.n, s.h, s.w, 3});
       ops::soft_argmax_into(g, "disp", x, {3, bins}, 2.5f, d, 1);
+      const TensorId u = ops::softmax_pick(g, "unc", x, {3, 12}, 10);
       g.mark_output(d);
+      g.mark_output(u);
       const auto xv = test::random_vector(s.numel(), 65, lg.lo, lg.hi);
       auto rd = test::random_vector(s.pixels() * 3, 66);
+      std::vector<float> ru(s.pixels());
       test::run_graph(g, {{x, xv}, {d, rd}});
       for (size_t p = 0; p < s.pixels(); ++p) {
         const auto e = softmax_ref(xv, p, s.c, 3, bins);
         double acc = 0;
         for (int j = 0; j < bins; ++j) acc += e[j] * j * 2.5;
         rd[p * 3 + 1] = float(acc);
+        ru[p] = float(softmax_ref(xv, p, s.c, 3, 12)[10]);
       }
       test::check_close(
           g.read(d), rd, 2e-5, 2e-6,
           std::string("soft-argmax 80 bins ") + style_name(st) + " logits " + lg.what);
+      test::check_close(
+          g.read(u), ru, 1e-6, 1e-5,
+          std::string("softmax pick 10 of [3,15) ") + style_name(st) + " logits " + lg.what);
     }
 }

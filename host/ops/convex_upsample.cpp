@@ -83,7 +83,11 @@ void convex_upsample_shared(Graph& g, const std::string& name, TensorId mask, in
     node.name = node_name;
     node.family = "convex_upsample";
     node.kernel = cpu ? "convex_upsample_cpu" : "convex_upsample_gpu";
-    if (which.size() == 2) node.options = "-DPAIR=1";
+    if (cpu) {  // the channel counts as build options (kernels/convex_upsample.cl)
+      node.options = "-DCONVEX_C=" + std::to_string(args[which[0]].channels);
+      if (which.size() == 2)
+        node.options += " -DPAIR=1 -DCONVEX_C2=" + std::to_string(args[which[1]].channels);
+    }
     // CONVEX_ARGS: x, x_off, x_ld, C, mask, m_off, m_ld, N, H, W, scale, mult, y, y_off, y_ld;
     // PAIR: then the second target's x2, x2_off, x2_ld, C2, mult2, y2, y2_off, y2_ld.
     int channels = 0;

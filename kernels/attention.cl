@@ -83,7 +83,8 @@ __kernel void attention_pack(int T, int Tp, int D, int heads, __global const sto
 // nothing: the running sum holds the maximum's 2^0 = 1, to which 2^-126 rounds away, and phase B
 // below reads no value past the last key. The clamp and the block maxima below are comparisons
 // and selects, which x86 does in one vmaxps, where fmax's NaN rule added a compare and a blend
-// per vector (PoCL): the same results (a NaN score gives -126, and is ignored by the maxima).
+// per vector (PoCL). A NaN score is ignored by the maxima and stays NaN in the exponential, so
+// that its query's output is NaN, as in PyTorch.
 
 // attention_cpu: per work-item NQ sub-blocks of QB queries (QB = 4, 6, 8 or 12, a build option;
 // 24 queries in all, below) of one head, keys in blocks of KB (below), each block and sub-block

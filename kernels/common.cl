@@ -239,14 +239,17 @@ WAFT_INLINE float16 exp2_16_poly(float16 x)
 // The softmaxes' exponentials, of max-subtracted logits (x <= 0), through base 2:
 //  - exp2_nonpos16: 2^x for x <= 0, clamped at -126 only (no upper clamp, no select for
 //    underflow): -inf and x < -126 give 2^-126 where exp*_poly gives 0, which a softmax's sum
-//    (it holds the maximum's 1) rounds away. The attention (its scores already in base 2) and
-//    the CPU softmax kernels take it; about 13 vector instructions per 16 lanes against 18.
+//    (it holds the maximum's 1) rounds away. A NaN x stays NaN (the clamp keeps x unless it is
+//    below -126: one vmaxps with x as the operand x86 returns for a NaN), so a NaN or an
+//    infinite logit (inf - inf) makes its softmax NaN, as in PyTorch, rather than a plausible
+//    average. The attention (its scores already in base 2) and the CPU softmax kernels take it;
+//    about 13 vector instructions per 16 lanes against 18.
 //  - exp16_nonpos / exp4_nonpos: e^x for x <= 0 as 2^(x log2 e). The product rounds once
 //    after the subtraction (exp*_poly's reduction is exact): e^x off by up to |x| 2^-24
 //    relatively, 6e-8 near the maximum where the weights count, 2e-6 at x = -30 (e^-30 = 1e-13).
 //    Zen 3, `waft-bench-ops memory 272 480 48`, 3 alternating rounds against exp16_poly:
 //    soft_argmax_cpu 2.72 -> 2.20 ms, convex_upsample_cpu (1 channel) 3.13 -> 2.66 ms.
-#define EXP2_NONPOS_CLAMP(T) (x > -126.0f ? x : (T)(-126.0f))
+#define EXP2_NONPOS_CLAMP(T) (x < -126.0f ? (T)(-126.0f) : x)
 WAFT_INLINE float16 exp2_nonpos16(float16 x)
     EXP2_POLY_BODY(float16, int16, as_int16, as_float16, EXP2_NONPOS_CLAMP(float16))
 WAFT_INLINE float4 exp2_nonpos4(float4 x)

@@ -95,8 +95,8 @@ WAFT_INLINE void convex_blend_cpu(float16 wa, float16 wb, float4 wc, float mult,
   // Single channels (the disparity, C = 1, and the tails): the four sub-pixels at once, each
   // neighbour's float4 of weights times its value (a broadcast load), in two chains of FMAs.
   // Blending each sub-pixel alone took 36 lane extractions and 36 scalar products; two float16
-  // products over the neighbours' values repeated 4 times, then a fold, were 5-10 % slower than
-  // this in the network's pair (Zen 3, 8 alternating runs of waft-bench-ops memory 272 480 48).
+  // products over the neighbours' values repeated 4 times, then a fold, ran as fast as this
+  // (Zen 3, `waft-bench-ops memory 272 480 48 --kernels-b`: within 1 %), in more instructions.
   for (; c < C; ++c) {
     float4 o = w0 * load1(nb0, c), o2 = w1 * load1(nb1, c);
     o = fma(w2, (float4)(load1(nb2, c)), o);

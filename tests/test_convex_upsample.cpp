@@ -64,6 +64,10 @@ TEST_CASE("convex_upsample: C in {1, 4, 41}, borders, both variants") {
       {1, 6, 5, 41, 1.f, 8.f, 20.f},    // logits
       {1, 3, 9, 41, 1.f, 400.f, 20.f},  // mask logits up to +-100 after scaling
       {1, 16, 24, 41, 1.f, 8.f, 20.f},  // one moderately sized case
+      {1, 4, 6, 41, 2.f, 8.f, 20.f},    // mult 2 on the 16- and 4-channel chunks too
+      {1, 3, 5, 7, 3.f, 8.f, 10.f},     // a 4-channel chunk and 3 single channels, mult 3
+      {1, 2, 9, 16, 1.f, 8.f, 3.f},     // exactly one 16-channel chunk
+      {1, 2, 3, 19, 1.f, 8.f, 3.f},     // a 16-channel chunk and 3 single channels
   };
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
     for (const Case& k : cases) {

@@ -121,7 +121,8 @@ TEST_CASE("softmax: soft-argmax over 41 bins and the uncertainty pick") {
 TEST_CASE("softmax: soft-argmax over more bins than soft_argmax_cpu keeps between its passes") {
   // SOFT_ARGMAX_KEPT = 64 in kernels/softmax.cl: bins past it are gathered again in the second
   // pass. 80 bins over channels [3, 83) of 86; 35 pixels: two whole blocks of 16 and a cut one.
-  // Beside it, a pick over 12 channels, past softmax_pick_cpu's PICK_KEPT = 8.
+  // Beside it, a pick over 12 channels, past softmax_pick_cpu's PICK_KEPT = 8, and 41 bins at
+  // channel 5 (soft_argmax_cpu's float4 loads off a 16-byte boundary, then one bin alone).
   const int bins = 80;
   const Shape s{1, 5, 7, 86};
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
@@ -136,11 +137,14 @@ TEST_CASE("softmax: soft-argmax over more bins than soft_argmax_cpu keeps betwee
       const TensorId d = g.input("d", Shape{s.n, s.h, s.w, 3});
       ops::soft_argmax_into(g, "disp", x, {3, bins}, 2.5f, d, 1);
       const TensorId u = ops::softmax_pick(g, "unc", x, {3, 12}, 10);
+      const TensorId d41 = g.tensor("d41", Shape{s.n, s.h, s.w, 1});
+      ops::soft_argmax_into(g, "disp41", x, {5, 41}, 1.5f, d41, 0);
       g.mark_output(d);
       g.mark_output(u);
+      g.mark_output(d41);
       const auto xv = test::random_vector(s.numel(), 65, lg.lo, lg.hi);
       auto rd = test::random_vector(s.pixels() * 3, 66);
-      std::vector<float> ru(s.pixels());
+      std::vector<float> ru(s.pixels()), r41(s.pixels());
       test::run_graph(g, {{x, xv}, {d, rd}});
       for (size_t p = 0; p < s.pixels(); ++p) {
         const auto e = softmax_ref(xv, p, s.c, 3, bins);
@@ -148,10 +152,17 @@ TEST_CASE("softmax: soft-argmax over more bins than soft_argmax_cpu keeps betwee
         for (int j = 0; j < bins; ++j) acc += e[j] * j * 2.5;
         rd[p * 3 + 1] = float(acc);
         ru[p] = float(softmax_ref(xv, p, s.c, 3, 12)[10]);
+        const auto e41 = softmax_ref(xv, p, s.c, 5, 41);
+        double acc41 = 0;
+        for (int j = 0; j < 41; ++j) acc41 += e41[j] * j * 1.5;
+        r41[p] = float(acc41);
       }
       test::check_close(
           g.read(d), rd, 2e-5, 2e-6,
           std::string("soft-argmax 80 bins ") + style_name(st) + " logits " + lg.what);
+      test::check_close(
+          g.read(d41), r41, 2e-5, 2e-6,
+          std::string("soft-argmax 41 bins at channel 5 ") + style_name(st) + " logits " + lg.what);
       test::check_close(
           g.read(u), ru, 1e-6, 1e-5,
           std::string("softmax pick 10 of [3,15) ") + style_name(st) + " logits " + lg.what);

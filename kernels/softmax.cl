@@ -8,8 +8,9 @@
 // One work-item per pixel (the *_cpu variants below: 16 pixels); the range is walked in float16
 // and float4 chunks with a scalar tail (41 bins = 2 x 16 + 2 x 4 + 1), so that exp runs
 // vectorised on CPU drivers (PoCL's scalar exp in a per-work-item loop cost ~7 ns each); exp is
-// exp*_poly (kernels/common.cl), without the special cases of PoCL's. The same kernels serve
-// GPUs: the ranges are short and each pixel's values share cache lines.
+// exp*_poly (kernels/common.cl), without the special cases of PoCL's, and in the *_cpu variants
+// exp16_nonpos (base 2, for the max-subtracted logits). The same kernels serve GPUs: the ranges
+// are short and each pixel's values share cache lines.
 
 inline float range_max(__global const store_t* x, int n) {
   float16 m16 = (float16)(-INFINITY);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdlib>
+#include <mutex>
 #include <sstream>
 
 namespace waft {
@@ -127,6 +128,17 @@ DeviceInfo select_device(const std::string& spec) {
 }
 
 Device::Device(const DeviceInfo& info) : info_(info), tuning_(Tuning::for_device(info)) {
+  // PoCL compiles, besides the work-group function that a program binary holds for each kernel
+  // (clGetProgramInfo(CL_PROGRAM_BINARIES), which the program cache stores), one more per kernel
+  // and local size at its first launch, unless work-group specialisation is off. Off, a first
+  // use of DAv2S-4 at 544x960 compiled 70 functions instead of 122 (Zen 5: 125 -> 73 s, with
+  // the inference as fast to within the host's noise; bench/RESULTS.md 2026-12-24, twenty-second
+  // session). PoCL reads the variable at each launch; a value the user set stays. Once a
+  // process, before this engine's first kernel runs.
+  if (info_.platform_name.find("Portable Computing Language") != std::string::npos) {
+    static std::once_flag once;
+    std::call_once(once, [] { ::setenv("POCL_WORK_GROUP_SPECIALIZATION", "0", 0); });
+  }
   cl_try("creating the OpenCL context for " + info_.name, [&] {
     context_ = cl::Context(info_.device);
     queue_ = cl::CommandQueue(context_, info_.device, CL_QUEUE_PROFILING_ENABLE);

@@ -55,11 +55,15 @@ std::string base_build_options() {
 }
 
 std::string device_build_options(const DeviceInfo& d) {
-  // PoCL on CPUs without AVX-512 warns at every float16 value passed to a builtin ("changes the
-  // ABI", irrelevant inside one kernel), dozens per program, and accepts no -Wno-* option: -w
-  // there only. Kernel warnings still show on every other driver.
+  // PoCL accepts no -Wno-* option, and prints "N warnings generated." on stderr, outside the
+  // build log, for warnings that say nothing of the kernel: on CPUs without AVX-512 at every
+  // float16 value passed to a builtin ("changes the ABI", irrelevant inside one kernel), dozens
+  // per program; on AVX-512 CPUs where its LLVM declines the attention's `#pragma unroll 4`
+  // ("loop not unrolled"; the hint gained 12 % on Zen 3, and the rolled loop kept on Zen 5
+  // measured 3-7 % faster than one unrolled by hand, bench/RESULTS.md 2026-12-24). -w on PoCL;
+  // kernel warnings still show on every other driver (GPUs, Oclgrind).
   const bool pocl = d.platform_name.find("Portable Computing Language") != std::string::npos;
-  return pocl && d.native_float_width < 16 ? "-w" : "";
+  return pocl && d.device_class == DeviceClass::CPU ? "-w" : "";
 }
 
 std::string wide_loads_option(const DeviceInfo& d) {

@@ -129,9 +129,11 @@ GemmTile Tuning::gemm_cpu_heuristic(int n) const {
 }
 
 std::vector<GemmTile> Tuning::gemm_cpu_candidates() const {
-  if (native_float_width >= 16)
-    return {{8, 2}, {12, 2}, {6, 2}, {4, 2},  {8, 3}, {6, 3},
-            {4, 3}, {6, 4},  {4, 4}, {12, 1}, {8, 1}};
+  // AVX-512: the tiles that won a shape in the tables measured on the Xeon (2026-12-15) and Zen
+  // 5 (2026-12-24). 4 x 32, 4 x 64, 12 x 16 and 8 x 16 never did, and each candidate costs a
+  // program build and a compile (about 1.5 s there) per shape class on first use, where the
+  // tuning has a budget (kTuneBudgetSeconds).
+  if (native_float_width >= 16) return {{8, 2}, {12, 2}, {6, 2}, {8, 3}, {6, 3}, {4, 3}, {6, 4}};
   // 1 x 48: one row of A streamed in order, each broadcast feeding six FMAs. Only 6
   // accumulators (the FMA latency times its pipes wants 8), yet for the pixel-sized GEMMs with
   // 48 columns, whose A (tens of MB) streams once from memory, it beat 6 x 16 by a third on Zen 3
@@ -188,6 +190,18 @@ TuneMode tune_mode() {
   if (x == "on" || x == "1") return TuneMode::On;
   if (x == "force") return TuneMode::Force;
   throw Error("WAFT_TUNE='" + x + "': expected 'off', 'on' or 'force'");
+}
+
+double tune_budget_seconds() {
+  const char* v = std::getenv("WAFT_TUNE_BUDGET");
+  if (!v || !*v) return kTuneBudgetSeconds;
+  const std::string x(v);
+  if (x == "none") return -1;
+  char* end = nullptr;
+  const double s = std::strtod(v, &end);
+  if (end == v || *end != '\0' || !(s >= 0) || s > 1e9)
+    throw Error("WAFT_TUNE_BUDGET='" + x + "': expected seconds (a number, 0 or more) or 'none'");
+  return s;
 }
 
 namespace {

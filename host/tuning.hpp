@@ -114,6 +114,12 @@ enum class TuneMode { Off, On, Force };
 // slower in DAv2S-4 at 544x960).
 constexpr double kTuneMargin = 0.95;
 TuneMode tune_mode();
+// WAFT_TUNE_BUDGET: the seconds one process may spend measuring choices on first use of a
+// device, candidates' program builds included (default kTuneBudgetSeconds; "none": no bound, as
+// `waft-stereo tune` sets). The shapes left when it is spent keep the heuristics in that process
+// and are measured by a later one. Negative: no bound.
+constexpr double kTuneBudgetSeconds = 60;
+double tune_budget_seconds();
 
 const char* style_name(KernelStyle s);
 

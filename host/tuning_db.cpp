@@ -103,6 +103,7 @@ TuningDb::TuningDb(const DeviceInfo& info, std::string cache_dir)
   // WAFT_TUNE=force: measure everything again (what is measured replaces the stored choices):
   // find() then answers only what this process measured.
   force_ = tune_mode() == TuneMode::Force;
+  budget_s_ = tune_budget_seconds();
   // Embedded tables for this device (all of them are read: they are small).
   for (const auto& t : embedded_tuning_tables()) {
     try {
@@ -129,6 +130,30 @@ nlohmann::json TuningDb::load_file() const {
               << "); it will be measured again\n";
     return nlohmann::json::object();
   }
+}
+
+bool TuningDb::budget_allows(const std::string& what, size_t candidates) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (budget_s_ < 0 || charged_candidates_ == 0) return true;
+  const double estimate = spent_s_ / double(charged_candidates_) * double(candidates);
+  if (spent_s_ + estimate <= budget_s_) return true;
+  if (!budget_told_) {
+    budget_told_ = true;
+    char buf[96];
+    std::snprintf(buf, sizeof buf, "%.0f s (%.1f s measured, about %.1f s more for the next)",
+                  budget_s_, spent_s_, estimate);
+    std::cerr << "waft: the first-use tuning budget, WAFT_TUNE_BUDGET=" << buf
+              << ", is spent: " << what
+              << " and the shapes after it keep the built-in heuristics in this process;"
+              << " a later process measures them, or `waft-stereo tune` ahead of time\n";
+  }
+  return false;
+}
+
+void TuningDb::charge(double seconds, size_t candidates) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  spent_s_ += seconds;
+  charged_candidates_ += candidates;
 }
 
 std::optional<nlohmann::json> TuningDb::find(const std::string& family, const std::string& key,

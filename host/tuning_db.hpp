@@ -42,6 +42,14 @@ class TuningDb {
   void store(const std::string& family, const std::string& key, const nlohmann::json& value);
   // Held by a tuner while it measures: one tuner at a time per device and process.
   std::recursive_mutex& measuring() { return measuring_; }
+  // First-use measuring within a time budget (tune_budget_seconds(), read when the device
+  // opens): whether a tuner may start measuring `what` ("gemm n=48 k=96") with `candidates`
+  // candidates, judged from the seconds a candidate has taken so far in this process (the first
+  // measurement always starts). When it may not, says so on stderr, once a process, and returns
+  // false: the tuner keeps its heuristic, unstored, and a later process measures it.
+  bool budget_allows(const std::string& what, size_t candidates);
+  // What a measurement of `candidates` candidates took, charged to the budget.
+  void charge(double seconds, size_t candidates);
 
   // Every entry valid for the current sources: {"<family> <key>": value}; with `current`, only
   // those measured against its heuristics (Tuning::heuristic_name), as find() answers them for
@@ -61,6 +69,10 @@ class TuningDb {
   nlohmann::json embedded_ = nlohmann::json::object();  // "<family> <key>" -> value
   std::set<std::string> measured_here_;                 // keys this process measured
   bool force_ = false;                                  // WAFT_TUNE=force
+  double budget_s_ = -1;                                // WAFT_TUNE_BUDGET; < 0: none
+  double spent_s_ = 0;                                  // measuring in this process
+  size_t charged_candidates_ = 0;
+  bool budget_told_ = false;
   std::mutex mutex_;
   std::recursive_mutex measuring_;
 };

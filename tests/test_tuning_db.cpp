@@ -8,6 +8,7 @@
 #include <fstream>
 
 #include "host/device.hpp"
+#include "host/ops/attention.hpp"
 #include "host/ops/gemm.hpp"
 #include "host/tuning.hpp"
 #include "host/tuning_db.hpp"
@@ -222,4 +223,55 @@ TEST_CASE("tuning: WAFT_WINOGRAD takes 0 or a transform size and names the sizes
         std::string("WAFT_WINOGRAD='") + bad + "': expected 0 (direct), 2, 4 or 6";
     CHECK_THROWS_WITH_AS(Tuning::for_device(cpu), doctest::Contains(want.c_str()), Error);
   }
+}
+
+TEST_CASE("tuning db: first-use measuring stops at the budget, estimated per candidate") {
+  // WAFT_TUNE_BUDGET is read when the database opens; charge() and budget_allows() are what the
+  // tuners call around each measurement (host/ops/gemm.cpp, attention.cpp, conv2d.cpp).
+  {
+    ScopedEnv budget("WAFT_TUNE_BUDGET", "10");
+    TuningDb db(fake_device(32u << 20), "");
+    CHECK(db.budget_allows("gemm n=1 k=1", 100));      // nothing measured yet: the first one runs
+    db.charge(6, 3);                                   // 2 s a candidate so far
+    CHECK(db.budget_allows("gemm n=2 k=2", 2));        // 6 + 2 x 2 = 10: fits
+    CHECK_FALSE(db.budget_allows("gemm n=3 k=3", 3));  // 6 + 3 x 2 = 12: does not
+    CHECK(db.budget_allows("gemm n=4 k=4", 1));        // 8: a smaller one still fits
+  }
+  {
+    ScopedEnv budget("WAFT_TUNE_BUDGET", "none");
+    TuningDb db(fake_device(32u << 20), "");
+    db.charge(1e6, 1);
+    CHECK(db.budget_allows("gemm n=1 k=1", 1000));
+  }
+  {
+    ScopedEnv budget("WAFT_TUNE_BUDGET", nullptr);
+    CHECK(tune_budget_seconds() == kTuneBudgetSeconds);
+  }
+  for (const char* bad : {"abc", "-1", "10s", "nan"}) {
+    CAPTURE(bad);
+    ScopedEnv budget("WAFT_TUNE_BUDGET", bad);
+    CHECK_THROWS_WITH_AS(tune_budget_seconds(), doctest::Contains("WAFT_TUNE_BUDGET='"), Error);
+  }
+}
+
+TEST_CASE("tuning db: a GEMM or attention shape past the budget keeps the heuristic, unstored") {
+  if (tune_mode() == TuneMode::Off) {
+    MESSAGE("WAFT_TUNE=off: nothing is measured");
+    return;
+  }
+  // force: the committed table for this device (if there is one) does not answer either.
+  ScopedEnv budget("WAFT_TUNE_BUDGET", "0"), force("WAFT_TUNE", "force");
+  auto dev = test::device_with_memory_tuning();
+  if (dev->tuning().gemm != KernelStyle::CPU || dev->tuning().attention != KernelStyle::CPU) {
+    MESSAGE("the device runs the tiled kernels: no CPU blocking to measure");
+    return;
+  }
+  // As if one measurement had already taken the budget: no candidate is built or timed below.
+  dev->tuning_db().charge(1, 1);
+  Graph g(dev);
+  const Tuning& tu = g.tuning();
+  CHECK(ops::gemm_cpu_tile(g, 1152, 384) == tu.gemm_cpu_heuristic(1152));
+  CHECK_FALSE(dev->tuning_db().find("gemm", ops::gemm_tuning_key(1152, 384)));
+  CHECK(ops::attention_cpu_blocking(g) == tu.attn_cpu_heuristic());
+  CHECK_FALSE(dev->tuning_db().find("attention", kAttentionTuneKey));
 }

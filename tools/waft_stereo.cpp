@@ -73,6 +73,8 @@ Environment:
   WAFT_CACHE_DIR    compiled-program cache folder ("off" disables; default ~/.cache/waft-stereo)
   WAFT_KERNELS_DIR  load kernels/<family>.cl from this folder instead of the embedded copies
   WAFT_GEMM, WAFT_CONV, WAFT_ATTENTION   force kernel style: cpu | tiled
+  WAFT_TUNE         on (default: measure kernel choices on first use) | off | force
+  WAFT_TUNE_BUDGET  seconds a process may spend on that measuring (default 60; "none")
   WAFT_VERBOSE=1    log program builds and cache hits
 )";
 
@@ -168,7 +170,10 @@ attention blocking, Winograd or direct, convolution pixel blocking) for the shap
 at an input size, and stores the fastest in the tuning cache (beside the program cache:
 WAFT_CACHE_DIR, else ~/.cache/waft-stereo), keyed by device name, driver version and kernel
 source. Without tune, the engine measures on first use of each shape (a progress line per shape
-on stderr); WAFT_TUNE=off keeps the built-in heuristics, WAFT_TUNE=force measures again.
+on stderr), within WAFT_TUNE_BUDGET seconds a process (default 60; the shapes left keep the
+heuristics and are measured by a later process); tune measures every shape, without that bound
+unless WAFT_TUNE_BUDGET is set. WAFT_TUNE=off keeps the built-in heuristics, WAFT_TUNE=force
+measures again.
 
   --arch NAME      an official architecture with random weights: dav2s-4 (default), dav2b-4,
                    dav2l-5 (the shapes are what matters, not the values)
@@ -512,6 +517,8 @@ int cmd_devices() {
 int cmd_tune(const Flags& f) {
   if (!f.arch.empty() && !f.weights.empty()) throw Error("give --arch or --weights, not both");
   if (f.force) ::setenv("WAFT_TUNE", "force", 1);
+  // Ahead of time every shape is measured: no first-use budget unless one is asked for.
+  ::setenv("WAFT_TUNE_BUDGET", "none", 0);
   if (const char* v = std::getenv("WAFT_TUNE"); v && std::string(v) == "off")
     throw Error("WAFT_TUNE=off disables tuning: unset it to run waft-stereo tune");
   const auto t0 = std::chrono::steady_clock::now();

@@ -44,13 +44,14 @@ std::pair<int, int> tune_attention_cpu(Graph& g) {
   const std::string heuristic_name = g.tuning().heuristic_name("attention", kTuneKey);
   if (auto v = db.find("attention", kTuneKey, heuristic_name))
     return {v->value("queries", 0), v->value("key_vectors", 0)};
+  std::vector<std::pair<int, int>> blockings{heuristic};
+  for (const auto& c : g.tuning().attn_cpu_candidates())
+    if (c != heuristic) blockings.push_back(c);
+  if (!db.budget_allows("attention " + std::string(kTuneKey), blockings.size())) return heuristic;
   const auto start = std::chrono::steady_clock::now();
   std::cerr << "waft: tuning attention (" << kTuneTokens << " tokens, 6 heads) on "
             << g.device().info().name << " (once per device; WAFT_TUNE=off skips) ..."
             << std::flush;
-  std::vector<std::pair<int, int>> blockings{heuristic};
-  for (const auto& c : g.tuning().attn_cpu_candidates())
-    if (c != heuristic) blockings.push_back(c);
   std::vector<std::unique_ptr<Graph>> graphs;
   for (const auto& c : blockings)
     graphs.push_back(attention_graph(g.device_ptr(), c.first, c.second));
@@ -64,6 +65,7 @@ std::pair<int, int> tune_attention_cpu(Graph& g) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::cerr << " " << choice.first << "x" << 16 * choice.second << " (" << ms[best]
             << " ms; heuristic " << heuristic_ms << " ms; " << secs << " s)\n";
+  db.charge(secs, blockings.size());
   db.store("attention", kTuneKey,
            {{"queries", choice.first},
             {"key_vectors", choice.second},

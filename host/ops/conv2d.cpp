@@ -43,12 +43,13 @@ int tune_winograd(Graph& g) {
   // The direct candidate's pixel blocking first, so that its tuner's progress line does not
   // land inside this one's.
   conv_cpu_pixels_choice(g, conv2d_vectors(g.tuning(), kTuneC));
-  const auto start = std::chrono::steady_clock::now();
-  std::cerr << "waft: tuning 3x3 convolutions (direct or Winograd) on " << g.device().info().name
-            << " (once per device; WAFT_TUNE=off skips) ..." << std::flush;
   std::vector<int> sizes{0};  // direct first: the heuristic
   for (int m : {6, 4, 2})
     if (winograd_supported(g, kTuneC, m)) sizes.push_back(m);
+  if (!db.budget_allows("winograd " + std::string(kWinogradKey), sizes.size())) return 0;
+  const auto start = std::chrono::steady_clock::now();
+  std::cerr << "waft: tuning 3x3 convolutions (direct or Winograd) on " << g.device().info().name
+            << " (once per device; WAFT_TUNE=off skips) ..." << std::flush;
   std::vector<std::unique_ptr<Graph>> graphs;
   for (int m : sizes) graphs.push_back(conv3x3_graph(g.device_ptr(), m));
   std::vector<double> ms = tuner_race_ms(graphs, 5, 5, 0);
@@ -79,6 +80,7 @@ int tune_winograd(Graph& g) {
   }
   std::cerr << " " << choice << " (" << best_ms << " ms; direct " << direct_ms << " ms"
             << others.str() << "; " << secs << " s)\n";
+  db.charge(secs, sizes.size());
   db.store("winograd", kWinogradKey,
            {{"m", best},
             {"choice", choice},
@@ -144,6 +146,7 @@ int tune_conv_pixels(Graph& g, int vectors, const std::string& key) {
   std::lock_guard<std::recursive_mutex> lock(db.measuring());
   const std::vector<int> sizes = g.tuning().conv_cpu_pixel_candidates(vectors);
   if (int px = stored_pixels(db, g.tuning(), key, sizes)) return px;  // measured meanwhile
+  if (!db.budget_allows("conv2d " + key, sizes.size())) return sizes[0];
   const auto start = std::chrono::steady_clock::now();
   std::cerr << "waft: tuning the convolutions' pixel blocking (" << 16 * vectors
             << " channels a work-item) on " << g.device().info().name
@@ -157,6 +160,7 @@ int tune_conv_pixels(Graph& g, int vectors, const std::string& key) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::cerr << " " << sizes[pick] << " pixels (" << ms[pick] << " ms; heuristic " << sizes[0] << " "
             << ms[0] << " ms; " << secs << " s)\n";
+  db.charge(secs, sizes.size());
   db.store("conv2d", key,
            {{"px", sizes[pick]},
             {"vectors", vectors},

@@ -65,14 +65,15 @@ GemmTile tune_gemm_cpu(Graph& g, int n, int k, Act act) {
                        tu.heuristic_name("gemm", key)))  // measured by another thread meanwhile
     return {v->value("rows", 0), v->value("col_vectors", 0)};
   const int m = tune_rows(n, k);
+  std::vector<GemmTile> tiles{heuristic};
+  for (const GemmTile& c : tu.gemm_cpu_candidates())
+    if (!(c == heuristic)) tiles.push_back(c);
+  if (!db.budget_allows("gemm " + key, tiles.size())) return heuristic;
   const auto start = std::chrono::steady_clock::now();
   std::cerr << "waft: tuning gemm " << m << "x" << n << "x" << k
             << (act == Act::None ? "" : std::string(" + ") + act_name(act)) << " on "
             << g.device().info().name << " (once per device; WAFT_TUNE=off skips) ..."
             << std::flush;
-  std::vector<GemmTile> tiles{heuristic};
-  for (const GemmTile& c : tu.gemm_cpu_candidates())
-    if (!(c == heuristic)) tiles.push_back(c);
   std::vector<std::unique_ptr<Graph>> graphs;
   for (const GemmTile& t : tiles)
     graphs.push_back(gemm_tile_graph(g.device_ptr(), m, n, k, act, t));
@@ -84,6 +85,7 @@ GemmTile tune_gemm_cpu(Graph& g, int n, int k, Act act) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::cerr << " " << tiles[best].str() << " (" << ms[best] << " ms; heuristic " << heuristic.str()
             << " " << heuristic_ms << " ms; " << secs << " s)\n";
+  db.charge(secs, tiles.size());
   db.store("gemm", key,
            {{"rows", tiles[best].rows},
             {"col_vectors", tiles[best].col_vectors},

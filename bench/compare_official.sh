@@ -94,6 +94,15 @@ if [ "$have_torch" = 0 ]; then
        "and --official-root (an export of the authors' repository)"
 fi
 
+# Every round runs the same kernel choices: what the tuning cache lacks for this size is measured
+# before the first (waft-stereo tune, no time budget; nothing when the cache or a committed table
+# has it all), not within one round's first-use budget (WAFT_TUNE_BUDGET).
+if [ "${WAFT_TUNE:-on}" != off ]; then
+  echo "== waft-stereo tune --arch $arch --size $size (what the tuning cache lacks)"
+  POCL_MAX_PTHREAD_COUNT="$threads" "$build/waft-stereo" tune --arch "$arch" --size "$size" \
+    > /dev/null
+fi
+
 # One round: every program once, results in $out/<program>.<round>.json.
 run_round() {
   local r="$1" tag=""

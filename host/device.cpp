@@ -134,7 +134,10 @@ Device::Device(const DeviceInfo& info) : info_(info), tuning_(Tuning::for_device
   // use of DAv2S-4 at 544x960 compiled 70 functions instead of 122 (Zen 5: 125 -> 73 s, with
   // the inference as fast to within the host's noise; bench/RESULTS.md 2026-12-24, twenty-second
   // session). PoCL reads the variable at each launch; a value the user set stays. Once a
-  // process, before this engine's first kernel runs.
+  // process, before this engine's first kernel runs; it holds for the whole process (other PoCL
+  // users in it too), and like any setenv it must not race another thread's getenv: a host that
+  // runs threads reading the environment opens its first PoCL device before them, or sets the
+  // variable itself.
   if (info_.platform_name.find("Portable Computing Language") != std::string::npos) {
     static std::once_flag once;
     std::call_once(once, [] { ::setenv("POCL_WORK_GROUP_SPECIALIZATION", "0", 0); });

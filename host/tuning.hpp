@@ -115,9 +115,10 @@ enum class TuneMode { Off, On, Force };
 constexpr double kTuneMargin = 0.95;
 TuneMode tune_mode();
 // WAFT_TUNE_BUDGET: the seconds one process may spend measuring choices on first use of a
-// device, candidates' program builds included (default kTuneBudgetSeconds; "none": no bound, as
+// device (per device object: TuningDb), candidates' program builds included (default
+// kTuneBudgetSeconds; 0: nothing measured, stored choices only; "none": no bound, as
 // `waft-stereo tune` sets). The shapes left when it is spent keep the heuristics in that process
-// and are measured by a later one. Negative: no bound.
+// and are measured by a later one. Returns < 0 for no bound.
 constexpr double kTuneBudgetSeconds = 60;
 double tune_budget_seconds();
 

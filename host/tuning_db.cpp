@@ -134,19 +134,21 @@ nlohmann::json TuningDb::load_file() const {
 
 bool TuningDb::budget_allows(const std::string& what, size_t candidates) {
   std::lock_guard<std::mutex> lock(mutex_);
-  if (budget_s_ < 0 || charged_candidates_ == 0) return true;
-  const double estimate = spent_s_ / double(charged_candidates_) * double(candidates);
-  if (spent_s_ + estimate <= budget_s_) return true;
-  if (!budget_told_) {
-    budget_told_ = true;
-    char buf[96];
-    std::snprintf(buf, sizeof buf, "%.0f s (%.1f s measured, about %.1f s more for the next)",
-                  budget_s_, spent_s_, estimate);
-    std::cerr << "waft: the first-use tuning budget, WAFT_TUNE_BUDGET=" << buf
-              << ", is spent: " << what
-              << " and the shapes after it keep the built-in heuristics in this process;"
-              << " a later process measures them, or `waft-stereo tune` ahead of time\n";
-  }
+  if (budget_s_ < 0) return true;
+  // Once refused, always: every layer of a network, and every graph of this device, then takes
+  // the same choice for a key in this process.
+  if (budget_spent_) return false;
+  const double estimate =
+      charged_candidates_ ? spent_s_ / double(charged_candidates_) * double(candidates) : 0;
+  if (budget_s_ > 0 && (charged_candidates_ == 0 || spent_s_ + estimate <= budget_s_)) return true;
+  budget_spent_ = true;
+  char buf[96];
+  std::snprintf(buf, sizeof buf, "%.0f s (%.1f s measured, about %.1f s more for the next)",
+                budget_s_, spent_s_, estimate);
+  std::cerr << "waft: the first-use tuning budget, WAFT_TUNE_BUDGET=" << buf
+            << ", is spent: " << what
+            << " and the shapes after it keep the built-in heuristics in this process;"
+            << " a later process measures them, or `waft-stereo tune` ahead of time\n";
   return false;
 }
 

@@ -43,10 +43,11 @@ class TuningDb {
   // Held by a tuner while it measures: one tuner at a time per device and process.
   std::recursive_mutex& measuring() { return measuring_; }
   // First-use measuring within a time budget (tune_budget_seconds(), read when the device
-  // opens): whether a tuner may start measuring `what` ("gemm n=48 k=96") with `candidates`
-  // candidates, judged from the seconds a candidate has taken so far in this process (the first
-  // measurement always starts). When it may not, says so on stderr, once a process, and returns
-  // false: the tuner keeps its heuristic, unstored, and a later process measures it.
+  // opens; kept per device object, of which a process normally has one): whether a tuner may
+  // start measuring `what` ("gemm n=48 k=96") with `candidates` candidates, judged from the
+  // seconds a candidate has taken so far (the first measurement always starts, unless the budget
+  // is 0). When it may not, says so on stderr once, returns false, and refuses every later
+  // request: the tuners keep their heuristics, unstored, and a later process measures them.
   bool budget_allows(const std::string& what, size_t candidates);
   // What a measurement of `candidates` candidates took, charged to the budget.
   void charge(double seconds, size_t candidates);
@@ -72,7 +73,7 @@ class TuningDb {
   double budget_s_ = -1;                                // WAFT_TUNE_BUDGET; < 0: none
   double spent_s_ = 0;                                  // measuring in this process
   size_t charged_candidates_ = 0;
-  bool budget_told_ = false;
+  bool budget_spent_ = false;  // refused once (and said so): refuses from then on
   std::mutex mutex_;
   std::recursive_mutex measuring_;
 };

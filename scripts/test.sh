@@ -42,8 +42,9 @@ export WAFT_CACHE_DIR="$PWD/build/cache/waft" POCL_CACHE_DIR="$PWD/build/cache/p
 mkdir -p "$WAFT_CACHE_DIR" "$POCL_CACHE_DIR"
 ./build/waft-stereo devices
 stage "suite (ctest)" bash -c 'cd build && ctest --output-on-failure -j2'
-# The suite above runs the tuned kernel choices (measured on first use into build/cache/waft,
-# every candidate covered by the kernel tests); the kernel families and the whole network again
+# The suite above runs the tuned kernel choices (a committed table's, or measured on first use
+# into build/cache/waft within WAFT_TUNE_BUDGET, the rest the heuristics until a later run
+# measures them; every candidate covered by the kernel tests); the kernel families and the whole network again
 # with the built-in heuristics, as WAFT_TUNE=off gives them.
 stage "heuristic choices (WAFT_TUNE=off)" env WAFT_TUNE=off ./build/waft-tests \
   --test-case='gemm*,attention*,conv2d*,winograd*,*model*,*inference*'

@@ -133,7 +133,12 @@ std::vector<GemmTile> gemm_tuner_tiles() {
   for (int width : {16, 8}) {
     Tuning t;
     t.native_float_width = width;
-    for (const GemmTile& c : t.gemm_cpu_candidates())
+    std::vector<GemmTile> all = t.gemm_cpu_candidates();
+    // The heuristic of every column count the tuners see (it is always measured, and stands
+    // where no candidate beats it): 1 to 4 vectors' padding decides it, e.g. 12 x 16 on
+    // AVX-512 for 16 columns, not a candidate.
+    for (int n = 16; n <= 256; n += 16) all.push_back(t.gemm_cpu_heuristic(n));
+    for (const GemmTile& c : all)
       if (std::find(tiles.begin(), tiles.end(), c) == tiles.end()) tiles.push_back(c);
   }
   return tiles;

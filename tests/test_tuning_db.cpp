@@ -9,6 +9,7 @@
 
 #include "host/device.hpp"
 #include "host/ops/attention.hpp"
+#include "host/ops/conv2d.hpp"
 #include "host/ops/gemm.hpp"
 #include "host/tuning.hpp"
 #include "host/tuning_db.hpp"
@@ -235,43 +236,67 @@ TEST_CASE("tuning db: first-use measuring stops at the budget, estimated per can
     db.charge(6, 3);                                   // 2 s a candidate so far
     CHECK(db.budget_allows("gemm n=2 k=2", 2));        // 6 + 2 x 2 = 10: fits
     CHECK_FALSE(db.budget_allows("gemm n=3 k=3", 3));  // 6 + 3 x 2 = 12: does not
-    CHECK(db.budget_allows("gemm n=4 k=4", 1));        // 8: a smaller one still fits
+    // Refused once, refused from then on, a smaller one too (8 s would fit): one choice per key
+    // for the whole process.
+    CHECK_FALSE(db.budget_allows("gemm n=4 k=4", 1));
+  }
+  {
+    ScopedEnv budget("WAFT_TUNE_BUDGET", "0");  // stored choices only: not even a first one
+    TuningDb db(fake_device(32u << 20), "");
+    CHECK_FALSE(db.budget_allows("gemm n=1 k=1", 1));
   }
   {
     ScopedEnv budget("WAFT_TUNE_BUDGET", "none");
+    CHECK(tune_budget_seconds() < 0);
     TuningDb db(fake_device(32u << 20), "");
     db.charge(1e6, 1);
     CHECK(db.budget_allows("gemm n=1 k=1", 1000));
   }
-  {
-    ScopedEnv budget("WAFT_TUNE_BUDGET", nullptr);
+  for (const char* unset : {static_cast<const char*>(nullptr), ""}) {
+    ScopedEnv budget("WAFT_TUNE_BUDGET", unset);
     CHECK(tune_budget_seconds() == kTuneBudgetSeconds);
   }
-  for (const char* bad : {"abc", "-1", "10s", "nan"}) {
+  {
+    ScopedEnv budget("WAFT_TUNE_BUDGET", "2.5");
+    CHECK(tune_budget_seconds() == 2.5);
+  }
+  for (const char* bad : {"abc", "-1", "10s", "nan", "inf"}) {
     CAPTURE(bad);
     ScopedEnv budget("WAFT_TUNE_BUDGET", bad);
     CHECK_THROWS_WITH_AS(tune_budget_seconds(), doctest::Contains("WAFT_TUNE_BUDGET='"), Error);
   }
 }
 
-TEST_CASE("tuning db: a GEMM or attention shape past the budget keeps the heuristic, unstored") {
+TEST_CASE("tuning db: every tuner past the budget keeps its heuristic and stores nothing") {
   if (tune_mode() == TuneMode::Off) {
     MESSAGE("WAFT_TUNE=off: nothing is measured");
     return;
   }
-  // force: the committed table for this device (if there is one) does not answer either.
+  // A budget of 0: nothing is built or timed below. force: the committed table for this device
+  // (if there is one) does not answer, and find() answers only what this process stored.
   ScopedEnv budget("WAFT_TUNE_BUDGET", "0"), force("WAFT_TUNE", "force");
   auto dev = test::device_with_memory_tuning();
   if (dev->tuning().gemm != KernelStyle::CPU || dev->tuning().attention != KernelStyle::CPU) {
     MESSAGE("the device runs the tiled kernels: no CPU blocking to measure");
     return;
   }
-  // As if one measurement had already taken the budget: no candidate is built or timed below.
-  dev->tuning_db().charge(1, 1);
   Graph g(dev);
   const Tuning& tu = g.tuning();
+  TuningDb& db = dev->tuning_db();
   CHECK(ops::gemm_cpu_tile(g, 1152, 384) == tu.gemm_cpu_heuristic(1152));
-  CHECK_FALSE(dev->tuning_db().find("gemm", ops::gemm_tuning_key(1152, 384)));
+  CHECK_FALSE(db.find("gemm", ops::gemm_tuning_key(1152, 384)));
+  CHECK(ops::gemm_cpu_tile(g, 1536, 384, ops::Act::Gelu) == tu.gemm_cpu_heuristic(1536));
+  CHECK_FALSE(db.find("gemm", ops::gemm_tuning_key(1536, 384, ops::Act::Gelu)));
   CHECK(ops::attention_cpu_blocking(g) == tu.attn_cpu_heuristic());
-  CHECK_FALSE(dev->tuning_db().find("attention", kAttentionTuneKey));
+  CHECK_FALSE(db.find("attention", kAttentionTuneKey));
+  if (tu.conv == KernelStyle::CPU) {
+    for (int vectors : {1, 2, 3}) {
+      CAPTURE(vectors);
+      CHECK(ops::conv_cpu_pixels_choice(g, vectors) == tu.conv_cpu_pixels[vectors - 1]);
+      CHECK_FALSE(db.find("conv2d", "cpu nv=" + std::to_string(vectors)));
+    }
+    // Direct, the heuristic; its pixel tuner (which it asks first) refused as well.
+    CHECK(ops::conv3x3_winograd_choice(g) == 0);
+    CHECK_FALSE(db.find("winograd", "3x3 s1 c=48"));
+  }
 }

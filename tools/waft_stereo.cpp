@@ -74,7 +74,8 @@ Environment:
   WAFT_KERNELS_DIR  load kernels/<family>.cl from this folder instead of the embedded copies
   WAFT_GEMM, WAFT_CONV, WAFT_ATTENTION   force kernel style: cpu | tiled
   WAFT_TUNE         on (default: measure kernel choices on first use) | off | force
-  WAFT_TUNE_BUDGET  seconds a process may spend on that measuring (default 60; "none")
+  WAFT_TUNE_BUDGET  seconds a process may spend on that measuring (default 60; 0: none
+                    measured, stored choices only; "none": no bound)
   WAFT_VERBOSE=1    log program builds and cache hits
 )";
 
@@ -518,7 +519,8 @@ int cmd_tune(const Flags& f) {
   if (!f.arch.empty() && !f.weights.empty()) throw Error("give --arch or --weights, not both");
   if (f.force) ::setenv("WAFT_TUNE", "force", 1);
   // Ahead of time every shape is measured: no first-use budget unless one is asked for.
-  ::setenv("WAFT_TUNE_BUDGET", "none", 0);
+  if (const char* v = std::getenv("WAFT_TUNE_BUDGET"); !v || !*v)
+    ::setenv("WAFT_TUNE_BUDGET", "none", 1);
   if (const char* v = std::getenv("WAFT_TUNE"); v && std::string(v) == "off")
     throw Error("WAFT_TUNE=off disables tuning: unset it to run waft-stereo tune");
   const auto t0 = std::chrono::steady_clock::now();

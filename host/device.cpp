@@ -67,6 +67,10 @@ std::string DeviceInfo::type_name() const {
   }
 }
 
+bool DeviceInfo::is_pocl() const {
+  return platform_name.find("Portable Computing Language") != std::string::npos;
+}
+
 bool DeviceInfo::has_extension(const std::string& ext) const {
   std::istringstream in(extensions);
   std::string e;
@@ -138,7 +142,7 @@ Device::Device(const DeviceInfo& info) : info_(info), tuning_(Tuning::for_device
   // users in it too), and like any setenv it must not race another thread's getenv: a host that
   // runs threads reading the environment opens its first PoCL device before them, or sets the
   // variable itself.
-  if (info_.platform_name.find("Portable Computing Language") != std::string::npos) {
+  if (info_.is_pocl()) {
     static std::once_flag once;
     std::call_once(once, [] { ::setenv("POCL_WORK_GROUP_SPECIALIZATION", "0", 0); });
   }

@@ -36,6 +36,8 @@ struct DeviceInfo {
 
   std::string type_name() const;
   bool has_extension(const std::string& ext) const;
+  // The driver is PoCL (its CPU device here; its quirks: build options, work-group functions).
+  bool is_pocl() const;
 };
 
 // Every device of every platform, in platform order. Empty when no ICD is installed.

@@ -62,13 +62,11 @@ std::string device_build_options(const DeviceInfo& d) {
   // ("loop not unrolled"; the hint gained 12 % on Zen 3, and the rolled loop kept on Zen 5
   // measured 3-7 % faster than one unrolled by hand, bench/RESULTS.md 2026-12-24). -w on PoCL;
   // kernel warnings still show on every other driver (GPUs, Oclgrind).
-  const bool pocl = d.platform_name.find("Portable Computing Language") != std::string::npos;
-  return pocl && d.device_class == DeviceClass::CPU ? "-w" : "";
+  return d.is_pocl() && d.device_class == DeviceClass::CPU ? "-w" : "";
 }
 
 std::string wide_loads_option(const DeviceInfo& d) {
-  const bool pocl = d.platform_name.find("Portable Computing Language") != std::string::npos;
-  return pocl && d.device_class == DeviceClass::CPU ? " -DWAFT_WIDE_LOADS" : "";
+  return d.is_pocl() && d.device_class == DeviceClass::CPU ? " -DWAFT_WIDE_LOADS" : "";
 }
 
 std::string ProgramCache::default_dir() {

@@ -131,9 +131,8 @@ GemmTile Tuning::gemm_cpu_heuristic(int n) const {
 std::vector<GemmTile> Tuning::gemm_cpu_candidates() const {
   // AVX-512: the tiles that won a shape on the Xeon (2026-12-15) and the Zen 5 (2026-12-24, its
   // table and two first uses before it). 4 x 32, 4 x 64, 12 x 16 and 8 x 16 never did, and each
-  // candidate costs a
-  // program build and a compile (about 1.5 s there) per shape class on first use, where the
-  // tuning has a budget (kTuneBudgetSeconds).
+  // candidate costs a program build and a compile (about 1.5 s there) per shape class on first
+  // use, where the tuning has a budget (kTuneBudgetSeconds).
   if (native_float_width >= 16) return {{8, 2}, {12, 2}, {6, 2}, {8, 3}, {6, 3}, {4, 3}, {6, 4}};
   // 1 x 48: one row of A streamed in order, each broadcast feeding six FMAs. Only 6
   // accumulators (the FMA latency times its pipes wants 8), yet for the pixel-sized GEMMs with

@@ -44,8 +44,8 @@ mkdir -p "$WAFT_CACHE_DIR" "$POCL_CACHE_DIR"
 stage "suite (ctest)" bash -c 'cd build && ctest --output-on-failure -j2'
 # The suite above runs the tuned kernel choices (a committed table's, or measured on first use
 # into build/cache/waft within WAFT_TUNE_BUDGET, the rest the heuristics until a later run
-# measures them; every candidate covered by the kernel tests); the kernel families and the whole network again
-# with the built-in heuristics, as WAFT_TUNE=off gives them.
+# measures them; every candidate covered by the kernel tests); the kernel families and the
+# whole network again with the built-in heuristics, as WAFT_TUNE=off gives them.
 stage "heuristic choices (WAFT_TUNE=off)" env WAFT_TUNE=off ./build/waft-tests \
   --test-case='gemm*,attention*,conv2d*,winograd*,*model*,*inference*'
 # Runs ./build/waft-tests once per test-case filter, all at once, each one's output printed

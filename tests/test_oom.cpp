@@ -18,7 +18,7 @@ using namespace waft;
 namespace {
 
 [[maybe_unused]] bool is_pocl(const Device& d) {
-  return d.info().platform_name.find("Portable Computing Language") != std::string::npos;
+  return d.info().is_pocl();
 }
 
 size_t address_space_bytes() {

@@ -38,6 +38,8 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 find_package(nlohmann_json REQUIRED)
 find_package(yaml-cpp REQUIRED)
+# Eigen (header-only): load-time weight compositions in double (host/ops/upconv.cpp).
+find_package(Eigen3 REQUIRED NO_MODULE)
 # cmake/FindOpenCV.cmake: only these four modules, from their own Debian -dev packages (the
 # CMake package of Debian's OpenCV comes only with libopencv-dev, which pulls every module).
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_SOURCE_DIR}/cmake")
@@ -70,6 +72,8 @@ target_compile_definitions(waft_objects PUBLIC CL_HPP_TARGET_OPENCL_VERSION=120
                                                WAFT_SOURCE_KERNELS_DIR="${CMAKE_SOURCE_DIR}/kernels")
 target_link_libraries(waft_objects PUBLIC OpenCL::OpenCL Threads::Threads PkgConfig::LIBZIP
                                           nlohmann_json::nlohmann_json yaml-cpp ${OpenCV_LIBS})
+# Private and header-only: nothing of Eigen reaches the installed package's users.
+target_link_libraries(waft_objects PRIVATE Eigen3::Eigen)
 target_compile_options(waft_objects PRIVATE -Wall -Wextra)
 
 add_library(waft STATIC)
@@ -149,7 +153,6 @@ if(WAFT_BUILD_TESTS)
   endif()
   enable_testing()
   find_package(doctest REQUIRED)
-  find_package(Eigen3 REQUIRED NO_MODULE)
   file(GLOB WAFT_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/tests/*.cpp")
   # bench/plot.cpp: the plot's line fit is tested (tests/test_peak.cpp).
   add_executable(waft-tests ${WAFT_TEST_SOURCES} ${CMAKE_SOURCE_DIR}/bench/plot.cpp)

@@ -19,6 +19,7 @@
 #include "host/ops/softmax.hpp"
 #include "host/ops/upconv.hpp"
 #include "host/ops/warp.hpp"
+#include "host/parallel.hpp"
 
 namespace waft {
 
@@ -150,10 +151,10 @@ class WaftBuilder {
         [&](std::vector<float>& wv, std::vector<float>& bv) {
           wv.assign(size_t(out) * in, 0.f);
           bv.assign(out, 0.f);
-          std::vector<double> row(in_i);
-          for (int o = 0; o < out; ++o) {
+          // Output rows are disjoint: spread over threads.
+          parallel_for(out, [&](int o) {
+            std::vector<double> row(in_i, 0.0);
             const float* r = &wo.data[size_t(o) * in_o];
-            std::fill(row.begin(), row.end(), 0.0);
             double b = bo[o];
             for (int m = 0; m < n; ++m) {
               const float* wm = &wi.data[size_t(m) * in_i];
@@ -164,7 +165,7 @@ class WaftBuilder {
             for (int j = 0; j < in_i; ++j) w[j] = static_cast<float>(row[j]);
             std::copy(r + n, r + in_o, w + in_i);
             bv[o] = static_cast<float>(b);
-          }
+          });
         },
         true, out, in, act);
   }

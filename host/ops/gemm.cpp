@@ -4,6 +4,7 @@
 #include <chrono>
 #include <iostream>
 
+#include "host/parallel.hpp"
 #include "host/tensor.hpp"
 
 namespace waft::ops {
@@ -132,10 +133,12 @@ std::vector<float> pack_linear_panels(const std::vector<float>& w_out_in, int ou
                 std::to_string(out) + ", " + std::to_string(in) + "]");
   const int panels = ceil_div(out, panel);
   std::vector<float> p(static_cast<size_t>(panels) * in * panel, 0.f);
-  for (int o = 0; o < out; ++o)
-    for (int i = 0; i < in; ++i)
-      p[(static_cast<size_t>(o / panel) * in + i) * panel + o % panel] =
-          w_out_in[size_t(o) * in + i];
+  // Panels are disjoint: spread over threads (76.8 M values for DAv2S-4).
+  parallel_for(panels, [&](int pb) {
+    for (int o = pb * panel; o < std::min(out, (pb + 1) * panel); ++o)
+      for (int i = 0; i < in; ++i)
+        p[(static_cast<size_t>(pb) * in + i) * panel + o % panel] = w_out_in[size_t(o) * in + i];
+  });
   return p;
 }
 

@@ -1,8 +1,10 @@
 #include "host/ops/upconv.hpp"
 
+#include <Eigen/Core>
 #include <algorithm>
 
 #include "host/ops/channels.hpp"
+#include "host/parallel.hpp"
 
 namespace waft::ops {
 
@@ -47,9 +49,10 @@ void compose_upconv3x3(const std::vector<float>& wt, const std::vector<float>& b
                 std::to_string(bt.size()) + " / " + std::to_string(w3.size()) +
                 " values for cin=" + std::to_string(cin) + ", mid=" + std::to_string(mid) +
                 ", cout=" + std::to_string(cout) + ", s=" + std::to_string(s));
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  using ConstMap = Eigen::Map<const RowMajor>;
   const int nb = blocks16(cout), f16 = 16 * nb;
-  // w3 as [dy][dx][o][f] and wt as [i'][j'][c][o], so that the loops below run over contiguous
-  // rows (f innermost).
+  // w3 as [dy][dx] of o x f matrices and wt as [i'][j'] of c x o ones (row-major, double).
   std::vector<double> w3t(size_t(9) * mid * cout), wtt(size_t(s) * s * cin * mid);
   for (int f = 0; f < cout; ++f)
     for (int o = 0; o < mid; ++o)
@@ -61,49 +64,41 @@ void compose_upconv3x3(const std::vector<float>& wt, const std::vector<float>& b
         wtt[(size_t(q) * cin + c) * mid + o] = wt[(size_t(c) * mid + o) * s * s + q];
   e.assign(size_t(s) * s * kSlots * nb * cin * 16, 0.f);
   bias.assign(size_t(s) * s * kSlots * f16, 0.f);
-  std::vector<double> acc(size_t(kSlots) * cin * cout), bacc(size_t(kSlots) * cout);
-  for (int i = 0; i < s; ++i)
-    for (int j = 0; j < s; ++j) {
-      const std::vector<int> oys = upconv_offsets(i, s), oxs = upconv_offsets(j, s);
-      std::fill(acc.begin(), acc.end(), 0.0);
-      std::fill(bacc.begin(), bacc.end(), 0.0);
-      // Each neighbour (dy, dx) of U's pixel lies in exactly one token (slot).
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dx = -1; dx <= 1; ++dx) {
-          const int oy = floor_div(i + dy, s), ox = floor_div(j + dx, s);
-          const int slot = slot_of(oys, oy) * 2 + slot_of(oxs, ox);
-          const int ii = i + dy - s * oy, jj = j + dx - s * ox;
-          const double* w3k = &w3t[size_t((dy + 1) * 3 + dx + 1) * mid * cout];
-          const double* wq = &wtt[size_t(ii * s + jj) * cin * mid];
-          double* a = &acc[size_t(slot) * cin * cout];
-          for (int c = 0; c < cin; ++c) {
-            double* ac = a + size_t(c) * cout;
-            for (int o = 0; o < mid; ++o) {
-              const double v = wq[size_t(c) * mid + o];
-              const double* row = w3k + size_t(o) * cout;
-              for (int f = 0; f < cout; ++f) ac[f] += v * row[f];
-            }
-          }
-          if (!bt.empty()) {
-            double* b = &bacc[size_t(slot) * cout];
-            for (int o = 0; o < mid; ++o) {
-              const double v = bt[o];
-              const double* row = w3k + size_t(o) * cout;
-              for (int f = 0; f < cout; ++f) b[f] += v * row[f];
-            }
-          }
-        }
-      const size_t sp = size_t(i) * s + j;
-      for (int slot = 0; slot < kSlots; ++slot) {
-        if (slot / 2 >= int(oys.size()) || slot % 2 >= int(oxs.size())) continue;
-        for (int c = 0; c < cin; ++c)
-          for (int f = 0; f < cout; ++f)
-            e[(((sp * kSlots + slot) * nb + f / 16) * cin + c) * 16 + f % 16] =
-                static_cast<float>(acc[(size_t(slot) * cin + c) * cout + f]);
-        for (int f = 0; f < cout; ++f)
-          bias[(sp * kSlots + slot) * f16 + f] = static_cast<float>(bacc[size_t(slot) * cout + f]);
-      }
+  // One sub-position (i, j): 9 products of c x o by o x f (Eigen's blocked GEMM), each added to
+  // the slot of the token its neighbour lies in. Sub-positions write disjoint parts of e and
+  // bias, so they are spread over threads; this is the bulk of a first graph build (some
+  // 0.3 GFLOP an s = 8 layer at DAv2S-4's widths).
+  auto compose_position = [&](int i, int j) {
+    const std::vector<int> oys = upconv_offsets(i, s), oxs = upconv_offsets(j, s);
+    RowMajor acc[kSlots];
+    Eigen::RowVectorXd bacc[kSlots];
+    for (int slot = 0; slot < kSlots; ++slot) {
+      acc[slot] = RowMajor::Zero(cin, cout);
+      bacc[slot] = Eigen::RowVectorXd::Zero(cout);
     }
+    const Eigen::Map<const Eigen::RowVectorXf> btv(bt.data(), Eigen::Index(bt.size()));
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dx = -1; dx <= 1; ++dx) {
+        const int oy = floor_div(i + dy, s), ox = floor_div(j + dx, s);
+        const int slot = slot_of(oys, oy) * 2 + slot_of(oxs, ox);
+        const int ii = i + dy - s * oy, jj = j + dx - s * ox;
+        const ConstMap w3k(&w3t[size_t((dy + 1) * 3 + dx + 1) * mid * cout], mid, cout);
+        const ConstMap wq(&wtt[size_t(ii * s + jj) * cin * mid], cin, mid);
+        acc[slot].noalias() += wq * w3k;
+        if (!bt.empty()) bacc[slot].noalias() += btv.cast<double>() * w3k;
+      }
+    const size_t sp = size_t(i) * s + j;
+    for (int slot = 0; slot < kSlots; ++slot) {
+      if (slot / 2 >= int(oys.size()) || slot % 2 >= int(oxs.size())) continue;
+      for (int c = 0; c < cin; ++c)
+        for (int f = 0; f < cout; ++f)
+          e[(((sp * kSlots + slot) * nb + f / 16) * cin + c) * 16 + f % 16] =
+              static_cast<float>(acc[slot](c, f));
+      for (int f = 0; f < cout; ++f)
+        bias[(sp * kSlots + slot) * f16 + f] = static_cast<float>(bacc[slot](f));
+    }
+  };
+  parallel_for(s * s, [&](int p) { compose_position(p / s, p % s); });
 }
 
 UpConvWeights upload_upconv3x3(Graph& g, const std::string& name, const std::vector<float>& wt,

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 
+#include "host/parallel.hpp"
+
 namespace waft::ops {
 
 namespace {
@@ -125,35 +127,35 @@ std::vector<float> winograd_transform_weight(const std::vector<float>& w, int co
   // (Output by output, the scattered writes and scalar double steps made this transform most of
   // a graph build: DAv2S-4 at 544x960 with F(6x6), 723 ms against 138 ms without Winograd.) The
   // arithmetic and its order per value are as before: t = G g, then U = t G^T, in double.
-  std::vector<double> gb(9 * cn), t(size_t(alpha) * 3 * cn);
-  for (size_t blk = 0; blk < blocks; ++blk) {
+  // (block, input channel) pairs write disjoint parts of U: spread over threads.
+  parallel_for(int(blocks) * cin, [&](int pair) {
+    const size_t blk = size_t(pair / cin);
+    const int ci = pair % cin;
     const int o0 = int(blk * cn), no = std::min(int(cn), cout - o0);
-    for (int ci = 0; ci < cin; ++ci) {
-      std::fill(gb.begin(), gb.end(), 0.0);
-      for (int o = 0; o < no; ++o) {
-        const float* g = &w[(size_t(o0 + o) * cin + ci) * 9];
-        for (int k = 0; k < 9; ++k) gb[k * cn + o] = g[k];
-      }
-      // t[i][kx][o] = sum_ky G[i][ky] g[ky][kx][o]
-      for (int i = 0; i < alpha; ++i)
-        for (int kx = 0; kx < 3; ++kx) {
-          double* ti = &t[(size_t(i) * 3 + kx) * cn];
-          const double g0 = G[i * 3], g1 = G[i * 3 + 1], g2 = G[i * 3 + 2];
-          const double *r0 = &gb[kx * cn], *r1 = &gb[(3 + kx) * cn], *r2 = &gb[(6 + kx) * cn];
-          for (size_t o = 0; o < cn; ++o) ti[o] = ((0.0 + g0 * r0[o]) + g1 * r1[o]) + g2 * r2[o];
-        }
-      // U[i][j][o] = sum_kx t[i][kx][o] G[j][kx]
-      for (int i = 0; i < alpha; ++i)
-        for (int j = 0; j < alpha; ++j) {
-          const double h0 = G[j * 3], h1 = G[j * 3 + 1], h2 = G[j * 3 + 2];
-          const double* t0 = &t[(size_t(i) * 3) * cn];
-          const double *t1 = t0 + cn, *t2 = t0 + 2 * cn;
-          float* dst = &u[((blk * a2 + size_t(i) * alpha + j) * k16 + ci) * cn];
-          for (size_t o = 0; o < cn; ++o)
-            dst[o] = static_cast<float>(((0.0 + t0[o] * h0) + t1[o] * h1) + t2[o] * h2);
-        }
+    std::vector<double> gb(9 * cn, 0.0), t(size_t(alpha) * 3 * cn);
+    for (int o = 0; o < no; ++o) {
+      const float* g = &w[(size_t(o0 + o) * cin + ci) * 9];
+      for (int k = 0; k < 9; ++k) gb[k * cn + o] = g[k];
     }
-  }
+    // t[i][kx][o] = sum_ky G[i][ky] g[ky][kx][o]
+    for (int i = 0; i < alpha; ++i)
+      for (int kx = 0; kx < 3; ++kx) {
+        double* ti = &t[(size_t(i) * 3 + kx) * cn];
+        const double g0 = G[i * 3], g1 = G[i * 3 + 1], g2 = G[i * 3 + 2];
+        const double *r0 = &gb[kx * cn], *r1 = &gb[(3 + kx) * cn], *r2 = &gb[(6 + kx) * cn];
+        for (size_t o = 0; o < cn; ++o) ti[o] = ((0.0 + g0 * r0[o]) + g1 * r1[o]) + g2 * r2[o];
+      }
+    // U[i][j][o] = sum_kx t[i][kx][o] G[j][kx]
+    for (int i = 0; i < alpha; ++i)
+      for (int j = 0; j < alpha; ++j) {
+        const double h0 = G[j * 3], h1 = G[j * 3 + 1], h2 = G[j * 3 + 2];
+        const double* t0 = &t[(size_t(i) * 3) * cn];
+        const double *t1 = t0 + cn, *t2 = t0 + 2 * cn;
+        float* dst = &u[((blk * a2 + size_t(i) * alpha + j) * k16 + ci) * cn];
+        for (size_t o = 0; o < cn; ++o)
+          dst[o] = static_cast<float>(((0.0 + t0[o] * h0) + t1[o] * h1) + t2[o] * h2);
+      }
+  });
   return u;
 }
 

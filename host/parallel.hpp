@@ -1,0 +1,15 @@
+// Host threads for load-time weight work (compositions, repacking, transforms): the part of a
+// graph build that is not kernels. Per-inference work stays in OpenCL kernels.
+#pragma once
+
+#include <functional>
+
+namespace waft {
+
+// Runs body(i) for i in [0, count) on up to std::thread::hardware_concurrency() threads (the
+// caller's included) and returns when all are done. Calls for different i must not write the
+// same data. The first exception a call throws is rethrown here once every thread has stopped;
+// the calls not yet started are skipped.
+void parallel_for(int count, const std::function<void(int)>& body);
+
+}  // namespace waft

@@ -146,9 +146,19 @@ std::vector<int> Tuning::conv_cpu_pixel_candidates(int vectors) const {
   // Registers a float16 takes, and the register file: px * v accumulators, v weight vectors and
   // one broadcast must fit.
   const int regs = native_float_width >= 16 ? 1 : 2, file = native_float_width >= 16 ? 32 : 16;
-  std::vector<int> c{conv_cpu_pixels[v - 1]};
-  for (int px : {2, 3, 4, 6, 8})
-    if (px != c[0] && (px * v + v) * regs + 1 <= file) c.push_back(px);
+  const auto fits = [&](int px) { return (px * v + v) * regs + 1 <= file; };
+  // The heuristic and its neighbours among the sizes the kernel takes: the direct convolution is
+  // some 3 % of the network's time, and each candidate is a program to build on first use (1 to
+  // 4 s on PoCL), so all five sizes that fit cost more than they could win. The committed
+  // tables' choices (kernels/tuning/: AVX2 EPYC, Zen 5) are the heuristic or the size next to it.
+  const std::vector<int> sizes{2, 3, 4, 6, 8};
+  const int h = conv_cpu_pixels[v - 1];
+  std::vector<int> c{h};
+  const auto at = std::find(sizes.begin(), sizes.end(), h);
+  if (at != sizes.end()) {
+    if (at != sizes.begin() && fits(*(at - 1))) c.push_back(*(at - 1));
+    if (at + 1 != sizes.end() && fits(*(at + 1))) c.push_back(*(at + 1));
+  }
   return c;
 }
 

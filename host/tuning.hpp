@@ -92,7 +92,8 @@ struct Tuning {
   // Every tile the GEMM tuner may pick on this device (each is covered by tests/test_gemm.cpp).
   std::vector<GemmTile> gemm_cpu_candidates() const;
   // The CPU convolutions' pixel blockings for `vectors` float16s of channels that keep the
-  // accumulators in registers, the heuristic (conv_cpu_pixels) first: the tuner's candidates
+  // accumulators in registers: the heuristic (conv_cpu_pixels) first, then the sizes next to it
+  // among 2, 3, 4, 6 and 8 (at most three): the tuner's candidates
   // (each is covered by tests/test_conv2d.cpp and tests/test_conv_transpose.cpp).
   std::vector<int> conv_cpu_pixel_candidates(int vectors) const;
   // The same for the CPU attention's (queries, key vectors): heuristic and tuner candidates.

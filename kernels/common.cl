@@ -276,9 +276,33 @@ WAFT_INLINE float16 apply_act16(float16 x, int act) {
   return act == ACT_GELU ? gelu_erf16(x) : act == ACT_SILU ? silu16(x) : x;
 }
 
-// The convolution and GEMM families' epilogue, chosen at build time by their launchers (-D):
-// HAS_BIAS, HAS_SCALE, HAS_RES (0/1) and ACT (ACT_*). Absent operands are passed as any valid
-// buffer and never read.
+// The convolution and GEMM families' epilogue: bias, activation, scale, residual.
+//  - The GEMM, conv2d and Winograd families are built with -DEPI_RUNTIME and read it from their
+//    kernel argument `epi` (EPI_* below; host/ops/op_util.hpp's epilogue_flags): one program
+//    serves every epilogue. On PoCL a program costs 1 to 3 s to build, and the epilogue build
+//    options had made 27 of the 63 programs of a first inference (DAv2S-4 at 544x960, tuning
+//    included, Zen 5); the flags are tested once per 16 outputs, after the products. Only the
+//    activations in the build option EPI_ACTS (a mask of 1 << ACT_*) are compiled in: each is
+//    inlined at every store of the micro-kernel, and GELU and SiLU in every program made the
+//    GEMM and conv2d programs take up to 2.5x as long to build.
+//  - The others (conv_transpose, upconv) choose it at build time (-D): HAS_BIAS, HAS_SCALE,
+//    HAS_RES (0/1) and ACT (ACT_*), and pass epi = 0.
+// Absent operands are passed as any valid buffer and never read.
+#ifdef EPI_RUNTIME
+#define EPI_BIAS(epi) ((epi)&1)
+#define EPI_SCALE(epi) (((epi) >> 1) & 1)
+#define EPI_RES(epi) (((epi) >> 2) & 1)
+#ifndef EPI_ACTS
+#define EPI_ACTS 0
+#endif
+// Whether the epilogue applies activation a (ACT_*).
+#define EPI_ACT_IS(a, epi) (((EPI_ACTS >> (a)) & 1) && ((epi) >> 3) == (a))
+#else
+#define EPI_BIAS(epi) HAS_BIAS
+#define EPI_SCALE(epi) HAS_SCALE
+#define EPI_RES(epi) HAS_RES
+#define EPI_ACT_IS(a, epi) (ACT == (a))
+#endif
 #ifndef HAS_BIAS
 #define HAS_BIAS 0
 #endif
@@ -297,17 +321,12 @@ WAFT_INLINE float16 apply_act16(float16 x, int act) {
 // own single values.
 inline void store_epilogue1(float v, int c, size_t pix, __global const store_t* bias,
                             __global const float* scale, __global const store_t* R, int r_off,
-                            int ldr, __global store_t* Y, int y_off, int ldy) {
-#if HAS_BIAS
-  v += load1(bias, c);
-#endif
-  v = apply_act(v, ACT);
-#if HAS_SCALE
-  v *= scale[c];
-#endif
-#if HAS_RES
-  v += load1(R, r_off + pix * ldr + c);
-#endif
+                            int ldr, __global store_t* Y, int y_off, int ldy, int epi) {
+  if (EPI_BIAS(epi)) v += load1(bias, c);
+  if (EPI_ACT_IS(ACT_GELU, epi)) v = gelu_erf(v);
+  if (EPI_ACT_IS(ACT_SILU, epi)) v = silu(v);
+  if (EPI_SCALE(epi)) v *= scale[c];
+  if (EPI_RES(epi)) v += load1(R, r_off + pix * ldr + c);
   store1(Y, y_off + pix * ldy + c, v);
 }
 
@@ -319,26 +338,21 @@ inline void store_epilogue1(float v, int c, size_t pix, __global const store_t* 
 WAFT_INLINE void store_epilogue16(float16 v, int c, size_t pix, int N,
                                   __global const store_t* bias, __global const float* scale,
                                   __global const store_t* R, int r_off, int ldr,
-                                  __global store_t* Y, int y_off, int ldy) {
+                                  __global store_t* Y, int y_off, int ldy, int epi) {
   if (c >= N) return;
   if (c + 16 <= N) {
     __global store_t* y = Y + y_off + pix * ldy + c;
-#if HAS_BIAS
-    v += loadv16(0, bias + c);
-#endif
-    v = apply_act16(v, ACT);
-#if HAS_SCALE
-    v *= vload16(0, scale + c);
-#endif
-#if HAS_RES
-    v += loadv16(0, R + r_off + pix * ldr + c);
-#endif
+    if (EPI_BIAS(epi)) v += loadv16(0, bias + c);
+    if (EPI_ACT_IS(ACT_GELU, epi)) v = gelu_erf16(v);
+    if (EPI_ACT_IS(ACT_SILU, epi)) v = silu16(v);
+    if (EPI_SCALE(epi)) v *= vload16(0, scale + c);
+    if (EPI_RES(epi)) v += loadv16(0, R + r_off + pix * ldr + c);
     storev16(v, 0, y);
   } else {
     float t[16];
     vstore16(v, 0, t);
     for (int j = 0; j < N - c; ++j)
-      store_epilogue1(t[j], c + j, pix, bias, scale, R, r_off, ldr, Y, y_off, ldy);
+      store_epilogue1(t[j], c + j, pix, bias, scale, R, r_off, ldr, Y, y_off, ldy, epi);
   }
 }
 

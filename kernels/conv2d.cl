@@ -11,8 +11,8 @@
 // from PyTorch's [Cout, Cin, K, K], columns zero-padded to ldw, a multiple of BW = 16*NV) is
 // stored in column panels of BW: element (r, o) at ((o / BW)*K*K*Cin + r)*BW + o % BW, so one
 // work-item's weights are one contiguous stream. bias is zero-padded to ldw.
-// The epilogue is chosen at build time: HAS_BIAS, HAS_RES (0/1), ACT (ACT_*). Absent operands
-// are passed as any valid buffer and never read.
+// The epilogue comes with the flags `epi` (built with -DEPI_RUNTIME; kernels/common.cl): bias,
+// residual, activation. Absent operands are passed as any valid buffer and never read.
 //
 // Two variants of the same contract:
 //  - conv2d_cpu: for CPU drivers (PoCL). One work-item computes PX (2 to 8) neighbouring output
@@ -36,13 +36,13 @@
   int N, int H, int W, int Cin, int Ho, int Wo, int Cout, int K, int S, int P,                \
       __global const store_t *X, int x_off, int ldx, __global const store_t *Wt, int ldw,     \
       __global const store_t *bias, __global const store_t *zeros, __global const store_t *R, \
-      int r_off, int ldr, __global store_t *Y, int y_off, int ldy
+      int r_off, int ldr, __global store_t *Y, int y_off, int ldy, int epi
 
 // FOR_PX(M), the PX pixels of a work-item: kernels/common.cl, beside the micro-kernel.
 
 // Finishes pixel i's channels through store_epilogue16 (bias, epilogue, residual, channel offset).
 #define STORE_VEC(acc, off) \
-  store_epilogue16(acc, c0 + off, pix, Cout, bias, 0, R, r_off, ldr, Y, y_off, ldy);
+  store_epilogue16(acc, c0 + off, pix, Cout, bias, 0, R, r_off, ldr, Y, y_off, ldy, epi);
 #define STORE_PX(i)                                \
   if (ox0 + i < Wo) {                              \
     const size_t pix = (size_t)row * Wo + ox0 + i; \
@@ -208,7 +208,7 @@ __kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void conv2d_
     for (int j = 0; j < WN; ++j) {
       const int o = col0 + tx + j * (TN / WN);
       if (o >= Cout) continue;
-      store_epilogue1(acc[i][j], o, m, bias, 0, R, r_off, ldr, Y, y_off, ldy);
+      store_epilogue1(acc[i][j], o, m, bias, 0, R, r_off, ldr, Y, y_off, ldy, epi);
     }
   }
 }

@@ -41,7 +41,7 @@ inline size_t out_pixel(int p, int a, int b, int H, int W, int K) {
 // Finishes pixel i's channels at its scattered output pixel.
 // No residual here (HAS_RES = 0): Y stands in for the operand, never read.
 #define STORE_VEC(acc, off) \
-  store_epilogue16(acc, c0 + off, opix, Cout, bias, 0, Y, 0, 0, Y, y_off, ldy);
+  store_epilogue16(acc, c0 + off, opix, Cout, bias, 0, Y, 0, 0, Y, y_off, ldy, 0);
 #define STORE_PX(i)                                         \
   if (q0 + i < M) {                                         \
     const size_t opix = out_pixel(q0 + i, sa, sb, H, W, K); \
@@ -117,7 +117,7 @@ __kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void conv_tr
       const int p = row0 + ty + i * (TM / WM);
       if (p >= M) continue;
       store_epilogue1(acc[i][j], o, out_pixel(p, sa, sb, H, W, K), bias, 0, Y, 0, 0, Y, y_off,
-                      ldy);
+                      ldy, 0);
     }
   }
 }

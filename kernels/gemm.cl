@@ -4,8 +4,9 @@
 // PyTorch's [out, in]: for gemm_tiled [K, ldb] row-major, zero-padded to ldb = a multiple of 32
 // columns; for gemm_cpu in column panels [ceil(N/CN)][K][CN] (ldb = CN). Bias and scale are
 // zero-padded to a multiple of 32.
-// The epilogue is chosen at build time: HAS_BIAS, HAS_SCALE, HAS_RES (0/1) and ACT (ACT_*);
-// gemm_cpu's QKV_PACK instead stores a fused q|k|v projection for the attention (below).
+// The epilogue comes with the flags `epi` (built with -DEPI_RUNTIME; kernels/common.cl):
+// bias, scale, residual and activation; gemm_cpu's QKV_PACK (a build option) instead stores a
+// fused q|k|v projection for the attention (below).
 // Absent operands are passed as any valid buffer and never read. scale (layer-scale factors,
 // down to 1e-5 and below, which half would keep with a few bits or flush) is float whatever the
 // storage.
@@ -22,7 +23,8 @@
 #define GEMM_ARGS                                                                                \
   int M, int N, int K, __global const store_t *A, int a_off, int lda, __global const store_t *B, \
       int ldb, __global const store_t *bias, __global const float *scale,                        \
-      __global const store_t *R, int r_off, int ldr, __global store_t *C, int c_off, int ldc
+      __global const store_t *R, int r_off, int ldr, __global store_t *C, int c_off, int ldc, \
+      int epi
 
 // CPU micro-tile: RM rows (1..12) x 16*CB columns (CB = 1..4 float16 vectors per row), chosen
 // per device and per GEMM shape (host/tuning.hpp) so that the RM*CB accumulators, CB weight
@@ -137,11 +139,9 @@
 #define GEMM_CPU_ARGS GEMM_ARGS, int T, int Tp, __global store_t *kt, __global store_t *vp
 WAFT_INLINE void qkv_pack_store16(float16 v, int c, int m, int N, __global const store_t* bias,
                                   __global store_t* C, int c_off, int ldc, int T, int Tp,
-                                  __global store_t* kt, __global store_t* vp) {
+                                  __global store_t* kt, __global store_t* vp, int epi) {
   if (c >= N) return;
-#if HAS_BIAS
-  v += loadv16(0, bias + c);
-#endif
+  if (EPI_BIAS(epi)) v += loadv16(0, bias + c);
   const int D = N / 3;
   if (c < D) {
     storev16(v, 0, C + c_off + (size_t)m * ldc + c);
@@ -183,11 +183,11 @@ WAFT_INLINE void qkv_pack_store16(float16 v, int c, int m, int N, __global const
       for (int l = 0; l < 16; ++l) store1(kh, (jj / 16) * 1024 + l * 16 + jj % 16, 0.0f);
 }
 #define STORE16(v, c, row) \
-  qkv_pack_store16(v, c, row, N, bias, C, c_off, ldc, T, Tp, kt, vp)
+  qkv_pack_store16(v, c, row, N, bias, C, c_off, ldc, T, Tp, kt, vp, epi)
 #else
 #define GEMM_CPU_ARGS GEMM_ARGS
 #define STORE16(v, c, row) \
-  store_epilogue16(v, c, row, N, bias, scale, R, r_off, ldr, C, c_off, ldc)
+  store_epilogue16(v, c, row, N, bias, scale, R, r_off, ldr, C, c_off, ldc, epi)
 #endif
 
 __kernel void gemm_cpu(GEMM_CPU_ARGS) {
@@ -315,7 +315,7 @@ __kernel __attribute__((reqd_work_group_size(TN / WN, TM / WM, 1))) void gemm_ti
     for (int j = 0; j < WN; ++j) {
       const int col = col0 + tx + j * (TN / WN);
       if (col >= N) continue;
-      store_epilogue1(acc[i][j], col, row, bias, scale, R, r_off, ldr, C, c_off, ldc);
+      store_epilogue1(acc[i][j], col, row, bias, scale, R, r_off, ldr, C, c_off, ldc, epi);
     }
   }
 }

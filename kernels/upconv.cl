@@ -112,7 +112,7 @@ __kernel void upconv3x3_cpu(int N, int h, int w, int C, int F, int S, int total,
 #define STORE(r)                                                                            \
   if (x0 + r < w)                                                                           \
     store_epilogue16(acc##r, fb * 16, ((size_t)(n * h + ty) * S + i) * Wo + (x0 + r) * S + j, \
-                     F, zeros, 0, zeros, 0, 0, Y, 0, F);
+                     F, zeros, 0, zeros, 0, 0, Y, 0, F, 0);
   FOR_R(STORE)
 #undef STORE
 }

@@ -12,7 +12,7 @@
 // U[((cb*A2 + xi)*C16 + ci)*CN + o % CN] with xi = i*ALPHA + j the transform-domain element,
 // C16 = Cin rounded up to 16 (rows past Cin and columns past Cout are zero).
 //
-// One work-item takes runs of RM horizontally neighbouring tiles of one tile row, RG runs at a
+// One work-item takes runs of RM horizontally neighbouring tiles of one tile row, rg runs at a
 // time (a group; the last one of a work-item may have fewer); for each group:
 //  1. input transform of each run's RM tiles, all input channels, into the run's V (work-group
 //     scratch): V[xi][ci/16][r][ci%16], so that the GEMM reads the RM rows of one reduction
@@ -22,11 +22,13 @@
 //     the run's M[xi][r][CN]: U's slice for (cb, xi) is read once a group;
 //  3. output transform of each run's M with the fused epilogue of conv2d_into.
 // V and M stay in the core's caches (a run's V: A2*C16*RM floats, 55 KiB at m = 4, 48 channels,
-// RM 8, 72 KiB at m = 6, RM 6; its M: A2*RM*CN floats; RG runs' of them), so the
+// RM 8, 72 KiB at m = 6, RM 6; its M: A2*RM*CN floats; rg runs' of them), so the
 // transform-domain tensors never go to memory. The scratch is __local memory with work-groups of
 // one work-item: PoCL gives each worker thread its own (ordinary, cached) local buffer and no
 // barriers are needed.
-// The epilogue is chosen at build time: HAS_BIAS, HAS_RES (0/1), ACT (ACT_*).
+// The epilogue comes with the flags `epi` (built with -DEPI_RUNTIME; kernels/common.cl): bias,
+// residual, activation. The run group rg is an argument too (not a build option, which made a
+// program per layer: 12 of the network's 40 were Winograd ones).
 
 #ifndef NV
 #define NV 3
@@ -36,14 +38,6 @@
 #endif
 #ifndef WM
 #define WM 4
-#endif
-// Runs of tiles that share one pass over U (ops::winograd_run_group): a slice of U, one channel
-// block and one xi, is read from memory once for RG runs and from L1 for the others.
-#ifndef RG
-#define RG 1
-#endif
-#if RG < 1
-#error "RG must be 1 or more"
 #endif
 
 #if WM == 6
@@ -230,12 +224,14 @@ inline float16 load_ch(__global const store_t* p, int nc) {
   WIF0(M_(0)) WIF1(M_(1)) WIF2(M_(2)) WIF3(M_(3)) WIF4(M_(4)) WIF5(M_(5)) WIF6(M_(6)) WIF7(M_(7))
 
 // Global size (work-items along a tile row, tile rows, N); local size (1, 1, 1). Each work-item
-// takes `bpw` consecutive runs of RM tiles, RG at a time. scratch: RG * (A2*C16*RM + A2*RM*CN)
-// floats.
+// takes `bpw` consecutive runs of RM tiles, rg (1 or more) at a time: runs of tiles that share
+// one pass over U (ops::winograd_run_group), so that a slice of U, one channel block and one xi,
+// is read from memory once for rg runs and from L1 for the others. scratch: rg * (A2*C16*RM +
+// A2*RM*CN) floats.
 __kernel void winograd_cpu(int N, int H, int W, int Cin, int Cout, int tiles_x, int bpw,
                            __global const store_t* X, int x_off, int ldx, __global const float* U,
                            __global const store_t* bias, __global const store_t* R, int r_off,
-                           int ldr, __global store_t* Y, int y_off, int ldy,
+                           int ldr, __global store_t* Y, int y_off, int ldy, int rg, int epi,
                            __local float* scratch) {
   const int ty = get_global_id(1), n = get_global_id(2);
   const int C16 = (Cin + 15) & ~15;
@@ -245,10 +241,10 @@ __kernel void winograd_cpu(int N, int H, int W, int Cin, int Cout, int tiles_x, 
   const int run1 = min(run0 + bpw, runs);
   const size_t v_floats = (size_t)A2 * C16 * RM, m_floats = (size_t)A2 * RM * CN;
   __local float* vs0 = scratch;                          // per run: V[xi][C16/16][RM][16]
-  __local float* ms0 = scratch + (size_t)RG * v_floats;  // per run: M[xi][RM][CN]
+  __local float* ms0 = scratch + (size_t)rg * v_floats;  // per run: M[xi][RM][CN]
   const int iy0 = ty * WM - 1;
-  for (int run0g = run0; run0g < run1; run0g += RG) {
-    const int ng = min(RG, run1 - run0g);  // runs in this group
+  for (int run0g = run0; run0g < run1; run0g += rg) {
+    const int ng = min(rg, run1 - run0g);  // runs in this group
     // 1. Input transform: per tile of the group's runs and 16 input channels, B^T d B.
     for (int g = 0; g < ng; ++g) {
       const int run = run0g + g;
@@ -389,7 +385,7 @@ __kernel void winograd_cpu(int N, int H, int W, int Cin, int Cout, int tiles_x, 
 #define YST(i)                                                                            \
   if (ty * WM + i < H)                                                                    \
     store_epilogue16(y##i, c, (size_t)(n * H + ty * WM + i) * W + ox, Cout, bias, 0, R, r_off, \
-                     ldr, Y, y_off, ldy);
+                     ldr, Y, y_off, ldy, epi);
               FOR_M(YST)
 #undef YST
             }

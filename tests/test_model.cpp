@@ -240,7 +240,7 @@ TEST_CASE("model: every GELU layer's GEMM takes the tile tuned with its GELU") {
     std::vector<std::pair<Gemm, std::string>> out;  // with the node's build options
     for (const NodeDesc& node : wg.graph().nodes())
       if (node.kernel == "gemm_cpu") {
-        const bool gelu = node.options.find("-DACT=1") != std::string::npos;
+        const bool gelu = ops::epilogue_act(node.args.at(16).i) == ops::Act::Gelu;
         const bool fc1 =
             node.name.size() > 4 && node.name.compare(node.name.size() - 4, 4, ".fc1") == 0;
         CAPTURE(node.name);

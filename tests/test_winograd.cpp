@@ -122,15 +122,17 @@ test::Diff run_case(const Case& c, int m, bool narrow, int group = 0) {
   // The dispatch must have taken the path under test.
   REQUIRE(g.nodes().back().kernel == (m ? "winograd_cpu" : "conv2d_cpu"));
   if (m) {
-    // The scratch the launcher passes must hold what the kernel indexes: RG runs' V (A2 x C16 x
-    // RM floats) and M (A2 x RM x CN), from the kernel's layout and its build options.
+    // The scratch the launcher passes must hold what the kernel indexes: rg runs' V (A2 x C16 x
+    // RM floats) and M (A2 x RM x CN), from the kernel's layout, its build options and its
+    // argument rg (the 19th of winograd_cpu's, kernels/winograd.cl).
     const NodeDesc& node = g.nodes().back();
     const auto option = [&](const std::string& name) {
       const size_t at = node.options.find(" -D" + name + "=");
       REQUIRE(at != std::string::npos);
       return std::atoi(node.options.c_str() + at + 4 + name.size());
     };
-    const int rg = option("RG"), rm = option("RM"), nv = option("NV");
+    REQUIRE(node.args.at(18).kind == Arg::Kind::Int);
+    const int rg = node.args.at(18).i, rm = option("RM"), nv = option("NV");
     const size_t a2 = size_t(m + 2) * (m + 2), c16 = (c.cin + 15) / 16 * 16;
     size_t local = 0;
     for (const Arg& a : node.args)

@@ -347,12 +347,11 @@ void conv2d_into(Graph& g, const std::string& name, TensorId x, int x_offset,
   NodeDesc node;
   node.name = name;
   node.family = "conv2d";
-  node.options = "-DHAS_BIAS=" + std::to_string(w.bias != kNoTensor) +
-                 " -DHAS_RES=" + std::to_string(e.residual != kNoTensor) +
-                 " -DACT=" + std::to_string(static_cast<int>(e.act)) +
-                 " -DNV=" + std::to_string(nv) + " -DPX=" + std::to_string(px);
+  node.options = epilogue_options(act_bit(e.act)) + " -DNV=" + std::to_string(nv) +
+                 " -DPX=" + std::to_string(px);
   const TensorId dummy = w.w;  // a valid buffer for operands the variant never reads
   const bool in_place = e.residual == out;
+  const int epi = epilogue_flags(w.bias != kNoTensor, false, e.residual != kNoTensor, e.act);
   node.args = {Arg::integer(xs.n),
                Arg::integer(xs.h),
                Arg::integer(xs.w),
@@ -375,7 +374,8 @@ void conv2d_into(Graph& g, const std::string& name, TensorId x, int x_offset,
                Arg::integer(ldr),
                in_place ? Arg::inout(out) : Arg::out(out),
                Arg::integer(out_offset),
-               Arg::integer(os.c)};
+               Arg::integer(os.c),
+               Arg::integer(epi)};
   const size_t M = static_cast<size_t>(xs.n) * Ho * Wo;
   if (tiled) {
     const std::string misfit = tiled_gemm_misfit(t, g.device().info());

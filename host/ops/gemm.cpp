@@ -280,10 +280,9 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
   NodeDesc node;
   node.name = name;
   node.family = "gemm";
-  node.options = "-DHAS_BIAS=" + std::to_string(w.bias != kNoTensor) +
-                 " -DHAS_SCALE=" + std::to_string(e.scale != kNoTensor) +
-                 " -DHAS_RES=" + std::to_string(e.residual != kNoTensor) +
-                 " -DACT=" + std::to_string(static_cast<int>(w.act));
+  // GELU in every GEMM program, so that the linear layers with and without it (and the tuner's
+  // candidates for both) share programs.
+  node.options = epilogue_options(act_bit(Act::Gelu) | act_bit(w.act));
   const TensorId dummy = w.w;  // a valid buffer for operands the variant never reads
   const bool in_place = e.residual == out;
   node.args = {Arg::integer(M),
@@ -301,7 +300,9 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
                Arg::integer(ldr),
                in_place ? Arg::inout(out) : Arg::out(out),
                Arg::integer(out_offset),
-               Arg::integer(os.c)};
+               Arg::integer(os.c),
+               Arg::integer(epilogue_flags(w.bias != kNoTensor, e.scale != kNoTensor,
+                                           e.residual != kNoTensor, w.act))};
   if (kv.kt != kNoTensor) {
     node.options += " -DQKV_PACK=1";
     node.args.insert(node.args.end(), {Arg::integer(kv.tokens), Arg::integer(kv.padded),

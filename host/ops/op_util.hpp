@@ -26,6 +26,24 @@ inline const char* act_name(Act a) {
   return "";
 }
 
+// The epilogue flags of the GEMM, conv2d and Winograd kernels' `epi` argument (kernels/common.cl,
+// EPI_RUNTIME: one program for every epilogue): bit 0 bias, 1 scale, 2 residual, bits 3 and up
+// the activation.
+inline int epilogue_flags(bool bias, bool scale, bool residual, Act act) {
+  return int(bias) | int(scale) << 1 | int(residual) << 2 | static_cast<int>(act) << 3;
+}
+inline Act epilogue_act(int flags) {
+  return static_cast<Act>(flags >> 3);
+}
+// The build options of those families: the activations `acts` (a mask of 1 << Act) compiled in,
+// of which the flags pick one or none.
+inline int act_bit(Act a) {
+  return a == Act::None ? 0 : 1 << static_cast<int>(a);
+}
+inline std::string epilogue_options(int acts) {
+  return "-DEPI_RUNTIME -DEPI_ACTS=" + std::to_string(acts);
+}
+
 inline size_t round_up(size_t v, size_t m) {
   return (v + m - 1) / m * m;
 }

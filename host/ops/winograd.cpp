@@ -230,13 +230,11 @@ void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_
   node.name = name;
   node.family = "winograd";
   node.kernel = "winograd_cpu";
-  node.options = "-DHAS_BIAS=" + std::to_string(w.bias != kNoTensor) +
-                 " -DHAS_RES=" + std::to_string(e.residual != kNoTensor) +
-                 " -DACT=" + std::to_string(static_cast<int>(e.act)) +
-                 " -DNV=" + std::to_string(nv) + " -DRM=" + std::to_string(rm) +
-                 " -DWM=" + std::to_string(m) + " -DRG=" + std::to_string(rg);
+  node.options = epilogue_options(act_bit(e.act)) + " -DNV=" + std::to_string(nv) +
+                 " -DRM=" + std::to_string(rm) + " -DWM=" + std::to_string(m);
   const TensorId dummy = x;  // a valid buffer for operands the variant never reads
   const bool in_place = e.residual == out;
+  const int epi = epilogue_flags(w.bias != kNoTensor, false, e.residual != kNoTensor, e.act);
   node.args = {Arg::integer(xs.n),
                Arg::integer(xs.h),
                Arg::integer(xs.w),
@@ -255,6 +253,8 @@ void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_
                in_place ? Arg::inout(out) : Arg::out(out),
                Arg::integer(out_offset),
                Arg::integer(os.c),
+               Arg::integer(rg),
+               Arg::integer(epi),
                Arg::local(rg * run_scratch)};
   allow_residual_in_place(g, node, e.residual, e.residual_offset, out, out_offset);
   node.local = {1, 1, 1};

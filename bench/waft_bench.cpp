@@ -264,14 +264,15 @@ int main(int argc, char** argv) {
     std::vector<std::string> stage_order;
     std::map<std::string, std::vector<double>> fam_ms;
     std::map<std::string, double> fam_flops;
-    // --top: per kernel variant (kernel, build options, global size) its time in each run.
+    // --top: per kernel variant (kernel, build options and the arguments that choose a code path,
+    // global size) its time in each run.
     const auto& graph_nodes = graph->graph().nodes();
     auto variant_key = [&](size_t i) {
       const NodeDesc& n = graph_nodes[i];
       std::string k = n.family + "/" + n.kernel + " [";
       for (size_t d = 0; d < n.global.size(); ++d)
         k += (d ? "x" : "") + std::to_string(n.global[d]);
-      return k + "] " + n.options;
+      return k + "] " + n.options + (n.variant.empty() ? "" : " " + n.variant);
     };
     struct Variant {
       std::vector<double> ms;  // per run

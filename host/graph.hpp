@@ -50,6 +50,9 @@ struct NodeDesc {
   std::string family;   // kernel family = kernels/<family>.cl, the unit of per-family timing
   std::string kernel;   // kernel function name inside the family
   std::string options;  // build options (-D defines) of the program variant
+  // Kernel arguments that choose a code path as build options would (the epilogue flags of the
+  // GEMM and convolutions, "epi=5"), for listings of kernel variants (waft-bench --top).
+  std::string variant;
   std::vector<Arg> args;
   std::vector<size_t> global;  // 1 to 3 dims, each a multiple of local
   std::vector<size_t> local;   // empty: let the driver choose

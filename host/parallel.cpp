@@ -1,5 +1,7 @@
 #include "host/parallel.hpp"
 
+#include <sched.h>
+
 #include <algorithm>
 #include <atomic>
 #include <exception>
@@ -9,10 +11,28 @@
 
 namespace waft {
 
+namespace {
+
+int usable_cpus() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (sched_getaffinity(0, sizeof set, &set) == 0) {
+    const int n = CPU_COUNT(&set);
+    if (n > 0) return n;
+  }
+  return std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+}
+
+}  // namespace
+
+int parallel_threads() {
+  static const int cpus = usable_cpus();
+  return cpus;
+}
+
 void parallel_for(int count, const std::function<void(int)>& body) {
   if (count <= 0) return;
-  const int threads =
-      std::min(count, std::max(1, static_cast<int>(std::thread::hardware_concurrency())));
+  const int threads = std::min(count, parallel_threads());
   std::atomic<int> next{0};
   std::atomic<bool> failed{false};
   std::exception_ptr first_error;
@@ -28,15 +48,24 @@ void parallel_for(int count, const std::function<void(int)>& body) {
       }
     }
   };
-  std::vector<std::thread> helpers;
-  helpers.reserve(size_t(threads - 1));
+  // Joins every helper started, on every way out of this function: the helpers refer to its
+  // locals.
+  struct Helpers {
+    std::vector<std::thread> threads;
+    ~Helpers() {
+      for (std::thread& t : threads) t.join();
+    }
+  } helpers;
   try {
-    for (int t = 1; t < threads; ++t) helpers.emplace_back(work);
-  } catch (const std::system_error&) {
-    // No more threads to be had: the ones started and this one finish the work.
+    helpers.threads.reserve(size_t(threads - 1));
+    for (int t = 1; t < threads; ++t) helpers.threads.emplace_back(work);
+  } catch (...) {
+    // No more threads to be had (std::system_error, std::bad_alloc): the ones started and this
+    // one do the work.
   }
   work();
-  for (std::thread& h : helpers) h.join();
+  for (std::thread& t : helpers.threads) t.join();
+  helpers.threads.clear();
   if (first_error) std::rethrow_exception(first_error);
 }
 

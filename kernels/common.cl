@@ -333,7 +333,7 @@ inline void store_epilogue1(float v, int c, size_t pix, __global const store_t* 
 // Finishes 16 output channels [c, c+16) of output row `pix` (a flat pixel index) for the
 // convolution and GEMM families: y = act(v + bias) * scale + residual, at channel offsets y_off
 // / r_off in rows of ldy / ldr values. scale (the GEMM's layer-scale factors, float whatever the
-// storage) is read only with HAS_SCALE: the convolutions pass 0. The vector path when all 16
+// storage) is read only with EPI_SCALE(epi): the convolutions pass 0. The vector path when all 16
 // are inside N, a scalar tail otherwise; nothing at or past N is touched.
 WAFT_INLINE void store_epilogue16(float16 v, int c, size_t pix, int N,
                                   __global const store_t* bias, __global const float* scale,

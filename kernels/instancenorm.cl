@@ -17,7 +17,8 @@
 //    nearby floats are exact), then M2 = sum(M2_b + n_b * (mean_b - mean)^2). This is Chan's
 //    pairwise formula written as one exact sum instead of a chain of roundings.
 //  - instnorm_apply: one work-item per (16 pixels, sample), all channels, vectorised over them,
-//    optionally fused with an activation (ACT, a build option). One work-item per 16-channel
+//    optionally fused with an activation (`act`, ACT_*: an argument, so that the three kernels
+//    share one program whatever the activation; a program costs PoCL 1 s or more to build). One work-item per 16-channel
 //    chunk instead read every third 64-byte line of a 48-channel map per work-group, and the
 //    lines the prefetchers brought along were wasted: a third of the copy bandwidth.
 //
@@ -123,7 +124,7 @@ __kernel void instnorm_combine(__global const float* partial, __global float* st
 }
 
 __kernel void instnorm_apply(__global const store_t* x, __global const float* stats,
-                             __global store_t* y, int HW, int C) {
+                             __global store_t* y, int HW, int C, int act) {
   const int p0 = get_global_id(0) * APPLY_PIXELS;
   const int n = get_global_id(1);
   if (p0 >= HW) return;
@@ -139,8 +140,8 @@ __kernel void instnorm_apply(__global const store_t* x, __global const float* st
     __global store_t* yr = yb + (size_t)p * C;
     for (int c = 0; c < cv; c += 16) {
       const float16 v = (loadv16(0, xr + c) - vload16(0, st + c)) * vload16(0, st + C + c);
-      storev16(apply_act16(v, ACT), 0, yr + c);
+      storev16(apply_act16(v, act), 0, yr + c);
     }
-    for (int c = cv; c < C; ++c) store1(yr, c, apply_act((load1(xr, c) - st[c]) * st[C + c], ACT));
+    for (int c = cv; c < C; ++c) store1(yr, c, apply_act((load1(xr, c) - st[c]) * st[C + c], act));
   }
 }

@@ -26,20 +26,28 @@ TEST_CASE("parallel_for: every index exactly once, none for an empty range") {
 }
 
 TEST_CASE("parallel_for: the work is spread over the machine's threads") {
-  // Each call waits until another thread has joined (or gives up after a while), so on a
-  // machine with more than one hardware thread at least two distinct threads must take part.
-  if (std::thread::hardware_concurrency() < 2) return;
+  if (parallel_threads() < 2) {
+    MESSAGE("one usable CPU: nothing to spread over");
+    return;
+  }
+  // Every call waits (up to 10 s) until a second thread has taken part, so with one thread
+  // doing all the work the test fails rather than passing by luck of timing.
   std::mutex m;
   std::vector<std::thread::id> seen;
-  parallel_for(64, [&](int) {
+  std::atomic<int> distinct{0};
+  parallel_for(8, [&](int) {
     {
       std::lock_guard<std::mutex> lock(m);
-      if (std::find(seen.begin(), seen.end(), std::this_thread::get_id()) == seen.end())
+      if (std::find(seen.begin(), seen.end(), std::this_thread::get_id()) == seen.end()) {
         seen.push_back(std::this_thread::get_id());
+        ++distinct;
+      }
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+    while (distinct < 2 && std::chrono::steady_clock::now() < until)
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
   });
-  CHECK(seen.size() >= 2);
+  CHECK(distinct >= 2);
 }
 
 TEST_CASE("parallel_for: the first exception is rethrown to the caller, later calls skipped") {

@@ -144,6 +144,12 @@ CpuAttentionPlan cpu_attention_plan(Graph& g, const std::string& name, const Att
   return p;
 }
 
+// The build options of attention_cpu for the plan.
+std::string attention_cpu_options(const CpuAttentionPlan& p) {
+  return "-DQB=" + std::to_string(p.queries) + " -DKV=" + std::to_string(p.key_vectors) +
+         " -DNQ=" + std::to_string(kCpuQueriesPerItem / p.queries);
+}
+
 // attention_cpu over the queries q (qkv's first D channels, or a [.., D] tensor) and the
 // plan's packed keys and values.
 void add_attention_cpu(Graph& g, const std::string& name, const AttentionShape& a,
@@ -153,8 +159,7 @@ void add_attention_cpu(Graph& g, const std::string& name, const AttentionShape& 
   node.name = name;
   node.family = "attention";
   node.kernel = "attention_cpu";
-  node.options = "-DQB=" + std::to_string(p.queries) + " -DKV=" + std::to_string(p.key_vectors) +
-                 " -DNQ=" + std::to_string(sub_blocks);
+  node.options = attention_cpu_options(p);
   node.args = {Arg::integer(a.T),     Arg::integer(p.Tp), Arg::integer(a.D),
                Arg::integer(a.heads), Arg::in(q),         Arg::integer(g.shape(q).c),
                Arg::in(p.kt),         Arg::in(p.vp),      Arg::out(out)};
@@ -198,6 +203,9 @@ TensorId attention(Graph& g, const std::string& name, TensorId qkv) {
   pack.name = name + ".pack";
   pack.family = "attention";
   pack.kernel = "attention_pack";
+  // attention_pack reads none of them: from the attention's own program, one build fewer (the
+  // tuner's graphs and any graph of this path built a program for the pack alone).
+  pack.options = attention_cpu_options(p);
   pack.args = {Arg::integer(a.T), Arg::integer(p.Tp), Arg::integer(a.D), Arg::integer(a.heads),
                Arg::in(qkv),      Arg::out(p.kt),     Arg::out(p.vp)};
   pack.local = {1, 1};

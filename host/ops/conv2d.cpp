@@ -44,8 +44,13 @@ int tune_winograd(Graph& g) {
   // land inside this one's.
   conv_cpu_pixels_choice(g, conv2d_vectors(g.tuning(), kTuneC));
   std::vector<int> sizes{0};  // direct first: the heuristic
-  for (int m : {6, 4, 2})
+  for (int m : {6, 4})
     if (winograd_supported(g, kTuneC, m)) sizes.push_back(m);
+  // F(2x2) only where neither larger tile fits the device: it lost to F(4x4) on every CPU
+  // measured (bench/RESULTS.md and kernels/tuning/: the Xeon, the AVX2 EPYC, the Zen 5, there
+  // 3.64 against 3.11 ms, and 2.00 for F(6x6)), and each candidate is a program to build on
+  // first use.
+  if (sizes.size() == 1 && winograd_supported(g, kTuneC, 2)) sizes.push_back(2);
   if (!db.budget_allows("winograd " + std::string(kWinogradKey), sizes.size())) return 0;
   const auto start = std::chrono::steady_clock::now();
   std::cerr << "waft: tuning 3x3 convolutions (direct or Winograd) on " << g.device().info().name
@@ -376,6 +381,7 @@ void conv2d_into(Graph& g, const std::string& name, TensorId x, int x_offset,
                Arg::integer(out_offset),
                Arg::integer(os.c),
                Arg::integer(epi)};
+  node.variant = "epi=" + std::to_string(epi);
   const size_t M = static_cast<size_t>(xs.n) * Ho * Wo;
   if (tiled) {
     const std::string misfit = tiled_gemm_misfit(t, g.device().info());

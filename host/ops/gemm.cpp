@@ -303,6 +303,7 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
                Arg::integer(os.c),
                Arg::integer(epilogue_flags(w.bias != kNoTensor, e.scale != kNoTensor,
                                            e.residual != kNoTensor, w.act))};
+  node.variant = "epi=" + std::to_string(node.args.back().i);
   if (kv.kt != kNoTensor) {
     node.options += " -DQKV_PACK=1";
     node.args.insert(node.args.end(), {Arg::integer(kv.tokens), Arg::integer(kv.padded),

@@ -31,7 +31,9 @@ TensorId instance_norm_stats(Graph& g, const std::string& name, TensorId x, floa
   part.name = name + (single ? ".stats" : ".partial");
   part.family = "instancenorm";
   part.kernel = "instnorm_partial";
-  part.options = wide_loads_option(g.device().info());
+  // One program for the family's three kernels (instance_norm_apply passes the same options).
+  const std::string options = wide_loads_option(g.device().info());
+  part.options = options;
   part.args = {Arg::in(x),
                Arg::out_f32(partial),
                Arg::integer(HW),
@@ -49,6 +51,7 @@ TensorId instance_norm_stats(Graph& g, const std::string& name, TensorId x, floa
     comb.name = name + ".stats";
     comb.family = "instancenorm";
     comb.kernel = "instnorm_combine";
+    comb.options = options;
     comb.args = {Arg::in_f32(partial),
                  Arg::out_f32(stats),
                  Arg::integer(HW),
@@ -75,9 +78,10 @@ TensorId instance_norm_apply(Graph& g, const std::string& name, TensorId x, Tens
   node.name = name;
   node.family = "instancenorm";
   node.kernel = "instnorm_apply";
-  node.options =
-      "-DACT=" + std::to_string(static_cast<int>(act)) + wide_loads_option(g.device().info());
-  node.args = {Arg::in(x), Arg::in_f32(stats), Arg::out(y), Arg::integer(HW), Arg::integer(s.c)};
+  node.options = wide_loads_option(g.device().info());  // as instance_norm_stats's kernels
+  node.args = {Arg::in(x),       Arg::in_f32(stats), Arg::out(y),
+               Arg::integer(HW), Arg::integer(s.c),  Arg::integer(static_cast<int>(act))};
+  node.variant = "act=" + std::to_string(static_cast<int>(act));
   const size_t group = group_1d(g, kApplyGroup);
   node.local = {group, 1};
   node.global = {round_up(ceil_div(HW, kApplyPixels), group), size_t(s.n)};

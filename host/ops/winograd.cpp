@@ -256,6 +256,7 @@ void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_
                Arg::integer(rg),
                Arg::integer(epi),
                Arg::local(rg * run_scratch)};
+  node.variant = "epi=" + std::to_string(epi) + " rg=" + std::to_string(rg);
   allow_residual_in_place(g, node, e.residual, e.residual_offset, out, out_offset);
   node.local = {1, 1, 1};
   node.global = {size_t(items_x), size_t(tiles_y), size_t(xs.n)};

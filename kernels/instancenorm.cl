@@ -18,9 +18,10 @@
 //    pairwise formula written as one exact sum instead of a chain of roundings.
 //  - instnorm_apply: one work-item per (16 pixels, sample), all channels, vectorised over them,
 //    optionally fused with an activation (`act`, ACT_*: an argument, so that the three kernels
-//    share one program whatever the activation; a program costs PoCL 1 s or more to build). One work-item per 16-channel
-//    chunk instead read every third 64-byte line of a 48-channel map per work-group, and the
-//    lines the prefetchers brought along were wasted: a third of the copy bandwidth.
+//    share one program whatever the activation; a program costs PoCL 1 s or more to build).
+//    One work-item per 16-channel chunk instead read every third 64-byte line of a 48-channel
+//    map per work-group, and the lines the prefetchers brought along were wasted: a third of the
+//    copy bandwidth.
 //
 // Statistics tensor [N, 1, 1, 2C]: mean[0..C) then rstd[0..C) per sample.
 // Partial tensor [N, 1, nblocks, 2C]: block mean[0..C) then block M2[0..C).

@@ -285,6 +285,8 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
   node.options = epilogue_options(act_bit(Act::Gelu) | act_bit(w.act));
   const TensorId dummy = w.w;  // a valid buffer for operands the variant never reads
   const bool in_place = e.residual == out;
+  const int epi =
+      epilogue_flags(w.bias != kNoTensor, e.scale != kNoTensor, e.residual != kNoTensor, w.act);
   node.args = {Arg::integer(M),
                Arg::integer(N),
                Arg::integer(K),
@@ -301,9 +303,8 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
                in_place ? Arg::inout(out) : Arg::out(out),
                Arg::integer(out_offset),
                Arg::integer(os.c),
-               Arg::integer(epilogue_flags(w.bias != kNoTensor, e.scale != kNoTensor,
-                                           e.residual != kNoTensor, w.act))};
-  node.variant = "epi=" + std::to_string(node.args.back().i);
+               Arg::integer(epi)};
+  node.variant = "epi=" + std::to_string(epi);
   if (kv.kt != kNoTensor) {
     node.options += " -DQKV_PACK=1";
     node.args.insert(node.args.end(), {Arg::integer(kv.tokens), Arg::integer(kv.padded),

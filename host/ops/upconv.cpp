@@ -66,8 +66,8 @@ void compose_upconv3x3(const std::vector<float>& wt, const std::vector<float>& b
   bias.assign(size_t(s) * s * kSlots * f16, 0.f);
   // One sub-position (i, j): 9 products of c x o by o x f (Eigen's blocked GEMM), each added to
   // the slot of the token its neighbour lies in. Sub-positions write disjoint parts of e and
-  // bias, so they are spread over threads; this is the bulk of a first graph build (some
-  // 0.3 GFLOP an s = 8 layer at DAv2S-4's widths).
+  // bias, so they are spread over threads; this was the bulk of a first graph build (0.13 GFLOP
+  // in double a layer at DAv2S-4's widths, 12 layers).
   auto compose_position = [&](int i, int j) {
     const std::vector<int> oys = upconv_offsets(i, s), oxs = upconv_offsets(j, s);
     RowMajor acc[kSlots];

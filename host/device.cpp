@@ -1,5 +1,8 @@
 #include "host/device.hpp"
 
+#include <sched.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cctype>
 #include <cstdlib>
@@ -79,7 +82,71 @@ bool DeviceInfo::has_extension(const std::string& ext) const {
   return false;
 }
 
+namespace {
+
+std::string cpu_range(int n) {
+  return n == 1 ? "CPU 0" : "CPUs 0-" + std::to_string(n - 1);
+}
+
+}  // namespace
+
+WorkerPinning pocl_worker_pinning_rule(const std::vector<int>& allowed, int online,
+                                       const char* affinity, const char* max_threads,
+                                       const char* max_compute_units) {
+  if (affinity)
+    return {false, std::string("left to PoCL: POCL_AFFINITY=") + affinity + " set by the user"};
+  const int n = static_cast<int>(allowed.size());
+  std::vector<int> sorted = allowed;
+  std::sort(sorted.begin(), sorted.end());
+  bool contiguous = n > 0;
+  for (int i = 0; i < n && contiguous; ++i) contiguous = sorted[i] == i;
+  if (n != online)
+    return {false, "not pinned: the process may run on " + std::to_string(n) + " of the " +
+                       std::to_string(online) +
+                       " online CPUs (a taskset or cpuset), and PoCL would pin its workers to "
+                       "CPUs 0 to " +
+                       std::to_string(online - 1) + " (POCL_AFFINITY=1 pins them anyway)"};
+  if (!contiguous)
+    return {false, "not pinned: the CPUs are not numbered 0 to " + std::to_string(n - 1) +
+                       ", the ones PoCL would pin its workers to (POCL_AFFINITY=1 pins them "
+                       "anyway)"};
+  const std::pair<const char*, const char*> counts[] = {{"POCL_MAX_PTHREAD_COUNT", max_threads},
+                                                        {"POCL_CPU_MAX_CU_NUM", max_compute_units}};
+  for (const auto& [name, value] : counts) {
+    if (!value) continue;
+    char* end = nullptr;
+    const long v = std::strtol(value, &end, 10);
+    if (end == value || *end != '\0' || v < 1 || v > n)
+      return {false, std::string("not pinned: ") + name + "=" + value +
+                         " is not a thread count from 1 to the " + std::to_string(n) + " CPUs"};
+  }
+  return {true, "one per CPU, " + cpu_range(n) +
+                    " (POCL_AFFINITY=1, set by the engine; POCL_AFFINITY=0 leaves them to the "
+                    "scheduler)"};
+}
+
+const WorkerPinning& pocl_worker_pinning() {
+  static const WorkerPinning decided = [] {
+    std::vector<int> allowed;
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    if (sched_getaffinity(0, sizeof set, &set) == 0)
+      for (int c = 0; c < CPU_SETSIZE; ++c)
+        if (CPU_ISSET(c, &set)) allowed.push_back(c);
+    const int online = static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN));
+    WorkerPinning w = pocl_worker_pinning_rule(allowed, online, std::getenv("POCL_AFFINITY"),
+                                               std::getenv("POCL_MAX_PTHREAD_COUNT"),
+                                               std::getenv("POCL_CPU_MAX_CU_NUM"));
+    // Before this engine's first OpenCL call: PoCL reads the variable when it starts its
+    // workers. Like any setenv it must not race another thread's getenv (see Device::Device).
+    if (w.pin) ::setenv("POCL_AFFINITY", "1", 0);
+    return w;
+  }();
+  return decided;
+}
+
 std::vector<DeviceInfo> list_devices() {
+  pocl_worker_pinning();
   std::vector<DeviceInfo> out;
   std::vector<cl::Platform> platforms;
   // No ICD or no platform is not an error here: the caller reports "no OpenCL device".

@@ -40,8 +40,31 @@ struct DeviceInfo {
   bool is_pocl() const;
 };
 
-// Every device of every platform, in platform order. Empty when no ICD is installed.
+// Every device of every platform, in platform order. Empty when no ICD is installed. The first
+// call decides, before any OpenCL call of this engine, whether PoCL's worker threads are pinned
+// (pocl_worker_pinning below).
 std::vector<DeviceInfo> list_devices();
+
+// Whether PoCL's CPU worker threads are to be pinned, one to each CPU, and why. Unpinned, the
+// Linux scheduler was seen to keep PoCL's two workers on one CPU for a whole process: kernels of
+// about a millisecond then ran at one core's speed (Zen 5, 2 vCPUs: a GEMM of 128 x 1536 x 384 at
+// 160 against 330 GFLOP/s, DAv2S-4 at 272x480 13 % slower; bench/RESULTS.md, 2026-12-25).
+// PoCL's POCL_AFFINITY=1 pins its worker i to CPU i, which is right only when the process may run
+// on every online CPU and they are numbered 0 to n-1 (PoCL starts one worker per online CPU,
+// whatever a taskset allows, and its pinning would leave the set), and when PoCL is not told to
+// start more workers than there are CPUs. A POCL_AFFINITY the user set is kept.
+struct WorkerPinning {
+  bool pin = false;
+  std::string reason;  // e.g. "one per CPU 0-1 (POCL_AFFINITY=1, set by the engine)"
+};
+// The rule: `allowed` the CPUs of the process's affinity mask, `online` the online CPUs, and
+// the values of POCL_AFFINITY, POCL_MAX_PTHREAD_COUNT and POCL_CPU_MAX_CU_NUM (nullptr: unset).
+WorkerPinning pocl_worker_pinning_rule(const std::vector<int>& allowed, int online,
+                                       const char* affinity, const char* max_threads,
+                                       const char* max_compute_units);
+// What was decided for this process (sets POCL_AFFINITY=1 when the rule says pin and the
+// variable is unset), once: at the first list_devices().
+const WorkerPinning& pocl_worker_pinning();
 
 // spec: "" (default: the first GPU, else the first CPU, else the first device), a decimal index
 // into list_devices(), or a case-insensitive substring of "platform name / device name".

@@ -363,3 +363,22 @@ TEST_CASE("gemm tuning: a GELU layer takes the tile tuned with its GELU, a bias-
   CHECK(lp.tile == plain);
   CHECK(lp.panel == 16 * plain.col_vectors);
 }
+
+TEST_CASE("gemm: row chunks of equal size, not full ones and a short last one") {
+  // 6-row blocks and one 16-column panel for each of the N = 64 / 16 = 4 panels of a work-group
+  // (8 row blocks a group): 380 rows are 64 blocks. At most 48 blocks a chunk: two chunks of 32
+  // (PoCL deals each of two threads half the work-groups, and a chunk of 48 and one of 16 left
+  // one thread three quarters of the work).
+  Graph g(test::device(), test::graph_options());
+  const long block_bytes = 6L * 64 * long(g.storage_bytes());
+  const Variant v{KernelStyle::CPU, 6, 1, 48 * block_bytes};
+  set_variant(g, v);
+  ops::linear(g, "fc", g.input("x", Shape{1, 1, 380, 64}),
+              ops::upload_linear(g, "fc", test::random_vector(64 * 64, 31), {}, 64, 64));
+  const NodeDesc& n = g.nodes().back();
+  REQUIRE(n.global.size() == 3);
+  CHECK(n.global[0] == 32);
+  CHECK(n.global[2] == 2);
+  // And its results, every row (the second chunk's last block is partial: 380 = 63 * 6 + 2).
+  run_case({380, 64, 64, ops::Act::Gelu, true, false, true}, v);
+}

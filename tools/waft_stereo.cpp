@@ -505,6 +505,7 @@ int cmd_devices() {
     std::printf("   fp16           %s\n", d.fp16 ? "yes (cl_khr_fp16)" : "no");
     std::printf("   subgroups      %s\n", d.subgroups ? "yes" : "no");
     std::printf("   kernel styles  %s\n", d.kernel_styles.c_str());
+    if (!d.worker_threads.empty()) std::printf("   worker threads %s\n", d.worker_threads.c_str());
     if (!d.tuning_file.empty()) {
       std::printf("   tuned          %zu choice%s in %s%s\n", d.tuned.size(),
                   d.tuned.size() == 1 ? "" : "s", d.tuning_file.c_str(),

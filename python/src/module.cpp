@@ -168,6 +168,7 @@ nb::dict describe_device(const ws::DeviceDescription& d) {
   o["fp16"] = d.fp16;
   o["subgroups"] = d.subgroups;
   o["kernel_styles"] = d.kernel_styles;
+  o["worker_threads"] = d.worker_threads;
   return o;
 }
 

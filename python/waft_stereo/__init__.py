@@ -90,6 +90,8 @@ class Device:
     fp16: bool
     subgroups: bool
     kernel_styles: str  #: the kernel variants the engine picks for it
+    #: PoCL only: whether its worker threads are pinned, one to each CPU, and why ("" otherwise)
+    worker_threads: str
 
     @classmethod
     def _from(cls, d: dict) -> "Device":
@@ -116,6 +118,7 @@ class Device:
                 f"   subgroups      {'yes' if self.subgroups else 'no'}",
                 f"   kernel styles  {self.kernel_styles}",
             ]
+            + ([f"   worker threads {self.worker_threads}"] if self.worker_threads else [])
         )
 
 

@@ -1,7 +1,6 @@
 #include "host/ops/attention.hpp"
 
-#include <chrono>
-#include <iostream>
+#include <sstream>
 #include <tuple>
 
 namespace waft::ops {
@@ -47,11 +46,9 @@ std::pair<int, int> tune_attention_cpu(Graph& g) {
   std::vector<std::pair<int, int>> blockings{heuristic};
   for (const auto& c : g.tuning().attn_cpu_candidates())
     if (c != heuristic) blockings.push_back(c);
-  if (!db.budget_allows("attention " + std::string(kTuneKey), blockings.size())) return heuristic;
-  const auto start = std::chrono::steady_clock::now();
-  std::cerr << "waft: tuning attention (" << kTuneTokens << " tokens, 6 heads) on "
-            << g.device().info().name << " (once per device; WAFT_TUNE=off skips) ..."
-            << std::flush;
+  TuningRun run(g, "attention " + std::string(kTuneKey), blockings.size(),
+                "attention (" + std::to_string(kTuneTokens) + " tokens, 6 heads)");
+  if (!run.granted()) return heuristic;
   std::vector<std::unique_ptr<Graph>> graphs;
   for (const auto& c : blockings)
     graphs.push_back(attention_graph(g.device_ptr(), c.first, c.second));
@@ -61,11 +58,10 @@ std::pair<int, int> tune_attention_cpu(Graph& g) {
   const size_t best = tuner_confirmed_pick(graphs, ms, 0.9);
   const double heuristic_ms = ms[0];
   const std::pair<int, int> choice = blockings[best];
-  const double secs =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::cerr << " " << choice.first << "x" << 16 * choice.second << " (" << ms[best]
-            << " ms; heuristic " << heuristic_ms << " ms; " << secs << " s)\n";
-  db.charge(secs, blockings.size());
+  std::ostringstream details;
+  details << ms[best] << " ms; heuristic " << heuristic_ms << " ms";
+  run.finish(std::to_string(choice.first) + "x" + std::to_string(16 * choice.second),
+             details.str());
   db.store("attention", kTuneKey,
            {{"queries", choice.first},
             {"key_vectors", choice.second},

@@ -1,8 +1,6 @@
 #include "host/ops/conv2d.hpp"
 
 #include <algorithm>
-#include <chrono>
-#include <iostream>
 #include <sstream>
 
 #include "host/ops/winograd.hpp"
@@ -51,10 +49,9 @@ int tune_winograd(Graph& g) {
   // 3.64 against 3.11 ms, and 2.00 for F(6x6)), and each candidate is a program to build on
   // first use.
   if (sizes.size() == 1 && winograd_supported(g, kTuneC, 2)) sizes.push_back(2);
-  if (!db.budget_allows("winograd " + std::string(kWinogradKey), sizes.size())) return 0;
-  const auto start = std::chrono::steady_clock::now();
-  std::cerr << "waft: tuning 3x3 convolutions (direct or Winograd) on " << g.device().info().name
-            << " (once per device; WAFT_TUNE=off skips) ..." << std::flush;
+  TuningRun run(g, "winograd " + std::string(kWinogradKey), sizes.size(),
+                "3x3 convolutions (direct or Winograd)");
+  if (!run.granted()) return 0;
   std::vector<std::unique_ptr<Graph>> graphs;
   for (int m : sizes) graphs.push_back(conv3x3_graph(g.device_ptr(), m));
   std::vector<double> ms = tuner_race_ms(graphs, 5, 5, 0);
@@ -69,8 +66,6 @@ int tune_winograd(Graph& g) {
   const double direct_ms = ms[0];
   const int best = sizes[pick];
   const double best_ms = ms[pick];
-  const double secs =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   const auto name = [](int m) {
     return m ? "F(" + std::to_string(m) + "x" + std::to_string(m) + ",3x3)" : std::string("direct");
   };
@@ -83,9 +78,9 @@ int tune_winograd(Graph& g) {
     all[name(sizes[i])] = ms[i];
     if (i != pick && sizes[i] != 0) others << "; " << name(sizes[i]) << " " << ms[i] << " ms";
   }
-  std::cerr << " " << choice << " (" << best_ms << " ms; direct " << direct_ms << " ms"
-            << others.str() << "; " << secs << " s)\n";
-  db.charge(secs, sizes.size());
+  std::ostringstream details;
+  details << best_ms << " ms; direct " << direct_ms << " ms" << others.str();
+  run.finish(choice, details.str());
   db.store("winograd", kWinogradKey,
            {{"m", best},
             {"choice", choice},
@@ -151,21 +146,18 @@ int tune_conv_pixels(Graph& g, int vectors, const std::string& key) {
   std::lock_guard<std::recursive_mutex> lock(db.measuring());
   const std::vector<int> sizes = g.tuning().conv_cpu_pixel_candidates(vectors);
   if (int px = stored_pixels(db, g.tuning(), key, sizes)) return px;  // measured meanwhile
-  if (!db.budget_allows("conv2d " + key, sizes.size())) return sizes[0];
-  const auto start = std::chrono::steady_clock::now();
-  std::cerr << "waft: tuning the convolutions' pixel blocking (" << 16 * vectors
-            << " channels a work-item) on " << g.device().info().name
-            << " (once per device; WAFT_TUNE=off skips) ..." << std::flush;
+  TuningRun run(g, "conv2d " + key, sizes.size(),
+                "the convolutions' pixel blocking (" + std::to_string(16 * vectors) +
+                    " channels a work-item)");
+  if (!run.granted()) return sizes[0];
   std::vector<std::unique_ptr<Graph>> graphs;
   for (int px : sizes)
     graphs.push_back(strided_conv_graph(g.device_ptr(), g.tuning(), vectors, px));
   std::vector<double> ms = tuner_race_ms(graphs, 5, 5, 0);
   const size_t pick = tuner_confirmed_pick(graphs, ms, kTuneMargin);
-  const double secs =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::cerr << " " << sizes[pick] << " pixels (" << ms[pick] << " ms; heuristic " << sizes[0] << " "
-            << ms[0] << " ms; " << secs << " s)\n";
-  db.charge(secs, sizes.size());
+  std::ostringstream details;
+  details << ms[pick] << " ms; heuristic " << sizes[0] << " " << ms[0] << " ms";
+  run.finish(std::to_string(sizes[pick]) + " pixels", details.str());
   db.store("conv2d", key,
            {{"px", sizes[pick]},
             {"vectors", vectors},

@@ -1,8 +1,7 @@
 #include "host/ops/gemm.hpp"
 
 #include <algorithm>
-#include <chrono>
-#include <iostream>
+#include <sstream>
 
 #include "host/parallel.hpp"
 #include "host/tensor.hpp"
@@ -69,12 +68,10 @@ GemmTile tune_gemm_cpu(Graph& g, int n, int k, Act act) {
   std::vector<GemmTile> tiles{heuristic};
   for (const GemmTile& c : tu.gemm_cpu_candidates())
     if (!(c == heuristic)) tiles.push_back(c);
-  if (!db.budget_allows("gemm " + key, tiles.size())) return heuristic;
-  const auto start = std::chrono::steady_clock::now();
-  std::cerr << "waft: tuning gemm " << m << "x" << n << "x" << k
-            << (act == Act::None ? "" : std::string(" + ") + act_name(act)) << " on "
-            << g.device().info().name << " (once per device; WAFT_TUNE=off skips) ..."
-            << std::flush;
+  TuningRun run(g, "gemm " + key, tiles.size(),
+                "gemm " + std::to_string(m) + "x" + std::to_string(n) + "x" + std::to_string(k) +
+                    (act == Act::None ? "" : std::string(" + ") + act_name(act)));
+  if (!run.granted()) return heuristic;
   std::vector<std::unique_ptr<Graph>> graphs;
   for (const GemmTile& t : tiles)
     graphs.push_back(gemm_tile_graph(g.device_ptr(), m, n, k, act, t));
@@ -82,11 +79,9 @@ GemmTile tune_gemm_cpu(Graph& g, int n, int k, Act act) {
   std::vector<double> ms = tuner_race_ms(graphs, 3, 20, 30);
   const size_t best = tuner_confirmed_pick(graphs, ms, kTuneMargin);
   const double heuristic_ms = ms[0];
-  const double secs =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::cerr << " " << tiles[best].str() << " (" << ms[best] << " ms; heuristic " << heuristic.str()
-            << " " << heuristic_ms << " ms; " << secs << " s)\n";
-  db.charge(secs, tiles.size());
+  std::ostringstream details;
+  details << ms[best] << " ms; heuristic " << heuristic.str() << " " << heuristic_ms << " ms";
+  run.finish(tiles[best].str(), details.str());
   db.store("gemm", key,
            {{"rows", tiles[best].rows},
             {"col_vectors", tiles[best].col_vectors},

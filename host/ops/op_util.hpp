@@ -2,12 +2,16 @@
 #pragma once
 
 #include <algorithm>
+#include <chrono>
 #include <cstddef>
+#include <iostream>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "host/device.hpp"
 #include "host/graph.hpp"
+#include "host/tuning_db.hpp"
 
 namespace waft::ops {
 
@@ -166,5 +170,36 @@ inline size_t tuner_confirmed_pick(const std::vector<std::unique_ptr<Graph>>& gr
     for (const size_t i : {size_t(0), pick}) ms[i] = std::min(ms[i], tuner_run_ms(*graphs[i]));
   return tuner_pick(ms, margin);
 }
+
+// The frame every tuner's measurement has: the budget asked for the candidates (nothing is built
+// when it refuses), the progress line "waft: tuning <subject> on <device> (once per device;
+// WAFT_TUNE=off skips) ..." while they are built and raced, and at the end the choice with the
+// seconds taken, charged to the budget. The caller holds the database's measuring() lock.
+class TuningRun {
+ public:
+  TuningRun(Graph& g, const std::string& budget_key, size_t candidates, const std::string& subject)
+      : db_(g.device().tuning_db()), candidates_(candidates) {
+    granted_ = db_.budget_allows(budget_key, candidates);
+    if (!granted_) return;
+    start_ = std::chrono::steady_clock::now();
+    std::cerr << "waft: tuning " << subject << " on " << g.device().info().name
+              << " (once per device; WAFT_TUNE=off skips) ..." << std::flush;
+  }
+  // False: the budget refused; the tuner keeps its heuristic, unstored.
+  bool granted() const { return granted_; }
+  // Ends the progress line with " <choice> (<details>; <seconds> s)" and charges the budget.
+  void finish(const std::string& choice, const std::string& details) {
+    const double secs =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    std::cerr << " " << choice << " (" << details << "; " << secs << " s)\n";
+    db_.charge(secs, candidates_);
+  }
+
+ private:
+  TuningDb& db_;
+  size_t candidates_;
+  bool granted_ = false;
+  std::chrono::steady_clock::time_point start_;
+};
 
 }  // namespace waft::ops

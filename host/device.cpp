@@ -90,15 +90,20 @@ std::string cpu_range(int n) {
 
 }  // namespace
 
-WorkerPinning pocl_worker_pinning_rule(const std::vector<int>& allowed, int online,
-                                       const char* affinity, const char* max_threads,
-                                       const char* max_compute_units) {
+const char* const kPoclThreadCountVariables[4] = {
+    "POCL_MAX_PTHREAD_COUNT", "POCL_PTHREAD_MIN_THREADS", "POCL_CPU_MAX_CU_COUNT",
+    "POCL_MAX_COMPUTE_UNITS"};
+
+WorkerPinning pocl_worker_pinning_rule(
+    const std::vector<int>& allowed, int online, const char* affinity,
+    const std::vector<std::pair<std::string, const char*>>& thread_counts) {
   if (affinity)
     return {false, std::string("left to PoCL: POCL_AFFINITY=") + affinity + " set by the user"};
   const int n = static_cast<int>(allowed.size());
+  if (n == 0 || online < 1) return {false, "not pinned: the process's CPUs could not be read"};
   std::vector<int> sorted = allowed;
   std::sort(sorted.begin(), sorted.end());
-  bool contiguous = n > 0;
+  bool contiguous = true;
   for (int i = 0; i < n && contiguous; ++i) contiguous = sorted[i] == i;
   if (n != online)
     return {false, "not pinned: the process may run on " + std::to_string(n) + " of the " +
@@ -110,20 +115,24 @@ WorkerPinning pocl_worker_pinning_rule(const std::vector<int>& allowed, int onli
     return {false, "not pinned: the CPUs are not numbered 0 to " + std::to_string(n - 1) +
                        ", the ones PoCL would pin its workers to (POCL_AFFINITY=1 pins them "
                        "anyway)"};
-  const std::pair<const char*, const char*> counts[] = {{"POCL_MAX_PTHREAD_COUNT", max_threads},
-                                                        {"POCL_CPU_MAX_CU_NUM", max_compute_units}};
-  for (const auto& [name, value] : counts) {
+  for (const auto& [name, value] : thread_counts) {
     if (!value) continue;
     char* end = nullptr;
     const long v = std::strtol(value, &end, 10);
     if (end == value || *end != '\0' || v < 1 || v > n)
-      return {false, std::string("not pinned: ") + name + "=" + value +
-                         " is not a thread count from 1 to the " + std::to_string(n) + " CPUs"};
+      return {false, "not pinned: " + name + "=" + value + " is not a thread count from 1 to the " +
+                         std::to_string(n) + " CPUs"};
   }
   return {true, "one per CPU, " + cpu_range(n) +
                     " (POCL_AFFINITY=1, set by the engine; POCL_AFFINITY=0 leaves them to the "
                     "scheduler)"};
 }
+
+namespace {
+
+bool g_affinity_set_by_engine = false;  // written once, in pocl_worker_pinning's initialiser
+
+}  // namespace
 
 const WorkerPinning& pocl_worker_pinning() {
   static const WorkerPinning decided = [] {
@@ -134,12 +143,13 @@ const WorkerPinning& pocl_worker_pinning() {
       for (int c = 0; c < CPU_SETSIZE; ++c)
         if (CPU_ISSET(c, &set)) allowed.push_back(c);
     const int online = static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN));
-    WorkerPinning w = pocl_worker_pinning_rule(allowed, online, std::getenv("POCL_AFFINITY"),
-                                               std::getenv("POCL_MAX_PTHREAD_COUNT"),
-                                               std::getenv("POCL_CPU_MAX_CU_NUM"));
+    std::vector<std::pair<std::string, const char*>> counts;
+    for (const char* v : kPoclThreadCountVariables) counts.emplace_back(v, std::getenv(v));
+    WorkerPinning w =
+        pocl_worker_pinning_rule(allowed, online, std::getenv("POCL_AFFINITY"), counts);
     // Before this engine's first OpenCL call: PoCL reads the variable when it starts its
     // workers. Like any setenv it must not race another thread's getenv (see Device::Device).
-    if (w.pin) ::setenv("POCL_AFFINITY", "1", 0);
+    if (w.pin) g_affinity_set_by_engine = ::setenv("POCL_AFFINITY", "1", 0) == 0;
     return w;
   }();
   return decided;
@@ -147,6 +157,17 @@ const WorkerPinning& pocl_worker_pinning() {
 
 std::vector<DeviceInfo> list_devices() {
   pocl_worker_pinning();
+  // Once PoCL has listed its devices it has started its workers and read POCL_AFFINITY: the
+  // variable the engine set goes again (on every way out), so that child processes, perhaps
+  // under a taskset, apply the rule for themselves instead of taking it for the user's.
+  struct TakeAffinityBack {
+    ~TakeAffinityBack() {
+      static std::once_flag once;
+      std::call_once(once, [] {
+        if (g_affinity_set_by_engine) ::unsetenv("POCL_AFFINITY");
+      });
+    }
+  } take_back;
   std::vector<DeviceInfo> out;
   std::vector<cl::Platform> platforms;
   // No ICD or no platform is not an error here: the caller reports "no OpenCL device".

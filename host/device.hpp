@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "host/cl.hpp"
@@ -48,22 +49,29 @@ std::vector<DeviceInfo> list_devices();
 // Whether PoCL's CPU worker threads are to be pinned, one to each CPU, and why. Unpinned, the
 // Linux scheduler was seen to keep PoCL's two workers on one CPU for a whole process: kernels of
 // about a millisecond then ran at one core's speed (Zen 5, 2 vCPUs: a GEMM of 128 x 1536 x 384 at
-// 160 against 330 GFLOP/s, DAv2S-4 at 272x480 13 % slower; bench/RESULTS.md, 2026-12-25).
+// 160 against 330 GFLOP/s, DAv2S-4 at 272x480 12-15 % slower; bench/RESULTS.md, 2026-12-25).
 // PoCL's POCL_AFFINITY=1 pins its worker i to CPU i, which is right only when the process may run
 // on every online CPU and they are numbered 0 to n-1 (PoCL starts one worker per online CPU,
 // whatever a taskset allows, and its pinning would leave the set), and when PoCL is not told to
-// start more workers than there are CPUs. A POCL_AFFINITY the user set is kept.
+// start more workers than there are CPUs (PoCL aborts when it cannot pin a worker). A
+// POCL_AFFINITY the user set is kept. The engine sets the variable only while PoCL starts (the
+// first list_devices()) and takes it away again, so that child processes decide for themselves.
+// A PoCL that another library in the process started first keeps its workers as they are.
 struct WorkerPinning {
   bool pin = false;
-  std::string reason;  // e.g. "one per CPU 0-1 (POCL_AFFINITY=1, set by the engine)"
+  // e.g. "one per CPU, CPUs 0-1 (POCL_AFFINITY=1, set by the engine; ...)"
+  std::string reason;
 };
-// The rule: `allowed` the CPUs of the process's affinity mask, `online` the online CPUs, and
-// the values of POCL_AFFINITY, POCL_MAX_PTHREAD_COUNT and POCL_CPU_MAX_CU_NUM (nullptr: unset).
-WorkerPinning pocl_worker_pinning_rule(const std::vector<int>& allowed, int online,
-                                       const char* affinity, const char* max_threads,
-                                       const char* max_compute_units);
-// What was decided for this process (sets POCL_AFFINITY=1 when the rule says pin and the
-// variable is unset), once: at the first list_devices().
+// The variables that set how many workers PoCL starts (3.1: POCL_MAX_PTHREAD_COUNT and
+// POCL_PTHREAD_MIN_THREADS; 4.0 and later: POCL_CPU_MAX_CU_COUNT; 7: POCL_MAX_COMPUTE_UNITS).
+extern const char* const kPoclThreadCountVariables[4];
+// The rule: `allowed` the CPUs of the process's affinity mask (empty: unknown), `online` the
+// online CPUs (below 1: unknown), `affinity` POCL_AFFINITY's value and `thread_counts` the set
+// ones of kPoclThreadCountVariables (nullptr: unset).
+WorkerPinning pocl_worker_pinning_rule(
+    const std::vector<int>& allowed, int online, const char* affinity,
+    const std::vector<std::pair<std::string, const char*>>& thread_counts);
+// What was decided for this process, once, at the first list_devices().
 const WorkerPinning& pocl_worker_pinning();
 
 // spec: "" (default: the first GPU, else the first CPU, else the first device), a decimal index

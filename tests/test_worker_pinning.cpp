@@ -6,46 +6,65 @@
 #include <fstream>
 #include <set>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "host/device.hpp"
 #include "tests/harness.hpp"
 
 using namespace waft;
 
+namespace {
+
+// The rule with no thread count set, or with one.
+WorkerPinning rule(const std::vector<int>& allowed, int online, const char* affinity = nullptr,
+                   const char* name = nullptr, const char* value = nullptr) {
+  std::vector<std::pair<std::string, const char*>> counts;
+  for (const char* v : kPoclThreadCountVariables)
+    counts.emplace_back(v, name && std::string(name) == v ? value : nullptr);
+  return pocl_worker_pinning_rule(allowed, online, affinity, counts);
+}
+
+}  // namespace
+
 TEST_CASE("worker pinning: pinned only where PoCL's CPU i is one the process may use") {
   // The whole machine, numbered from 0: pinned.
-  WorkerPinning w = pocl_worker_pinning_rule({0, 1}, 2, nullptr, nullptr, nullptr);
+  WorkerPinning w = rule({0, 1}, 2);
   CHECK(w.pin);
   CHECK(w.reason.find("CPUs 0-1") != std::string::npos);
-  CHECK(pocl_worker_pinning_rule({0}, 1, nullptr, nullptr, nullptr).reason.find("CPU 0 ") !=
-        std::string::npos);
-  CHECK(pocl_worker_pinning_rule({3, 1, 2, 0}, 4, nullptr, nullptr, nullptr).pin);
+  CHECK(rule({0}, 1).reason.find("CPU 0 ") != std::string::npos);
+  CHECK(rule({3, 1, 2, 0}, 4).pin);
   // A taskset to some of the CPUs: PoCL still starts one worker per online CPU, and pinning
   // them would move some out of the set.
-  w = pocl_worker_pinning_rule({0, 1}, 4, nullptr, nullptr, nullptr);
+  w = rule({0, 1}, 4);
   CHECK_FALSE(w.pin);
   CHECK(w.reason.find("2 of the 4 online CPUs") != std::string::npos);
-  CHECK_FALSE(pocl_worker_pinning_rule({2, 3}, 4, nullptr, nullptr, nullptr).pin);
+  CHECK_FALSE(rule({2, 3}, 4).pin);
   // CPUs not numbered from 0 (one offline in the middle): CPU i is not the i-th usable one.
-  w = pocl_worker_pinning_rule({0, 2}, 2, nullptr, nullptr, nullptr);
+  w = rule({0, 2}, 2);
   CHECK_FALSE(w.pin);
   CHECK(w.reason.find("not numbered 0 to 1") != std::string::npos);
-  CHECK_FALSE(pocl_worker_pinning_rule({}, 0, nullptr, nullptr, nullptr).pin);
+  // Nothing known (sched_getaffinity or sysconf failed).
+  CHECK(rule({}, 2).reason.find("could not be read") != std::string::npos);
+  CHECK_FALSE(rule({0, 1}, -1).pin);
   // The user's POCL_AFFINITY is theirs, whatever it says.
-  w = pocl_worker_pinning_rule({0, 1}, 2, "0", nullptr, nullptr);
+  w = rule({0, 1}, 2, "0");
   CHECK_FALSE(w.pin);
   CHECK(w.reason.find("POCL_AFFINITY=0 set by the user") != std::string::npos);
-  CHECK_FALSE(pocl_worker_pinning_rule({0, 1}, 2, "1", nullptr, nullptr).pin);
-  // Thread counts PoCL is told: up to the CPUs pins; more, or not a count, does not (worker i
-  // past the last CPU cannot be pinned to CPU i).
-  CHECK(pocl_worker_pinning_rule({0, 1, 2, 3}, 4, nullptr, "2", nullptr).pin);
-  CHECK(pocl_worker_pinning_rule({0, 1, 2, 3}, 4, nullptr, nullptr, "4").pin);
-  w = pocl_worker_pinning_rule({0, 1}, 2, nullptr, "3", nullptr);
-  CHECK_FALSE(w.pin);
-  CHECK(w.reason.find("POCL_MAX_PTHREAD_COUNT=3") != std::string::npos);
-  CHECK_FALSE(pocl_worker_pinning_rule({0, 1}, 2, nullptr, nullptr, "8").pin);
-  CHECK_FALSE(pocl_worker_pinning_rule({0, 1}, 2, nullptr, "two", nullptr).pin);
-  CHECK_FALSE(pocl_worker_pinning_rule({0, 1}, 2, nullptr, "0", nullptr).pin);
+  CHECK_FALSE(rule({0, 1}, 2, "1").pin);
+  // Thread counts PoCL is told, under each of its versions' names: up to the CPUs pins; more,
+  // or not a count, does not (PoCL aborts where it cannot pin worker i to CPU i).
+  for (const char* name : kPoclThreadCountVariables) {
+    CAPTURE(name);
+    CHECK(rule({0, 1, 2, 3}, 4, nullptr, name, "2").pin);
+    CHECK(rule({0, 1, 2, 3}, 4, nullptr, name, "4").pin);
+    w = rule({0, 1}, 2, nullptr, name, "3");
+    CHECK_FALSE(w.pin);
+    CHECK(w.reason.find(std::string(name) + "=3") != std::string::npos);
+    CHECK_FALSE(rule({0, 1}, 2, nullptr, name, "two").pin);
+    CHECK_FALSE(rule({0, 1}, 2, nullptr, name, "0").pin);
+    CHECK_FALSE(rule({0, 1}, 2, nullptr, name, "2 ").pin);
+  }
 }
 
 namespace {
@@ -71,25 +90,33 @@ std::multiset<std::string> thread_cpu_lists() {
 
 TEST_CASE("worker pinning: PoCL's workers in this process are pinned as decided") {
   const auto dev = test::device();
-  if (!dev->info().is_pocl()) {
-    MESSAGE("not a PoCL device: nothing pinned");
+  if (!dev->info().is_pocl() || !dev->is_cpu()) {
+    MESSAGE("not PoCL's CPU device: nothing pinned");
     return;
   }
   const WorkerPinning& w = pocl_worker_pinning();
   INFO("decision: ", w.reason);
-  const auto lists = thread_cpu_lists();
+  const char* v = std::getenv("POCL_AFFINITY");
   if (!w.pin) {
-    // Unless the user pinned them (POCL_AFFINITY=1 set by them), no thread of this process is
-    // pinned by the engine's doing: nothing to check beyond the decision being stated.
-    CHECK_FALSE(w.reason.empty());
+    // The variable is the user's, as they left it, or absent: the engine set nothing.
+    if (w.reason.find("set by the user") != std::string::npos) {
+      REQUIRE(v != nullptr);
+      CHECK(w.reason.find(std::string("POCL_AFFINITY=") + v + " ") != std::string::npos);
+    } else {
+      CHECK(v == nullptr);
+    }
     return;
   }
-  const char* v = std::getenv("POCL_AFFINITY");
-  REQUIRE(v != nullptr);
-  CHECK(std::string(v) == "1");
-  // One worker on each CPU 0 .. n-1 (PoCL starts them when the device is first listed, before
-  // this test's first kernel).
+  // Set for PoCL's start only: gone again, so that child processes decide for themselves.
+  CHECK(v == nullptr);
   const unsigned n = dev->info().compute_units;
+  if (n < 2) {
+    MESSAGE("one CPU: a pinned worker looks like any other thread");
+    return;
+  }
+  // With two CPUs or more no thread has a single CPU unless pinned: one on each of 0 .. n-1
+  // (PoCL started them when the device was first listed, before the variable went).
+  const auto lists = thread_cpu_lists();
   for (unsigned c = 0; c < n; ++c)
     CHECK_MESSAGE(lists.count(std::to_string(c)) >= 1, "no thread pinned to CPU ", c);
 }

@@ -335,10 +335,11 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
     // Row chunks (Tuning::gemm_row_chunk_bytes): whole work-groups of row blocks whose rows of A
     // take about that many bytes, as dimension 0; the chunks along dimension 2, which PoCL runs
     // outermost (its threads take work-groups in order, so the chunks run about one after the
-    // other). Only where there is more than one. The chunks are of equal size (at most that
-    // many bytes): PoCL deals each thread a run of consecutive work-groups (half of them, for
-    // two threads and a few hundred groups), so the work-groups of a short last chunk, empty
-    // past its rows, left one thread most of the work. 510 x 1536 x 384 (DAv2S-4's decoder MLP
+    // other). Only where there is more than one. The chunks are of about equal size, each at
+    // most that many bytes' worth of row blocks (rounded up to the work-group's rows): PoCL
+    // deals each thread a run of consecutive work-groups (half of them, for two threads and a
+    // few hundred groups), so the work-groups of a short last chunk, empty past its rows, left
+    // one thread most of the work. 510 x 1536 x 384 (DAv2S-4's decoder MLP
     // at 272x480): 48 + 16 blocks of rows, 190 GFLOP/s against 265 at 2040 rows; 32 + 32,
     // see bench/RESULTS.md (2026-12-25).
     if (t.gemm_row_chunk_bytes > 0) {

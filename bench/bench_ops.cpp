@@ -1070,8 +1070,8 @@ int main(int argc, char** argv) {
     }
     std::printf("device: %s | %s | driver %s\n", dev->info().name.c_str(),
                 dev->info().platform_name.c_str(), dev->info().driver_version.c_str());
-    if (dev->info().is_pocl() && dev->is_cpu())
-      std::printf("PoCL worker threads: %s\n", pocl_worker_pinning().reason.c_str());
+    if (const std::string w = pocl_worker_threads(dev->info()); !w.empty())
+      std::printf("PoCL worker threads: %s\n", w.c_str());
     if (pos[0] == "gemm" && pos.size() == 4) {
       bench_gemm(dev, to_int(pos[1]), to_int(pos[2]), to_int(pos[3]), o);
     } else if (pos[0] == "qkv" && pos.size() == 4) {

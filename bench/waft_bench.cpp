@@ -176,8 +176,8 @@ int main(int argc, char** argv) {
     const DeviceInfo& di = dev->info();
     std::printf("device: %s | %s | driver %s\n", di.name.c_str(), di.platform_name.c_str(),
                 di.driver_version.c_str());
-    if (di.is_pocl() && di.device_class == DeviceClass::CPU)
-      std::printf("PoCL worker threads: %s\n", pocl_worker_pinning().reason.c_str());
+    const std::string worker_threads = pocl_worker_threads(di);
+    if (!worker_threads.empty()) std::printf("PoCL worker threads: %s\n", worker_threads.c_str());
     if (!plot_path.empty() && !plot_can_write(plot_path))
       throw Error("--plot " + plot_path + ": expected a .png file name");
     // The ceilings the families are set against, from the cache after the first run.
@@ -317,8 +317,7 @@ int main(int argc, char** argv) {
     j["device"] = di.name;
     j["platform"] = di.platform_name;
     j["driver"] = di.driver_version;
-    if (di.is_pocl() && di.device_class == DeviceClass::CPU)
-      j["pocl_worker_threads"] = pocl_worker_pinning().reason;
+    if (!worker_threads.empty()) j["pocl_worker_threads"] = worker_threads;
     j["model"] = c.name.empty() ? "custom" : c.name;
     j["size"] = {H, W};
     j["iters"] = c.iters;

@@ -1,6 +1,5 @@
 #include "host/device.hpp"
 
-#include <sched.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -8,6 +7,8 @@
 #include <cstdlib>
 #include <mutex>
 #include <sstream>
+
+#include "host/parallel.hpp"
 
 namespace waft {
 
@@ -136,12 +137,7 @@ bool g_affinity_set_by_engine = false;  // written once, in pocl_worker_pinning'
 
 const WorkerPinning& pocl_worker_pinning() {
   static const WorkerPinning decided = [] {
-    std::vector<int> allowed;
-    cpu_set_t set;
-    CPU_ZERO(&set);
-    if (sched_getaffinity(0, sizeof set, &set) == 0)
-      for (int c = 0; c < CPU_SETSIZE; ++c)
-        if (CPU_ISSET(c, &set)) allowed.push_back(c);
+    const std::vector<int> allowed = affinity_cpus();
     const int online = static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN));
     std::vector<std::pair<std::string, const char*>> counts;
     for (const char* v : kPoclThreadCountVariables) counts.emplace_back(v, std::getenv(v));
@@ -153,6 +149,10 @@ const WorkerPinning& pocl_worker_pinning() {
     return w;
   }();
   return decided;
+}
+
+std::string pocl_worker_threads(const DeviceInfo& d) {
+  return d.is_pocl() && d.device_class == DeviceClass::CPU ? pocl_worker_pinning().reason : "";
 }
 
 std::vector<DeviceInfo> list_devices() {

@@ -73,6 +73,8 @@ WorkerPinning pocl_worker_pinning_rule(
     const std::vector<std::pair<std::string, const char*>>& thread_counts);
 // What was decided for this process, once, at the first list_devices().
 const WorkerPinning& pocl_worker_pinning();
+// Its reason for PoCL's CPU device, what the listings print; "" for any other device.
+std::string pocl_worker_threads(const DeviceInfo& d);
 
 // spec: "" (default: the first GPU, else the first CPU, else the first device), a decimal index
 // into list_devices(), or a case-insensitive substring of "platform name / device name".

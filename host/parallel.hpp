@@ -3,6 +3,7 @@
 #pragma once
 
 #include <functional>
+#include <vector>
 
 namespace waft {
 
@@ -15,5 +16,8 @@ void parallel_for(int count, const std::function<void(int)>& body);
 // The threads parallel_for uses at most: the CPUs in the process's affinity mask (a container or
 // taskset may allow fewer than the machine has), else the machine's hardware threads.
 int parallel_threads();
+
+// The CPUs of the process's affinity mask, ascending; empty when it cannot be read.
+std::vector<int> affinity_cpus();
 
 }  // namespace waft

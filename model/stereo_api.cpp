@@ -50,8 +50,7 @@ DeviceDescription describe(const DeviceInfo& d) {
   o.subgroups = d.subgroups;
   const Tuning tuning = Tuning::for_device(d);
   o.kernel_styles = tuning.describe();
-  if (d.is_pocl() && d.device_class == DeviceClass::CPU)
-    o.worker_threads = pocl_worker_pinning().reason;
+  o.worker_threads = pocl_worker_threads(d);
   if (tune_mode() != TuneMode::Off) {
     TuningDb db(d, ProgramCache::default_dir());
     o.tuning_file = db.path();

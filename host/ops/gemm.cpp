@@ -339,9 +339,9 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
     // most that many bytes' worth of row blocks (rounded up to the work-group's rows): PoCL
     // deals each thread a run of consecutive work-groups (half of them, for two threads and a
     // few hundred groups), so the work-groups of a short last chunk, empty past its rows, left
-    // one thread most of the work. 510 x 1536 x 384 (DAv2S-4's decoder MLP
-    // at 272x480): 48 + 16 blocks of rows, 190 GFLOP/s against 265 at 2040 rows; 32 + 32,
-    // see bench/RESULTS.md (2026-12-25).
+    // one thread most of the work. 510 x 1536 x 384 (DAv2S-4's decoder MLP at 272x480): 48 + 16
+    // blocks of rows, 190 GFLOP/s against 265 at 2040 rows; now 32 + 32, 1.34-1.43x faster
+    // (bench/RESULTS.md, 2026-12-25).
     if (t.gemm_row_chunk_bytes > 0) {
       const size_t block_bytes = size_t(rm) * K * g.storage_bytes();
       const size_t most = round_up(std::max<size_t>(1, t.gemm_row_chunk_bytes / block_bytes), lr);

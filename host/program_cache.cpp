@@ -69,6 +69,10 @@ std::string wide_loads_option(const DeviceInfo& d) {
   return d.is_pocl() && d.device_class == DeviceClass::CPU ? " -DWAFT_WIDE_LOADS" : "";
 }
 
+std::string prefetch_option(const DeviceInfo& d) {
+  return d.is_pocl() && d.device_class == DeviceClass::CPU ? " -DWAFT_PREFETCH" : "";
+}
+
 std::string ProgramCache::default_dir() {
   if (const char* d = std::getenv("WAFT_CACHE_DIR"); d && *d)
     return std::string(d) == "off" ? std::string() : std::string(d);

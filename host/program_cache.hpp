@@ -65,5 +65,10 @@ std::string device_build_options(const DeviceInfo& d);
 // copy of the same map). The CPU GEMM ran 5-15 % slower with it (2040x1536x384); the
 // convolutions, Winograd, the add, the SiLU and the layout copies did not move.
 std::string wide_loads_option(const DeviceInfo& d);
+// " -DWAFT_PREFETCH" on PoCL's CPU devices, "" elsewhere: prefetch_bytes (kernels/common.cl) as
+// prefetch instructions. Opted into per family, where it was measured to help (Zen 5,
+// interleaved rounds of waft-bench-ops memory --kernels-b: bench/RESULTS.md, twenty-fifth
+// session): the convex upsampling.
+std::string prefetch_option(const DeviceInfo& d);
 
 }  // namespace waft

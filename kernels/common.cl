@@ -97,6 +97,21 @@ typedef float16 waft_float16u __attribute__((aligned(4)));
 #define WAFT_INLINE inline
 #endif
 
+// prefetch_bytes(p, n): asks for the cache lines of the n bytes from p ahead of their use, where
+// the host builds with -DWAFT_PREFETCH (PoCL's CPU devices, host/program_cache.hpp
+// prefetch_option): Clang's __builtin_prefetch, an x86 prefetcht0 a 64-byte line. OpenCL's own
+// prefetch() compiles to nothing in PoCL 3.1, and the hardware prefetchers had left the
+// convex upsampling's mask reads waiting between its exponentials (Zen 5, bench/RESULTS.md,
+// twenty-fifth session). A prefetch never faults, so addresses past a buffer are harmless.
+// Elsewhere (GPUs, Oclgrind) it is nothing.
+#ifdef WAFT_PREFETCH
+#define prefetch_bytes(p, n)                                                     \
+  for (int waft_pf = 0; waft_pf < (n); waft_pf += 64)                            \
+  __builtin_prefetch((const __global char*)(p) + waft_pf)
+#else
+#define prefetch_bytes(p, n) ((void)0)
+#endif
+
 // Horizontal reductions of a float16 / float4 (the softmaxes, LayerNorm, the CPU attention).
 inline float hsum16(float16 v) {
   const float8 a = v.lo + v.hi;

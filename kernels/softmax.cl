@@ -143,10 +143,57 @@ inline void scatter16(float16 r, __global store_t* yp, int ld) {
   store1(yp, 15 * ld, r.sf);
 }
 
+// Channels c .. c + 3 of the 16 pixels of a block (xp: the first pixel's channel c, ld apart),
+// transposed: *t<k> holds channel c + k of the 16 pixels. One float4 load a pixel and 4 x 4
+// transposes, where a float16 of one channel was 16 scalar loads, which LLVM makes a gather:
+// 28 cycles for 16 lanes on the Zen 5 (a native loop of _mm512_i32gather_ps: 7.0 ns, against
+// 0.9 ns for four scalar loads and inserts), most of softmax_pick_cpu's time (perf).
+WAFT_INLINE void load4_transposed(__global const store_t* xp, size_t ld, float16* t0, float16* t1,
+                                  float16* t2, float16* t3) {
+#define LOAD_TRANSPOSED(g)                                            \
+  const float4 a##g = loadv4(0, xp + (4 * g) * ld);                   \
+  const float4 b##g = loadv4(0, xp + (4 * g + 1) * ld);               \
+  const float4 c##g = loadv4(0, xp + (4 * g + 2) * ld);               \
+  const float4 d##g = loadv4(0, xp + (4 * g + 3) * ld);               \
+  const float4 abl##g = (float4)(a##g.s0, b##g.s0, a##g.s1, b##g.s1); \
+  const float4 abh##g = (float4)(a##g.s2, b##g.s2, a##g.s3, b##g.s3); \
+  const float4 cdl##g = (float4)(c##g.s0, d##g.s0, c##g.s1, d##g.s1); \
+  const float4 cdh##g = (float4)(c##g.s2, d##g.s2, c##g.s3, d##g.s3); \
+  const float4 t0##g = (float4)(abl##g.s01, cdl##g.s01);              \
+  const float4 t1##g = (float4)(abl##g.s23, cdl##g.s23);              \
+  const float4 t2##g = (float4)(abh##g.s01, cdh##g.s01);              \
+  const float4 t3##g = (float4)(abh##g.s23, cdh##g.s23);
+  LOAD_TRANSPOSED(0) LOAD_TRANSPOSED(1) LOAD_TRANSPOSED(2) LOAD_TRANSPOSED(3)
+#undef LOAD_TRANSPOSED
+  *t0 = (float16)(t00, t01, t02, t03);
+  *t1 = (float16)(t10, t11, t12, t13);
+  *t2 = (float16)(t20, t21, t22, t23);
+  *t3 = (float16)(t30, t31, t32, t33);
+}
+
 #define PICK_KEPT 8
 __kernel void softmax_pick_cpu(__global const store_t* x, int x_off, int x_ld, int n, int pick,
                                __global store_t* y, int y_off, int y_ld, int pixels) {
   PIXEL_BLOCK_HEAD(pick_pixel(xp, n, pick))
+  __global store_t* yp = y + (size_t)p0 * y_ld + y_off;
+  if (n <= 4 && x_ld >= 4) {
+    // Ranges of up to four channels (the uncertainty's two): the four channels from s, the
+    // range's start or, where that runs past the pixel, the pixel's last four, hold it (lanes
+    // d .. d + n). Maximum, sum and pick in the order of the loops below.
+    const int s = min(x_off, x_ld - 4), d = x_off - s;
+    float16 t[4];
+    load4_transposed(xp - d, x_ld, &t[0], &t[1], &t[2], &t[3]);
+    float16 m = t[d];
+    for (int k = 1; k < n; ++k) m = t[d + k] > m ? t[d + k] : m;
+    float16 sum = (float16)(0.0f), picked = (float16)(0.0f);
+    for (int k = 0; k < n; ++k) {
+      const float16 e = exp16_nonpos(t[d + k] - m);
+      sum += e;
+      if (k == pick) picked = e;
+    }
+    scatter16(picked / sum, yp, y_ld);
+    return;
+  }
   // The range's values are gathered once (kept for the second pass, up to PICK_KEPT of them).
   float16 kept[PICK_KEPT];
   float16 m = (float16)(-INFINITY);
@@ -156,14 +203,17 @@ __kernel void softmax_pick_cpu(__global const store_t* x, int x_off, int x_ld, i
     m = v > m ? v : m;  // one vmaxps, where fmax's NaN rule adds a compare and a blend (PoCL)
   }
   float16 s = (float16)(0.0f), picked = (float16)(0.0f);
-  for (int j = 0; j < n; ++j) {
-    const float16 e = exp16_nonpos((j < PICK_KEPT ? kept[j] : gather16(xp + j, x_ld)) - m);
-    s += e;
-    if (j == pick) picked = e;
+#define PICK_TERM(V)                       \
+  {                                        \
+    const float16 e = exp16_nonpos((V)-m); \
+    s += e;                                \
+    if (j == pick) picked = e;             \
   }
-  const float16 r = picked / s;
-  __global store_t* yp = y + (size_t)p0 * y_ld + y_off;
-  scatter16(r, yp, y_ld);
+  int j = 0;
+  for (; j < n && j < PICK_KEPT; ++j) PICK_TERM(kept[j])
+  for (; j < n; ++j) PICK_TERM(gather16(xp + j, x_ld))
+#undef PICK_TERM
+  scatter16(picked / s, yp, y_ld);
 }
 
 __kernel void soft_argmax(__global const store_t* x, int x_off, int x_ld, int n, float step,
@@ -187,47 +237,47 @@ __kernel void soft_argmax(__global const store_t* x, int x_off, int x_ld, int n,
 __kernel void soft_argmax_cpu(__global const store_t* x, int x_off, int x_ld, int n, float step,
                               __global store_t* y, int y_off, int y_ld, int pixels) {
   PIXEL_BLOCK_HEAD(soft_argmax_pixel(xp, n, step))
+  // The block two blocks ahead: its lines arrive while this block's exponentials are computed.
+  prefetch_bytes(xp + 2 * PICK_PIXELS * x_ld, PICK_PIXELS * x_ld * (int)sizeof(store_t));
   float16 kept[SOFT_ARGMAX_KEPT];
   float16 m = (float16)(-INFINITY);
   int j = 0;
   for (; j + 4 <= n && j + 4 <= SOFT_ARGMAX_KEPT; j += 4) {
-    // Group g: pixels 4g .. 4g + 3 (a, b, c, d); tk##g: bin j + k of the four.
-#define LOAD_TRANSPOSED(g)                                                  \
-  const float4 a##g = loadv4(0, xp + (size_t)(4 * g) * x_ld + j);           \
-  const float4 b##g = loadv4(0, xp + (size_t)(4 * g + 1) * x_ld + j);       \
-  const float4 c##g = loadv4(0, xp + (size_t)(4 * g + 2) * x_ld + j);       \
-  const float4 d##g = loadv4(0, xp + (size_t)(4 * g + 3) * x_ld + j);       \
-  const float4 abl##g = (float4)(a##g.s0, b##g.s0, a##g.s1, b##g.s1);       \
-  const float4 abh##g = (float4)(a##g.s2, b##g.s2, a##g.s3, b##g.s3);       \
-  const float4 cdl##g = (float4)(c##g.s0, d##g.s0, c##g.s1, d##g.s1);       \
-  const float4 cdh##g = (float4)(c##g.s2, d##g.s2, c##g.s3, d##g.s3);       \
-  const float4 t0##g = (float4)(abl##g.s01, cdl##g.s01);                    \
-  const float4 t1##g = (float4)(abl##g.s23, cdl##g.s23);                    \
-  const float4 t2##g = (float4)(abh##g.s01, cdh##g.s01);                    \
-  const float4 t3##g = (float4)(abh##g.s23, cdh##g.s23);
-    LOAD_TRANSPOSED(0) LOAD_TRANSPOSED(1) LOAD_TRANSPOSED(2) LOAD_TRANSPOSED(3)
-#undef LOAD_TRANSPOSED
-#define KEEP(k)                                                        \
-  {                                                                    \
-    const float16 v = (float16)(t##k##0, t##k##1, t##k##2, t##k##3); \
-    kept[j + k] = v;                                                   \
-    m = v > m ? v : m;                                                 \
+    float16 t[4];
+    load4_transposed(xp + j, x_ld, &t[0], &t[1], &t[2], &t[3]);
+    for (int k = 0; k < 4; ++k) {
+      kept[j + k] = t[k];
+      m = t[k] > m ? t[k] : m;
+    }
   }
-    KEEP(0) KEEP(1) KEEP(2) KEEP(3)
-#undef KEEP
+  if (j < n && n >= 4 && n <= SOFT_ARGMAX_KEPT) {
+    // The last n % 4 bins: the range's last four bins, transposed, of which lanes past j are
+    // new (41 bins: one), where gathering each bin cost more than the ten chunks before it.
+    float16 t[4];
+    load4_transposed(xp + n - 4, x_ld, &t[0], &t[1], &t[2], &t[3]);
+    for (int k = j - (n - 4); k < 4; ++k) {
+      kept[n - 4 + k] = t[k];
+      m = t[k] > m ? t[k] : m;
+    }
+    j = n;
   }
   for (; j < n; ++j) {
     const float16 v = gather16(xp + j, x_ld);
     if (j < SOFT_ARGMAX_KEPT) kept[j] = v;
     m = v > m ? v : m;
   }
+  // The kept bins, then any past them gathered again (two loops: a select between the two
+  // sources had LLVM issue the gather for every bin).
   float16 s = (float16)(0.0f), t = (float16)(0.0f);
-  for (j = 0; j < n; ++j) {
-    const float16 v = j < SOFT_ARGMAX_KEPT ? kept[j] : gather16(xp + j, x_ld);
-    const float16 e = exp16_nonpos(v - m);
-    s += e;
-    t = fma(e, (float16)((float)j), t);
+#define SOFT_ARGMAX_TERM(V)                 \
+  {                                         \
+    const float16 e = exp16_nonpos((V)-m);  \
+    s += e;                                 \
+    t = fma(e, (float16)((float)j), t);     \
   }
+  for (j = 0; j < n && j < SOFT_ARGMAX_KEPT; ++j) SOFT_ARGMAX_TERM(kept[j])
+  for (; j < n; ++j) SOFT_ARGMAX_TERM(gather16(xp + j, x_ld))
+#undef SOFT_ARGMAX_TERM
   const float16 r = t / s * step;
   __global store_t* yp = y + (size_t)p0 * y_ld + y_off;
   scatter16(r, yp, y_ld);

@@ -17,14 +17,23 @@
   __global const store_t *f, int N, int H, int W, int C, __global const store_t *disp, int d_off, \
       int d_ld, float sx, float sy, __global store_t *y, int y_off, int y_ld
 
+// floor(v) for |v| < 2^31 (here v lies in [-2, W + 1]): truncation, less one where that rounded
+// up, the same value as floor's. PoCL's floor was a branchy software routine, called with
+// warp_taps from every work-item (a 34x60x48 warp, in cache, took 160 cycles a pixel on the
+// Zen 5).
+WAFT_INLINE float floor_small(float v) {
+  const float t = (float)(int)v;
+  return t > v ? t - 1.f : t;
+}
+
 // The four taps of pixel p = (n, i, j): offsets (in pixels, inside image n) and weights, zero
-// when outside.
-inline void warp_taps(int p, int i, int j, int H, int W, __global const store_t* disp, int d_off,
-                      int d_ld, float sx, float sy, int4* idx, float4* wt) {
+// when outside. WAFT_INLINE: PoCL had left it a call.
+WAFT_INLINE void warp_taps(int p, int i, int j, int H, int W, __global const store_t* disp,
+                           int d_off, int d_ld, float sx, float sy, int4* idx, float4* wt) {
   const float xs =
       clamp(((float)j - load1(disp, (size_t)p * d_ld + d_off)) * sx - 0.5f, -2.f, (float)W + 1.f);
   const float ys = (float)i * sy - 0.5f;
-  const float fx = floor(xs), fy = floor(ys);
+  const float fx = floor_small(xs), fy = floor_small(ys);
   const float lx = xs - fx, ly = ys - fy;
   const int x0 = (int)fx, y0 = (int)fy, x1 = x0 + 1, y1 = y0 + 1;
   const float vx0 = (x0 >= 0 && x0 < W) ? 1.f : 0.f, vx1 = (x1 >= 0 && x1 < W) ? 1.f : 0.f;

@@ -60,6 +60,7 @@ TEST_CASE("convex_upsample: C in {1, 4, 41}, borders, both variants") {
       {1, 1, 1, 1, 2.f, 8.f, 100.f},    // every neighbour but the centre is padding
       {1, 5, 7, 1, 2.f, 8.f, 100.f},    // 2 * disp
       {2, 4, 3, 4, 1.f, 8.f, 3.f},      // info
+      {2, 5, 9, 4, 1.f, 8.f, 3.f},      // info: two full runs of 4 pixels a row, and a tail
       {2, 3, 17, 1, 2.f, 8.f, 100.f},   // 1 channel, 2 images, a row past one work-group
       {1, 6, 5, 41, 1.f, 8.f, 20.f},    // logits
       {1, 3, 9, 41, 1.f, 400.f, 20.f},  // mask logits up to +-100 after scaling

@@ -31,6 +31,13 @@ const Logits kRanges[] = {{"[-4,4]", -4.f, 4.f},
                           {"[60,100]", 60.f, 100.f},
                           {"[-130,-100]", -130.f, -100.f}};
 
+// The kernel style (the CPU kernels or the per-element ones) the graph's launchers choose.
+void use_style(Graph& g, KernelStyle st) {
+  Tuning tu = g.tuning();
+  tu.conv = st;
+  g.set_tuning(tu);
+}
+
 }  // namespace
 
 TEST_CASE("softmax: over all channels and over a channel range") {
@@ -88,9 +95,7 @@ TEST_CASE("softmax: soft-argmax over 41 bins and the uncertainty pick") {
     for (const Logits& lg : kRanges)
       for (Shape s : {Shape{1, 1, 1, bins}, Shape{2, 9, 7, bins}, Shape{1, 17, 31, bins}}) {
         Graph g(test::device(), test::graph_options());
-        Tuning tu = g.tuning();
-        tu.conv = st;
-        g.set_tuning(tu);
+        use_style(g, st);
         const TensorId x = g.input("x", s);
         const TensorId d = ops::soft_argmax(g, "disp", x, step);
         // The uncertainty: softmax over channels [0, 2) of a 4-channel info tensor, channel 0,
@@ -118,6 +123,70 @@ TEST_CASE("softmax: soft-argmax over 41 bins and the uncertainty pick") {
       }
 }
 
+TEST_CASE("softmax: picks and soft-argmaxes at every place in the pixel, both variants") {
+  // softmax_pick_cpu loads ranges of up to 4 channels as the 4 channels from the range's start,
+  // or the pixel's last 4 where that runs past it (x_ld >= 4), and gathers otherwise;
+  // soft_argmax_cpu reads its last n % 4 bins as the range's last 4. Ranges at the pixel's start,
+  // middle and end, 2-, 3- and 4-channel tensors, bin counts of every remainder; 37 pixels (two
+  // whole blocks of 16 and a cut one).
+  struct PickCase {
+    int channels, offset, count, pick;
+  };
+  const PickCase picks[] = {{4, 0, 2, 0}, {4, 0, 2, 1},   {4, 2, 2, 1},   {4, 1, 3, 2},
+                            {4, 0, 4, 3}, {41, 39, 2, 1}, {41, 38, 3, 0}, {6, 3, 3, 2},
+                            {2, 0, 2, 0}, {3, 1, 2, 1},   {5, 0, 1, 0}};
+  struct ArgmaxCase {
+    int channels, offset, bins;
+  };
+  const ArgmaxCase argmaxes[] = {{41, 0, 41}, {44, 3, 41}, {8, 0, 6}, {7, 0, 7},
+                                 {12, 1, 8},  {5, 0, 5},   {4, 1, 3}};
+  for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
+    for (const Logits& lg : kRanges) {
+      for (const PickCase& pc : picks) {
+        const Shape s{1, 1, 37, pc.channels};
+        Graph g(test::device(), test::graph_options());
+        use_style(g, st);
+        const TensorId x = g.input("x", s);
+        const TensorId u = ops::softmax_pick(g, "unc", x, {pc.offset, pc.count}, pc.pick);
+        g.mark_output(u);
+        const auto xv = test::random_vector(s.numel(), 67, lg.lo, lg.hi);
+        test::run_graph(g, {{x, xv}});
+        std::vector<float> ru(s.pixels());
+        for (size_t p = 0; p < s.pixels(); ++p)
+          ru[p] = float(softmax_ref(xv, p, s.c, pc.offset, pc.count)[pc.pick]);
+        test::check_close(
+            g.read(u), ru, 1e-6, 1e-5,
+            std::string("softmax pick ") + std::to_string(pc.pick) + " of [" +
+                std::to_string(pc.offset) + "," + std::to_string(pc.offset + pc.count) + ") of " +
+                std::to_string(pc.channels) + " " + style_name(st) + " logits " + lg.what);
+      }
+      for (const ArgmaxCase& ac : argmaxes) {
+        const Shape s{1, 1, 37, ac.channels};
+        Graph g(test::device(), test::graph_options());
+        use_style(g, st);
+        const TensorId x = g.input("x", s);
+        const TensorId d = g.tensor("d", Shape{s.n, s.h, s.w, 1});
+        ops::soft_argmax_into(g, "disp", x, {ac.offset, ac.bins}, 2.f, d, 0);
+        g.mark_output(d);
+        const auto xv = test::random_vector(s.numel(), 68, lg.lo, lg.hi);
+        test::run_graph(g, {{x, xv}});
+        std::vector<float> rd(s.pixels());
+        for (size_t p = 0; p < s.pixels(); ++p) {
+          const auto e = softmax_ref(xv, p, s.c, ac.offset, ac.bins);
+          double acc = 0;
+          for (int j = 0; j < ac.bins; ++j) acc += e[j] * j * 2.0;
+          rd[p] = float(acc);
+        }
+        // Results up to 2 (bins - 1): a few float roundings of the sums.
+        test::check_close(g.read(d), rd, 2e-5, 2e-6,
+                          std::string("soft-argmax over [") + std::to_string(ac.offset) + "," +
+                              std::to_string(ac.offset + ac.bins) + ") of " +
+                              std::to_string(ac.channels) + " " + style_name(st) + " logits " +
+                              lg.what);
+      }
+    }
+}
+
 TEST_CASE("softmax: soft-argmax over more bins than soft_argmax_cpu keeps between its passes") {
   // SOFT_ARGMAX_KEPT = 64 in kernels/softmax.cl: bins past it are gathered again in the second
   // pass. 80 bins over channels [3, 83) of 86; 35 pixels: two whole blocks of 16 and a cut one.
@@ -128,9 +197,7 @@ TEST_CASE("softmax: soft-argmax over more bins than soft_argmax_cpu keeps betwee
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
     for (const Logits& lg : kRanges) {
       Graph g(test::device(), test::graph_options());
-      Tuning tu = g.tuning();
-      tu.conv = st;
-      g.set_tuning(tu);
+      use_style(g, st);
       const TensorId x = g.input("x", s);
       // Into channel 1 of a 3-channel tensor: the results land ld = 3 apart, the other channels
       // keep their values.

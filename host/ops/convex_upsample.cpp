@@ -2,11 +2,14 @@
 
 #include <algorithm>
 
+#include "host/program_cache.hpp"
+
 namespace waft::ops {
 
 namespace {
 constexpr size_t kGroup = 64;      // fixed: PoCL compiles one work-group function per local size
-constexpr size_t kRowGroup = 16;   // convex_upsample_cpu: low-resolution pixels of a row a group
+constexpr size_t kRowGroup = 64;   // convex_upsample_cpu: runs of a row a group
+constexpr size_t kRun = 4;         // convex_upsample_cpu: low-resolution pixels a work-item
 constexpr int kMaskChannels = 36;  // 9 neighbours x 2 x 2 sub-pixels
 }  // namespace
 
@@ -84,7 +87,8 @@ void convex_upsample_shared(Graph& g, const std::string& name, TensorId mask, in
     node.family = "convex_upsample";
     node.kernel = cpu ? "convex_upsample_cpu" : "convex_upsample_gpu";
     if (cpu) {  // the channel counts as build options (kernels/convex_upsample.cl)
-      node.options = "-DCONVEX_C=" + std::to_string(args[which[0]].channels);
+      node.options = "-DCONVEX_C=" + std::to_string(args[which[0]].channels) +
+                     wide_loads_option(g.device().info()) + prefetch_option(g.device().info());
       if (which.size() == 2)
         node.options += " -DPAIR=1 -DCONVEX_C2=" + std::to_string(args[which[1]].channels);
     }
@@ -99,7 +103,7 @@ void convex_upsample_shared(Graph& g, const std::string& name, TensorId mask, in
       channels += a.channels;
     }
     if (cpu) {
-      row_launch(node, size_t(xs.w), size_t(xs.h), size_t(xs.n), kRowGroup);
+      row_launch(node, (size_t(xs.w) + kRun - 1) / kRun, size_t(xs.h), size_t(xs.n), kRowGroup);
     } else {
       node.global = {round_up(pixels * 4 * channels, kGroup)};
       node.local = {kGroup};

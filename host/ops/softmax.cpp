@@ -2,6 +2,8 @@
 
 #include <algorithm>
 
+#include "host/program_cache.hpp"
+
 namespace waft::ops {
 
 namespace {
@@ -34,6 +36,7 @@ void use_pixel_blocks(Graph& g, NodeDesc& node, const char* cpu_kernel, size_t p
   if (g.tuning().conv != KernelStyle::CPU) return;
   node.kernel = cpu_kernel;
   node.global = {round_up(size_t(ceil_div(int(pixels), kPickPixels)), kGroup)};
+  node.options = prefetch_option(g.device().info());
 }
 
 }  // namespace

@@ -67,8 +67,9 @@ std::string device_build_options(const DeviceInfo& d);
 std::string wide_loads_option(const DeviceInfo& d);
 // " -DWAFT_PREFETCH" on PoCL's CPU devices, "" elsewhere: prefetch_bytes (kernels/common.cl) as
 // prefetch instructions. Opted into per family, where it was measured to help (Zen 5,
-// interleaved rounds of waft-bench-ops memory --kernels-b: bench/RESULTS.md, twenty-fifth
-// session): the convex upsampling.
+// interleaved rounds of waft-bench-ops memory and gemm --kernels-b: bench/RESULTS.md,
+// twenty-fifth session): the convex upsampling, the CPU soft-argmax and the CPU GEMM (its
+// pixel-sized shapes). The Winograd input and the direct convolutions' did not move.
 std::string prefetch_option(const DeviceInfo& d);
 
 }  // namespace waft

@@ -203,6 +203,14 @@ __kernel void gemm_cpu(GEMM_CPU_ARGS) {
   __global const store_t* a = A + a_off;
 #define ROWPTR(i) __global const store_t* a##i = a + (size_t)min(r0 + i, M - 1) * lda;
   FOR_ROWS(ROWPTR)
+  // The next row block's rows of A, from the work-items of the first column panel: they stream
+  // A from memory (those of the later panels find it in cache: the row chunks). The pixel-sized
+  // GEMMs with one panel (N <= CN) read each row once, and the hardware prefetchers had left
+  // them waiting: 32768 x 48 x 144 1.49-1.74x, 130560 x 16 x 256 1.36x faster; the ViT shapes
+  // unchanged (Zen 5, bench/RESULTS.md, twenty-fifth session). Prefetching in every panel made
+  // those 2-18 % slower.
+  if (get_global_id(1) == 0 && r0 + RM < M)
+    prefetch_bytes(a + (size_t)(r0 + RM) * lda, RM * lda * (int)sizeof(store_t));
 #define DECL(i)                                                           \
   V0(float16 x##i = (float16)(0.0f);)                                     \
   V1(float16 y##i = (float16)(0.0f);) V2(float16 z##i = (float16)(0.0f);) \

@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "host/parallel.hpp"
+#include "host/program_cache.hpp"
 #include "host/tensor.hpp"
 
 namespace waft::ops {
@@ -318,7 +319,8 @@ void gemm_into(Graph& g, const std::string& name, TensorId x, int x_offset, cons
   } else {
     node.kernel = "gemm_cpu";
     const int rm = w.tile.rows, cn = 16 * w.tile.col_vectors;
-    node.options += " -DRM=" + std::to_string(rm) + " -DCB=" + std::to_string(w.tile.col_vectors);
+    node.options += " -DRM=" + std::to_string(rm) + " -DCB=" + std::to_string(w.tile.col_vectors) +
+                    prefetch_option(g.device().info());
     // Row blocks along dimension 0, which PoCL runs innermost (in a group and from one group
     // to the next, within a chunk of rows when there are chunks): consecutive work-items go down
     // the rows of the same few column panels, so a panel of B (K x CN: 73 KiB at K = 384) is reread

@@ -9,10 +9,10 @@
 // y_off of a [N, 2H, 2W, y_ld] tensor.
 //  - convex_upsample_cpu: a work-item per run of four low-resolution pixels of a row. The 4 x 36
 //    weights are computed once (max-subtracted softmaxes, the run's pixels and sub-pixels side by
-//    side in float16), then a single channel is blended for the four pixels at once, and wider
-//    channel chunks (float16, float4) pixel by pixel, each neighbour's loaded once and blended
-//    into the four outputs. With -DPAIR=1 the same weights also blend a second input into a
-//    second output.
+//    side in float16), then one channel (the disparity) and four (the info) are blended for the
+//    four pixels at once, other counts pixel by pixel in float16, float4 and single-channel
+//    chunks, each neighbour's loaded once and blended into the four outputs. With -DPAIR=1 the
+//    same weights also blend a second input into a second output.
 //  - convex_upsample_gpu: a work-item per output element, channel fastest; each recomputes its
 //    sub-pixel's nine-way softmax (the mask values are shared by neighbouring work-items and hit
 //    the cache).
@@ -25,8 +25,8 @@
 // One pixel of one target of convex_upsample_cpu: channels [x_off, x_off + C) of x around
 // low-resolution pixel (yy, xx) blended with its nine neighbours' normalised weights w0..w8 (the
 // four sub-pixels' lanes; 0 for neighbours outside the map), times mult, into channel y_off of
-// y. WAFT_INLINE: PoCL had left it a call, its vector arguments passed through the stack (the
-// 1-channel case 3.9 ms against 3.2 inline, Zen 3).
+// y. WAFT_INLINE: PoCL had left the per-pixel blend a call, its vector arguments passed through
+// the stack (the 1-channel case, then blended here, 3.9 ms against 3.2 inline, Zen 3).
 WAFT_INLINE void convex_blend_pixel(float4 w0, float4 w1, float4 w2, float4 w3, float4 w4,
                                     float4 w5, float4 w6, float4 w7, float4 w8, float mult, int n,
                                     int yy, int xx, int H, int W, __global const store_t* x,
@@ -122,6 +122,7 @@ WAFT_INLINE void convex_blend_pixel(float4 w0, float4 w1, float4 w2, float4 w3, 
 //    around the run (x0 - 1 .. x0 + 4, clamped to the map: their weight is 0 outside), each
 //    repeated over its pixel's four sub-pixels by one shuffle. Outputs row by row: lanes
 //    0,1,4,5,.. are the upper output row's eight values, in order (2 (x0 + j) + b).
+//  - Four channels (the info): below, four float16 outputs of two pixels' two sub-pixels each.
 //  - Other counts: pixel by pixel (convex_blend_pixel).
 WAFT_INLINE void convex_blend_run(float16 w0, float16 w1, float16 w2, float16 w3, float16 w4,
                                   float16 w5, float16 w6, float16 w7, float16 w8, float mult,
@@ -134,14 +135,14 @@ WAFT_INLINE void convex_blend_run(float16 w0, float16 w1, float16 w2, float16 w3
     // The run's columns x0 - 1 .. x0 + 4, clamped.
     const int q0 = max(x0 - 1, 0), q1 = x0, q2 = min(x0 + 1, W - 1), q3 = min(x0 + 2, W - 1),
               q4 = min(x0 + 3, W - 1), q5 = min(x0 + 4, W - 1);
-#define ROW6(r)                                                                       \
+#define ROW6(r)                                                                              \
   (float8)(load1(img, ((size_t)(r)*W + q0) * x_ld), load1(img, ((size_t)(r)*W + q1) * x_ld), \
            load1(img, ((size_t)(r)*W + q2) * x_ld), load1(img, ((size_t)(r)*W + q3) * x_ld), \
            load1(img, ((size_t)(r)*W + q4) * x_ld), load1(img, ((size_t)(r)*W + q5) * x_ld), \
            0.f, 0.f)
     const float8 ra = ROW6(ya), rm = ROW6(yy), rb = ROW6(yb);
 #undef ROW6
-#define SPREAD(v, kx)                                                                          \
+#define SPREAD(v, kx)                                                                           \
   shuffle((v), (uint16)(kx, kx, kx, kx, kx + 1, kx + 1, kx + 1, kx + 1, kx + 2, kx + 2, kx + 2, \
                         kx + 2, kx + 3, kx + 3, kx + 3, kx + 3))
     float16 o = w0 * SPREAD(ra, 0), o2 = w1 * SPREAD(ra, 1);
@@ -162,10 +163,10 @@ WAFT_INLINE void convex_blend_run(float16 w0, float16 w1, float16 w2, float16 w3
       storev8(up, 0, d0);
       storev8(dn, 0, d1);
     } else {
-#define PUT(i, lane)                                              \
-  if ((i) < 2 * valid) {                                          \
-    store1(d0, (size_t)(i)*y_ld, up.lane);                        \
-    store1(d1, (size_t)(i)*y_ld, dn.lane);                        \
+#define PUT(i, lane)                       \
+  if ((i) < 2 * valid) {                   \
+    store1(d0, (size_t)(i)*y_ld, up.lane); \
+    store1(d1, (size_t)(i)*y_ld, dn.lane); \
   }
       PUT(0, s0) PUT(1, s1) PUT(2, s2) PUT(3, s3) PUT(4, s4) PUT(5, s5) PUT(6, s6) PUT(7, s7)
 #undef PUT
@@ -184,13 +185,13 @@ WAFT_INLINE void convex_blend_run(float16 w0, float16 w1, float16 w2, float16 w3
     const int q0 = max(x0 - 1, 0), q1 = x0, q2 = min(x0 + 1, W - 1), q3 = min(x0 + 2, W - 1),
               q4 = min(x0 + 3, W - 1), q5 = min(x0 + 4, W - 1);
 #define COL4(r, q) loadv4(0, img + ((size_t)(r)*W + (q)) * x_ld)
-#define VALS(r, qa, qb) \
+#define VALS(r, qa, qb)                                                                        \
   shuffle2(COL4(r, qa), COL4(r, qb), (uint16)(0, 1, 2, 3, 0, 1, 2, 3, 4, 5, 6, 7, 4, 5, 6, 7))
     // nb<k>_<h>: neighbour k's values for pixels 2 h, 2 h + 1 (columns q<kx + 2 h> and
     // q<kx + 2 h + 1> of the row, kx = k % 3).
-#define VROW(ka, kb, kc, r)                                                        \
-  const float16 nb##ka##_0 = VALS(r, q0, q1), nb##ka##_1 = VALS(r, q2, q3);         \
-  const float16 nb##kb##_0 = VALS(r, q1, q2), nb##kb##_1 = VALS(r, q3, q4);         \
+#define VROW(ka, kb, kc, r)                                                 \
+  const float16 nb##ka##_0 = VALS(r, q0, q1), nb##ka##_1 = VALS(r, q2, q3); \
+  const float16 nb##kb##_0 = VALS(r, q1, q2), nb##kb##_1 = VALS(r, q3, q4); \
   const float16 nb##kc##_0 = VALS(r, q2, q3), nb##kc##_1 = VALS(r, q4, q5);
     VROW(0, 1, 2, ya) VROW(3, 4, 5, yy) VROW(6, 7, 8, yb)
 #undef VROW
@@ -198,22 +199,22 @@ WAFT_INLINE void convex_blend_run(float16 w0, float16 w1, float16 w2, float16 w3
 #undef COL4
     // Neighbour k's weights for output row a, pixels 2 h, 2 h + 1: lane (j, b, c) takes lane
     // 4 (2 h + j) + 2 a + b of w<k>.
-#define WSEL(w, a, h)                                                                    \
-  shuffle((w), (uint16)(8 * h + 2 * a, 8 * h + 2 * a, 8 * h + 2 * a, 8 * h + 2 * a,      \
-                        8 * h + 2 * a + 1, 8 * h + 2 * a + 1, 8 * h + 2 * a + 1,         \
-                        8 * h + 2 * a + 1, 8 * h + 4 + 2 * a, 8 * h + 4 + 2 * a,         \
-                        8 * h + 4 + 2 * a, 8 * h + 4 + 2 * a, 8 * h + 5 + 2 * a,         \
+#define WSEL(w, a, h)                                                               \
+  shuffle((w), (uint16)(8 * h + 2 * a, 8 * h + 2 * a, 8 * h + 2 * a, 8 * h + 2 * a, \
+                        8 * h + 2 * a + 1, 8 * h + 2 * a + 1, 8 * h + 2 * a + 1,    \
+                        8 * h + 2 * a + 1, 8 * h + 4 + 2 * a, 8 * h + 4 + 2 * a,    \
+                        8 * h + 4 + 2 * a, 8 * h + 4 + 2 * a, 8 * h + 5 + 2 * a,    \
                         8 * h + 5 + 2 * a, 8 * h + 5 + 2 * a, 8 * h + 5 + 2 * a))
     // The order of convex_blend_pixel's 4-channel blend: w0 v0, then FMAs over k = 1..8.
 #define TAPW(k, a, h, acc) fma(WSEL(w##k, a, h), nb##k##_##h, acc)
-#define BLEND4(a, h)                                                                            \
-  (mult *                                                                                       \
-   TAPW(8, a, h,                                                                                \
-        TAPW(7, a, h,                                                                           \
-             TAPW(6, a, h,                                                                      \
-                  TAPW(5, a, h,                                                                 \
-                       TAPW(4, a, h,                                                            \
-                            TAPW(3, a, h,                                                       \
+#define BLEND4(a, h)                                                                           \
+  (mult *                                                                                      \
+   TAPW(8, a, h,                                                                               \
+        TAPW(7, a, h,                                                                          \
+             TAPW(6, a, h,                                                                     \
+                  TAPW(5, a, h,                                                                \
+                       TAPW(4, a, h,                                                           \
+                            TAPW(3, a, h,                                                      \
                                  TAPW(2, a, h, TAPW(1, a, h, WSEL(w0, a, h) * nb0_##h)))))))))
     const float16 o00 = BLEND4(0, 0), o01 = BLEND4(0, 1), o10 = BLEND4(1, 0), o11 = BLEND4(1, 1);
 #undef BLEND4
@@ -228,8 +229,8 @@ WAFT_INLINE void convex_blend_run(float16 w0, float16 w1, float16 w2, float16 w3
       storev16(o11, 0, d1 + 16);
     } else {
       // Output pixel 2 (2 h + j) + b of each row, if pixel 2 h + j is in the row.
-#define PUT4(h, j, b, L)                                       \
-  if (2 * (h) + (j) < valid) {                                 \
+#define PUT4(h, j, b, L)                                                \
+  if (2 * (h) + (j) < valid) {                                          \
     storev4(o0##h.L, 0, d0 + (size_t)(4 * (h) + 2 * (j) + (b)) * y_ld); \
     storev4(o1##h.L, 0, d1 + (size_t)(4 * (h) + 2 * (j) + (b)) * y_ld); \
   }
@@ -239,9 +240,9 @@ WAFT_INLINE void convex_blend_run(float16 w0, float16 w1, float16 w2, float16 w3
     }
     return;
   }
-#define PIXEL(j, L)                                                                         \
-  if ((j) < valid)                                                                          \
-    convex_blend_pixel(w0.L, w1.L, w2.L, w3.L, w4.L, w5.L, w6.L, w7.L, w8.L, mult, n, yy,     \
+#define PIXEL(j, L)                                                                       \
+  if ((j) < valid)                                                                        \
+    convex_blend_pixel(w0.L, w1.L, w2.L, w3.L, w4.L, w5.L, w6.L, w7.L, w8.L, mult, n, yy, \
                        x0 + (j), H, W, x, x_off, x_ld, C, y, y_off, y_ld);
   PIXEL(0, s0123) PIXEL(1, s4567) PIXEL(2, s89ab) PIXEL(3, scdef)
 #undef PIXEL
@@ -272,13 +273,13 @@ WAFT_INLINE void convex_blend_run(float16 w0, float16 w1, float16 w2, float16 w3
 #ifndef CONVEX_C2
 #define CONVEX_C2 C2
 #endif
-// A work-item per run of four low-resolution pixels of a row (CONVEX_RUN, the launcher's
-// divisor), so that every vector holds the four pixels' four sub-pixels (lane 4 j + s): the
+// A work-item per run of four low-resolution pixels of a row (the launcher's kRun), so that every
+// vector holds the four pixels' four sub-pixels (lane 4 j + s): the
 // nine-way softmaxes run as nine full float16 exponentials and elementwise maxima and sums over
 // the neighbours, where a work-item per pixel held its 36 logits as two float16 and a float4
 // (horizontal folds for the maxima and sums, a float4 exponential, scalar addressing for every
 // pixel): Zen 5, `waft-bench-ops memory`, see bench/RESULTS.md (twenty-fifth session). Pixels
-// of the run past the row's end read the row's last pixel's mask and store nothing.
+// of the run past the row's end read the run's first pixel's mask and store nothing.
 __kernel void convex_upsample_cpu(CONVEX_ARGS CONVEX_PAIR_ARGS) {
   // Grid (run, row, image): no divisions of a flat index.
   const int x0 = 4 * get_global_id(0), yy = get_global_id(1), n = get_global_id(2);
@@ -295,8 +296,8 @@ __kernel void convex_upsample_cpu(CONVEX_ARGS CONVEX_PAIR_ARGS) {
 
   // Mask channel 4k + s holds neighbour k, sub-pixel s = 2a + b: neighbour k's logits for the
   // run are four float4 loads.
-#define LOGITS(k)                                                                    \
-  const float16 l##k = scale * (float16)(loadv4(0, m0 + 4 * k), loadv4(0, m1 + 4 * k), \
+#define LOGITS(k)                                                                       \
+  const float16 l##k = scale * (float16)(loadv4(0, m0 + 4 * k), loadv4(0, m1 + 4 * k),  \
                                          loadv4(0, m2 + 4 * k), loadv4(0, m3 + 4 * k));
   LOGITS(0) LOGITS(1) LOGITS(2) LOGITS(3) LOGITS(4) LOGITS(5) LOGITS(6) LOGITS(7) LOGITS(8)
 #undef LOGITS

@@ -206,9 +206,9 @@ __kernel void gemm_cpu(GEMM_CPU_ARGS) {
   // The next row block's rows of A, from the work-items of the first column panel: they stream
   // A from memory (those of the later panels find it in cache: the row chunks). The pixel-sized
   // GEMMs with one panel (N <= CN) read each row once, and the hardware prefetchers had left
-  // them waiting: 32768 x 48 x 144 1.49-1.74x, 130560 x 16 x 256 1.36x faster; the ViT shapes
-  // unchanged (Zen 5, bench/RESULTS.md, twenty-fifth session). Prefetching in every panel made
-  // those 2-18 % slower.
+  // them waiting: the network's 1.05-1.54x faster (32640 x 48 x 144 + GELU 1.44x, 130560 x 16 x
+  // 256 1.48x), the ViT shapes unchanged (Zen 5, bench/RESULTS.md, twenty-fifth session).
+  // Prefetching in every panel made those 2-18 % slower.
   if (get_global_id(1) == 0 && r0 + RM < M)
     prefetch_bytes(a + (size_t)(r0 + RM) * lda, RM * lda * (int)sizeof(store_t));
 #define DECL(i)                                                           \

@@ -93,8 +93,9 @@ __kernel void softmax_pick(__global const store_t* x, int x_off, int x_ld, int n
 }
 
 // softmax_pick_cpu: the same contract as softmax_pick for CPU drivers, 16 pixels a work-item
-// vectorised across the pixels (channel j of the 16 pixels gathered into one float16), for the
-// short ranges it serves (the uncertainty: 2 channels). Per pixel, a 2-channel range was all
+// vectorised across the pixels (channel j of the 16 pixels in one float16: transposed float4
+// loads for ranges of up to 4 channels in pixels of 4 or more, else gathered), for the short
+// ranges it serves (the uncertainty: 2 channels). Per pixel, a 2-channel range was all
 // scalar tails and reductions of empty vectors: 1.1 GB/s on a Zen 3 (waft-bench-ops memory).
 // The last, partial block takes softmax_pick's per-pixel path.
 #define PICK_PIXELS 16

@@ -17,10 +17,11 @@
   __global const store_t *f, int N, int H, int W, int C, __global const store_t *disp, int d_off, \
       int d_ld, float sx, float sy, __global store_t *y, int y_off, int y_ld
 
-// floor(v) for |v| < 2^31 (here v lies in [-2, W + 1]): truncation, less one where that rounded
-// up, the same value as floor's. PoCL's floor was a branchy software routine, called with
-// warp_taps from every work-item (a 34x60x48 warp, in cache, took 160 cycles a pixel on the
-// Zen 5).
+// floor(v) for |v| < 2^31 (here x_s in [-2, W + 1] and y_s in [-0.5, H - 0.5]): truncation,
+// less one where that rounded up, the same value as floor's. PoCL's floor was a branchy software
+// routine, called with warp_taps from every work-item (a 34x60x48 warp, in cache, took 160
+// cycles a pixel on the Zen 5). Both variants take it: a GPU's floor is one instruction, this
+// three, in a kernel bound by its memory traffic.
 WAFT_INLINE float floor_small(float v) {
   const float t = (float)(int)v;
   return t > v ? t - 1.f : t;

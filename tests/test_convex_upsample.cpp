@@ -121,6 +121,31 @@ TEST_CASE("convex_upsample: channel ranges of fused tensors, into a channel offs
   }
 }
 
+TEST_CASE("convex_upsample: one channel of a fused tensor into a strided output, short rows") {
+  // convex_upsample_cpu's 1-channel blend across a run of four pixels with x_ld > 1, a channel
+  // offset and an output of 3 channels (the per-output stores), at widths of whole runs, runs
+  // and a tail of 1 or 2, and one row.
+  for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
+    for (const auto& [H, W] : {std::array<int, 2>{1, 9}, {3, 6}, {2, 8}, {4, 2}}) {
+      Graph g(test::device(), test::graph_options());
+      set_style(g, st);
+      const int N = 2;
+      const TensorId x = g.input("x", Shape{N, H, W, 5});
+      const TensorId m = g.input("mask", Shape{N, H, W, 36});
+      const TensorId out = g.input("out", Shape{N, 2 * H, 2 * W, 3});
+      g.mark_output(out);
+      ops::convex_upsample_into(g, "up", x, {2, 1}, m, 0, out, 1, {0.25f, 2.f});
+      const auto xv = test::random_vector(size_t(N) * H * W * 5, 76, 0.f, 100.f);
+      const auto mv = test::random_vector(size_t(N) * H * W * 36, 77, -8.f, 8.f);
+      auto ref = test::random_vector(size_t(N) * 4 * H * W * 3, 78);
+      test::run_graph(g, {{x, xv}, {m, mv}, {out, ref}});
+      convex_ref(xv, 2, 5, 1, mv, 0, 36, N, H, W, 0.25, 2.0, ref, 1, 3);
+      test::check_close(g.read(out), ref, 2e-4, 1e-6,
+                        std::string("convex_upsample 1 channel strided ") + style_name(st) + " " +
+                            std::to_string(H) + "x" + std::to_string(W));
+    }
+}
+
 TEST_CASE(
     "convex_upsample_shared: two targets with one mask (the iterations' disparity and info)") {
   // Target 0: 1 channel times 2 into its own tensor; target 1: channels [1, 5) of a 6-channel

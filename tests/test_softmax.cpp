@@ -127,8 +127,9 @@ TEST_CASE("softmax: picks and soft-argmaxes at every place in the pixel, both va
   // softmax_pick_cpu loads ranges of up to 4 channels as the 4 channels from the range's start,
   // or the pixel's last 4 where that runs past it (x_ld >= 4), and gathers otherwise;
   // soft_argmax_cpu reads its last n % 4 bins as the range's last 4. Ranges at the pixel's start,
-  // middle and end, 2-, 3- and 4-channel tensors, bin counts of every remainder; 37 pixels (two
-  // whole blocks of 16 and a cut one).
+  // middle and end of pixels of 2 to 41 channels, ranges of 1 to 4 channels, bin counts of every
+  // remainder; 37 pixels (two whole blocks of 16 and a cut one) and 32 (whole blocks only, the
+  // last of them reading the buffer's last pixel: for Oclgrind's bounds checks).
   struct PickCase {
     int channels, offset, count, pick;
   };
@@ -141,50 +142,52 @@ TEST_CASE("softmax: picks and soft-argmaxes at every place in the pixel, both va
   const ArgmaxCase argmaxes[] = {{41, 0, 41}, {44, 3, 41}, {8, 0, 6}, {7, 0, 7},
                                  {12, 1, 8},  {5, 0, 5},   {4, 1, 3}};
   for (KernelStyle st : {KernelStyle::CPU, KernelStyle::Tiled})
-    for (const Logits& lg : kRanges) {
-      for (const PickCase& pc : picks) {
-        const Shape s{1, 1, 37, pc.channels};
-        Graph g(test::device(), test::graph_options());
-        use_style(g, st);
-        const TensorId x = g.input("x", s);
-        const TensorId u = ops::softmax_pick(g, "unc", x, {pc.offset, pc.count}, pc.pick);
-        g.mark_output(u);
-        const auto xv = test::random_vector(s.numel(), 67, lg.lo, lg.hi);
-        test::run_graph(g, {{x, xv}});
-        std::vector<float> ru(s.pixels());
-        for (size_t p = 0; p < s.pixels(); ++p)
-          ru[p] = float(softmax_ref(xv, p, s.c, pc.offset, pc.count)[pc.pick]);
-        test::check_close(
-            g.read(u), ru, 1e-6, 1e-5,
-            std::string("softmax pick ") + std::to_string(pc.pick) + " of [" +
-                std::to_string(pc.offset) + "," + std::to_string(pc.offset + pc.count) + ") of " +
-                std::to_string(pc.channels) + " " + style_name(st) + " logits " + lg.what);
-      }
-      for (const ArgmaxCase& ac : argmaxes) {
-        const Shape s{1, 1, 37, ac.channels};
-        Graph g(test::device(), test::graph_options());
-        use_style(g, st);
-        const TensorId x = g.input("x", s);
-        const TensorId d = g.tensor("d", Shape{s.n, s.h, s.w, 1});
-        ops::soft_argmax_into(g, "disp", x, {ac.offset, ac.bins}, 2.f, d, 0);
-        g.mark_output(d);
-        const auto xv = test::random_vector(s.numel(), 68, lg.lo, lg.hi);
-        test::run_graph(g, {{x, xv}});
-        std::vector<float> rd(s.pixels());
-        for (size_t p = 0; p < s.pixels(); ++p) {
-          const auto e = softmax_ref(xv, p, s.c, ac.offset, ac.bins);
-          double acc = 0;
-          for (int j = 0; j < ac.bins; ++j) acc += e[j] * j * 2.0;
-          rd[p] = float(acc);
+    for (const Logits& lg : kRanges)
+      for (int pixels : {37, 32}) {
+        for (const PickCase& pc : picks) {
+          const Shape s{1, 1, pixels, pc.channels};
+          Graph g(test::device(), test::graph_options());
+          use_style(g, st);
+          const TensorId x = g.input("x", s);
+          const TensorId u = ops::softmax_pick(g, "unc", x, {pc.offset, pc.count}, pc.pick);
+          g.mark_output(u);
+          const auto xv = test::random_vector(s.numel(), 67, lg.lo, lg.hi);
+          test::run_graph(g, {{x, xv}});
+          std::vector<float> ru(s.pixels());
+          for (size_t p = 0; p < s.pixels(); ++p)
+            ru[p] = float(softmax_ref(xv, p, s.c, pc.offset, pc.count)[pc.pick]);
+          test::check_close(g.read(u), ru, 1e-6, 1e-5,
+                            std::string("softmax pick ") + std::to_string(pc.pick) + " of [" +
+                                std::to_string(pc.offset) + "," +
+                                std::to_string(pc.offset + pc.count) + ") of " +
+                                std::to_string(pc.channels) + " " + style_name(st) + " logits " +
+                                lg.what + ", " + std::to_string(pixels) + " pixels");
         }
-        // Results up to 2 (bins - 1): a few float roundings of the sums.
-        test::check_close(g.read(d), rd, 2e-5, 2e-6,
-                          std::string("soft-argmax over [") + std::to_string(ac.offset) + "," +
-                              std::to_string(ac.offset + ac.bins) + ") of " +
-                              std::to_string(ac.channels) + " " + style_name(st) + " logits " +
-                              lg.what);
+        for (const ArgmaxCase& ac : argmaxes) {
+          const Shape s{1, 1, pixels, ac.channels};
+          Graph g(test::device(), test::graph_options());
+          use_style(g, st);
+          const TensorId x = g.input("x", s);
+          const TensorId d = g.tensor("d", Shape{s.n, s.h, s.w, 1});
+          ops::soft_argmax_into(g, "disp", x, {ac.offset, ac.bins}, 2.f, d, 0);
+          g.mark_output(d);
+          const auto xv = test::random_vector(s.numel(), 68, lg.lo, lg.hi);
+          test::run_graph(g, {{x, xv}});
+          std::vector<float> rd(s.pixels());
+          for (size_t p = 0; p < s.pixels(); ++p) {
+            const auto e = softmax_ref(xv, p, s.c, ac.offset, ac.bins);
+            double acc = 0;
+            for (int j = 0; j < ac.bins; ++j) acc += e[j] * j * 2.0;
+            rd[p] = float(acc);
+          }
+          // Results up to 2 (bins - 1): a few float roundings of the sums.
+          test::check_close(g.read(d), rd, 2e-5, 2e-6,
+                            std::string("soft-argmax over [") + std::to_string(ac.offset) + "," +
+                                std::to_string(ac.offset + ac.bins) + ") of " +
+                                std::to_string(ac.channels) + " " + style_name(st) + " logits " +
+                                lg.what + ", " + std::to_string(pixels) + " pixels");
+        }
       }
-    }
 }
 
 TEST_CASE("softmax: soft-argmax over more bins than soft_argmax_cpu keeps between its passes") {

@@ -86,9 +86,9 @@ void convex_upsample_shared(Graph& g, const std::string& name, TensorId mask, in
     node.name = node_name;
     node.family = "convex_upsample";
     node.kernel = cpu ? "convex_upsample_cpu" : "convex_upsample_gpu";
-    if (cpu) {  // the channel counts as build options (kernels/convex_upsample.cl)
+    if (cpu) {  // the channel counts as build options (kernels/convex_upsample.cl), the prefetch
       node.options = "-DCONVEX_C=" + std::to_string(args[which[0]].channels) +
-                     wide_loads_option(g.device().info()) + prefetch_option(g.device().info());
+                     prefetch_option(g.device().info());
       if (which.size() == 2)
         node.options += " -DPAIR=1 -DCONVEX_C2=" + std::to_string(args[which[1]].channels);
     }

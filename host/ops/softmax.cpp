@@ -28,6 +28,8 @@ NodeDesc reduction_node(Graph& g, const std::string& name, const char* op, const
   node.kernel = kernel;
   node.global = {round_up(xs.pixels(), kGroup)};
   node.local = {kGroup};
+  // On every kernel of the family, so that they share one program (soft_argmax_cpu prefetches).
+  node.options = prefetch_option(g.device().info());
   return node;
 }
 
@@ -36,7 +38,6 @@ void use_pixel_blocks(Graph& g, NodeDesc& node, const char* cpu_kernel, size_t p
   if (g.tuning().conv != KernelStyle::CPU) return;
   node.kernel = cpu_kernel;
   node.global = {round_up(size_t(ceil_div(int(pixels), kPickPixels)), kGroup)};
-  node.options = prefetch_option(g.device().info());
 }
 
 }  // namespace

@@ -48,6 +48,11 @@ std::string build_log(const cl::Program& p, const cl::Device& d) {
   }
 }
 
+// The option on PoCL's CPU devices, "" elsewhere.
+std::string on_pocl_cpu(const DeviceInfo& d, const char* option) {
+  return d.is_pocl() && d.device_class == DeviceClass::CPU ? option : "";
+}
+
 }  // namespace
 
 std::string base_build_options() {
@@ -62,15 +67,15 @@ std::string device_build_options(const DeviceInfo& d) {
   // ("loop not unrolled"; the hint gained 12 % on Zen 3, and the rolled loop kept on Zen 5
   // measured 3-7 % faster than one unrolled by hand, bench/RESULTS.md 2026-12-24). -w on PoCL;
   // kernel warnings still show on every other driver (GPUs, Oclgrind).
-  return d.is_pocl() && d.device_class == DeviceClass::CPU ? "-w" : "";
+  return on_pocl_cpu(d, "-w");
 }
 
 std::string wide_loads_option(const DeviceInfo& d) {
-  return d.is_pocl() && d.device_class == DeviceClass::CPU ? " -DWAFT_WIDE_LOADS" : "";
+  return on_pocl_cpu(d, " -DWAFT_WIDE_LOADS");
 }
 
 std::string prefetch_option(const DeviceInfo& d) {
-  return d.is_pocl() && d.device_class == DeviceClass::CPU ? " -DWAFT_PREFETCH" : "";
+  return on_pocl_cpu(d, " -DWAFT_PREFETCH");
 }
 
 std::string ProgramCache::default_dir() {

@@ -129,12 +129,15 @@ WAFT_INLINE void convex_blend_run(float16 w0, float16 w1, float16 w2, float16 w3
                                   int n, int yy, int x0, int valid, int H, int W,
                                   __global const store_t* x, int x_off, int x_ld, int C,
                                   __global store_t* y, int y_off, int y_ld) {
+  // The run's neighbour rows and columns x0 - 1 .. x0 + 4, clamped to the map (their weights are
+  // 0 outside), and its two output rows, for both vector paths below.
+  __global const store_t* img = x + (size_t)n * H * W * x_ld + x_off;
+  const int ya = max(yy - 1, 0), yb = min(yy + 1, H - 1);
+  const int q0 = max(x0 - 1, 0), q1 = x0, q2 = min(x0 + 1, W - 1), q3 = min(x0 + 2, W - 1),
+            q4 = min(x0 + 3, W - 1), q5 = min(x0 + 4, W - 1);
+  __global store_t* d0 = y + (((size_t)n * 2 * H + 2 * yy) * 2 * W + 2 * x0) * y_ld + y_off;
+  __global store_t* d1 = d0 + (size_t)2 * W * y_ld;
   if (C == 1) {
-    __global const store_t* img = x + (size_t)n * H * W * x_ld + x_off;
-    const int ya = max(yy - 1, 0), yb = min(yy + 1, H - 1);
-    // The run's columns x0 - 1 .. x0 + 4, clamped.
-    const int q0 = max(x0 - 1, 0), q1 = x0, q2 = min(x0 + 1, W - 1), q3 = min(x0 + 2, W - 1),
-              q4 = min(x0 + 3, W - 1), q5 = min(x0 + 4, W - 1);
 #define ROW6(r)                                                                              \
   (float8)(load1(img, ((size_t)(r)*W + q0) * x_ld), load1(img, ((size_t)(r)*W + q1) * x_ld), \
            load1(img, ((size_t)(r)*W + q2) * x_ld), load1(img, ((size_t)(r)*W + q3) * x_ld), \
@@ -157,8 +160,6 @@ WAFT_INLINE void convex_blend_run(float16 w0, float16 w1, float16 w2, float16 w3
     o = (o + o2) * mult;
     const float8 up = shuffle(o, (uint8)(0, 1, 4, 5, 8, 9, 12, 13));
     const float8 dn = shuffle(o, (uint8)(2, 3, 6, 7, 10, 11, 14, 15));
-    __global store_t* d0 = y + (((size_t)n * 2 * H + 2 * yy) * 2 * W + 2 * x0) * y_ld + y_off;
-    __global store_t* d1 = d0 + (size_t)2 * W * y_ld;
     if (valid == 4 && y_ld == 1) {
       storev8(up, 0, d0);
       storev8(dn, 0, d1);
@@ -180,10 +181,6 @@ WAFT_INLINE void convex_blend_run(float16 w0, float16 w1, float16 w2, float16 w3
     // 2 h and 2 h + 1 repeated over b, times its weights for sub-pixel 2 a + b repeated over c
     // (one shuffle each). Pixel by pixel this was 60-odd instructions a pixel, most of them
     // building each neighbour's weight vector.
-    __global const store_t* img = x + (size_t)n * H * W * x_ld + x_off;
-    const int ya = max(yy - 1, 0), yb = min(yy + 1, H - 1);
-    const int q0 = max(x0 - 1, 0), q1 = x0, q2 = min(x0 + 1, W - 1), q3 = min(x0 + 2, W - 1),
-              q4 = min(x0 + 3, W - 1), q5 = min(x0 + 4, W - 1);
 #define COL4(r, q) loadv4(0, img + ((size_t)(r)*W + (q)) * x_ld)
 #define VALS(r, qa, qb)                                                                        \
   shuffle2(COL4(r, qa), COL4(r, qb), (uint16)(0, 1, 2, 3, 0, 1, 2, 3, 4, 5, 6, 7, 4, 5, 6, 7))
@@ -220,8 +217,6 @@ WAFT_INLINE void convex_blend_run(float16 w0, float16 w1, float16 w2, float16 w3
 #undef BLEND4
 #undef TAPW
 #undef WSEL
-    __global store_t* d0 = y + (((size_t)n * 2 * H + 2 * yy) * 2 * W + 2 * x0) * y_ld + y_off;
-    __global store_t* d1 = d0 + (size_t)2 * W * y_ld;
     if (valid == 4 && y_ld == 4) {
       storev16(o00, 0, d0);
       storev16(o01, 0, d0 + 16);

@@ -42,7 +42,8 @@ struct DeviceDescription {
   size_t max_work_group_size = 0;
   bool fp16 = false, subgroups = false;
   std::string kernel_styles;  // the kernel variants the engine picks for it
-  // PoCL's CPU device only: whether its worker threads are pinned, one to each CPU, and why (else empty).
+  // PoCL's CPU device only: whether its worker threads are pinned, one to each CPU, and why
+  // (else empty).
   std::string worker_threads;
   // Kernel choices measured on this device and stored (WAFT_TUNE, `waft-stereo tune`), one line
   // each, e.g. "gemm n=1152 k=384: 6x64 (7.2 ms; heuristic 8x32 7.7 ms)"; and their file.

@@ -90,7 +90,8 @@ class Device:
     fp16: bool
     subgroups: bool
     kernel_styles: str  #: the kernel variants the engine picks for it
-    #: PoCL's CPU device only: whether its worker threads are pinned, one to each CPU, and why ("" otherwise)
+    #: PoCL's CPU device only: whether its worker threads are pinned, one to each CPU, and why
+    #: ("" otherwise)
     worker_threads: str
 
     @classmethod

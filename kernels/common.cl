@@ -111,6 +111,21 @@ typedef float16 waft_float16u __attribute__((aligned(4)));
 #else
 #define prefetch_bytes(p, n) ((void)0)
 #endif
+// prefetch_l2_bytes(p, n): the same into L2 only (prefetcht1), for reads far enough ahead
+// that they would push the data in use out of L1. prefetch_write_bytes(p, n): for lines about
+// to be written (prefetchw: each line comes in owned, so the stores into it need not wait for
+// it to be read first).
+#ifdef WAFT_PREFETCH
+#define prefetch_l2_bytes(p, n)                                                  \
+  for (int waft_pf = 0; waft_pf < (n); waft_pf += 64)                            \
+  __builtin_prefetch((const __global char*)(p) + waft_pf, 0, 2)
+#define prefetch_write_bytes(p, n)                                               \
+  for (int waft_pf = 0; waft_pf < (n); waft_pf += 64)                            \
+  __builtin_prefetch((const __global char*)(p) + waft_pf, 1)
+#else
+#define prefetch_l2_bytes(p, n) ((void)0)
+#define prefetch_write_bytes(p, n) ((void)0)
+#endif
 
 // Horizontal reductions of a float16 / float4 (the softmaxes, LayerNorm, the CPU attention).
 inline float hsum16(float16 v) {

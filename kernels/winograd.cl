@@ -26,6 +26,12 @@
 // transform-domain tensors never go to memory. The scratch is __local memory with work-groups of
 // one work-item: PoCL gives each worker thread its own (ordinary, cached) local buffer and no
 // barriers are needed.
+// On PoCL's CPU devices (-DWAFT_PREFETCH, kernels/common.cl) each tile asks for the next tile's
+// new input pixels (into L2: into L1 they pushed the scratch out at 384 channels) and for its
+// output lines (owned, and the residual's): both transforms had waited on memory. 136 x 240 x
+// 48 with a residual 1.10-1.29x faster alone, the network's Winograd family 5 % (272x480) and
+// 16 % (544x960) of its time (Zen 5, bench/RESULTS.md, twenty-sixth session). U's next slice
+// asked for too made it 1-18 % slower.
 // The epilogue comes with the flags `epi` (built with -DEPI_RUNTIME; kernels/common.cl): bias,
 // residual, activation. The run group rg is an argument too (not a build option, which made a
 // program per layer: 12 of the network's 40 were Winograd ones).
@@ -251,6 +257,14 @@ __kernel void winograd_cpu(int N, int H, int W, int Cin, int Cout, int tiles_x, 
       __local float* vs = vs0 + g * v_floats;
       for (int r = 0; r < RM; ++r) {
         const int ix0 = (run * RM + r) * WM - 1;
+        // The next tile's input pixels that this one does not read (WM columns of ALPHA rows).
+        const int next_px = min(WM, W - (ix0 + ALPHA));
+        for (int i = 0; i < ALPHA && next_px > 0; ++i) {
+          const int iy = iy0 + i;
+          if (iy >= 0 && iy < H)
+            prefetch_l2_bytes(X + x_off + ((size_t)(n * H + iy) * W + ix0 + ALPHA) * ldx,
+                              next_px * ldx * (int)sizeof(store_t));
+        }
         for (int c = 0; c < C16; c += 16) {
           const int nc = Cin - c;
           float16 tmp[A2];  // rows transformed
@@ -356,6 +370,17 @@ __kernel void winograd_cpu(int N, int H, int W, int Cin, int Cout, int tiles_x, 
           const int tx = run * RM + r;
           if (tx >= tiles_x) break;
           const int ox0 = tx * WM;
+          // The next tile's outputs in this channel block (and their residual).
+          const int next_px = min(WM, W - (ox0 + WM));
+          for (int i = 0; i < WM && next_px > 0 && ty * WM + i < H; ++i) {
+            const size_t pix = (size_t)(n * H + ty * WM + i) * W + ox0 + WM;
+            for (int j = 0; j < next_px; ++j) {
+              prefetch_write_bytes(Y + y_off + (pix + j) * ldy + cb * CN,
+                                   CN * (int)sizeof(store_t));
+              if (EPI_RES(epi))
+                prefetch_bytes(R + r_off + (pix + j) * ldr + cb * CN, CN * (int)sizeof(store_t));
+            }
+          }
           for (int v = 0; v < NV; ++v) {
             const int c = cb * CN + v * 16;
             if (c >= Cout) break;

@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "host/parallel.hpp"
+#include "host/program_cache.hpp"
 
 namespace waft::ops {
 
@@ -230,8 +231,11 @@ void winograd_conv3x3_into(Graph& g, const std::string& name, TensorId x, int x_
   node.name = name;
   node.family = "winograd";
   node.kernel = "winograd_cpu";
+  // The prefetch option (PoCL's CPU devices): each tile asks for the next one's input and output
+  // lines (kernels/winograd.cl).
   node.options = epilogue_options(act_bit(e.act)) + " -DNV=" + std::to_string(nv) +
-                 " -DRM=" + std::to_string(rm) + " -DWM=" + std::to_string(m);
+                 " -DRM=" + std::to_string(rm) + " -DWM=" + std::to_string(m) +
+                 prefetch_option(g.device().info());
   const TensorId dummy = x;  // a valid buffer for operands the variant never reads
   const bool in_place = e.residual == out;
   const int epi = epilogue_flags(w.bias != kNoTensor, false, e.residual != kNoTensor, e.act);

@@ -65,11 +65,13 @@ std::string device_build_options(const DeviceInfo& d);
 // copy of the same map). The CPU GEMM ran 5-15 % slower with it (2040x1536x384); the
 // convolutions, Winograd, the add, the SiLU and the layout copies did not move.
 std::string wide_loads_option(const DeviceInfo& d);
-// " -DWAFT_PREFETCH" on PoCL's CPU devices, "" elsewhere: prefetch_bytes (kernels/common.cl) as
-// prefetch instructions. Opted into per family, where it was measured to help (Zen 5,
-// interleaved rounds of waft-bench-ops memory and gemm --kernels-b: bench/RESULTS.md,
-// twenty-fifth session): the convex upsampling, the CPU soft-argmax and the CPU GEMM (its
-// pixel-sized shapes). The Winograd input and the direct convolutions' did not move.
+// " -DWAFT_PREFETCH" on PoCL's CPU devices, "" elsewhere: prefetch_bytes, prefetch_l2_bytes and
+// prefetch_write_bytes (kernels/common.cl) as prefetch instructions. Opted into per family,
+// where it was measured to help (Zen 5, interleaved rounds of waft-bench-ops memory, gemm and
+// conv3x3 --kernels-b: bench/RESULTS.md, twenty-fifth and twenty-sixth sessions): the convex
+// upsampling, the CPU soft-argmax, the CPU GEMM (its pixel-sized shapes) and the Winograd kernel
+// (each tile's next input into L2 and its next outputs owned; the next group's rows asked for at
+// the group's start had not moved). The direct convolutions' input did not move.
 std::string prefetch_option(const DeviceInfo& d);
 
 }  // namespace waft

@@ -103,26 +103,22 @@ typedef float16 waft_float16u __attribute__((aligned(4)));
 // prefetch() compiles to nothing in PoCL 3.1, and the hardware prefetchers had left the
 // convex upsampling's mask reads waiting between its exponentials (Zen 5, bench/RESULTS.md,
 // twenty-fifth session). A prefetch never faults, so addresses past a buffer are harmless.
-// Elsewhere (GPUs, Oclgrind) it is nothing.
+// Elsewhere (GPUs, Oclgrind) it is nothing: statements only, never expressions.
+// prefetch_l2_bytes(p, n): the same with locality 2 (prefetcht1: into L2 and not L1 on Intel
+// cores and Zen 4 and later; earlier AMD cores fill L1 as well), for ranges whose size would
+// push the data in use out of L1. prefetch_write_bytes(p, n): for lines about to be written
+// (prefetchw where LLVM's target has PRFCHW, as skylake-avx512: each line comes in owned, so
+// the stores into it need not wait for it to be read first; prefetcht0 on targets without).
+// Each asks for every line that [p, p + n) touches, from p's line on.
 #ifdef WAFT_PREFETCH
-#define prefetch_bytes(p, n)                                                     \
-  for (int waft_pf = 0; waft_pf < (n); waft_pf += 64)                            \
-  __builtin_prefetch((const __global char*)(p) + waft_pf)
+#define WAFT_PREFETCH_LINES(p, n, rw, locality)                                        \
+  for (int waft_pf = -(int)((size_t)(p)&63); waft_pf < (n); waft_pf += 64)           \
+  __builtin_prefetch((const __global char*)(p) + waft_pf, rw, locality)
+#define prefetch_bytes(p, n) WAFT_PREFETCH_LINES(p, n, 0, 3)
+#define prefetch_l2_bytes(p, n) WAFT_PREFETCH_LINES(p, n, 0, 2)
+#define prefetch_write_bytes(p, n) WAFT_PREFETCH_LINES(p, n, 1, 3)
 #else
 #define prefetch_bytes(p, n) ((void)0)
-#endif
-// prefetch_l2_bytes(p, n): the same into L2 only (prefetcht1), for reads far enough ahead
-// that they would push the data in use out of L1. prefetch_write_bytes(p, n): for lines about
-// to be written (prefetchw: each line comes in owned, so the stores into it need not wait for
-// it to be read first).
-#ifdef WAFT_PREFETCH
-#define prefetch_l2_bytes(p, n)                                                  \
-  for (int waft_pf = 0; waft_pf < (n); waft_pf += 64)                            \
-  __builtin_prefetch((const __global char*)(p) + waft_pf, 0, 2)
-#define prefetch_write_bytes(p, n)                                               \
-  for (int waft_pf = 0; waft_pf < (n); waft_pf += 64)                            \
-  __builtin_prefetch((const __global char*)(p) + waft_pf, 1)
-#else
 #define prefetch_l2_bytes(p, n) ((void)0)
 #define prefetch_write_bytes(p, n) ((void)0)
 #endif

@@ -29,9 +29,9 @@
 // On PoCL's CPU devices (-DWAFT_PREFETCH, kernels/common.cl) each tile asks for the next tile's
 // new input pixels (into L2: into L1 they pushed the scratch out at 384 channels) and for its
 // output lines (owned, and the residual's): both transforms had waited on memory. 136 x 240 x
-// 48 with a residual 1.10-1.29x faster alone, the network's Winograd family 5 % (272x480) and
-// 16 % (544x960) of its time (Zen 5, bench/RESULTS.md, twenty-sixth session). U's next slice
-// asked for too made it 1-18 % slower.
+// 48 with a residual 1.10-1.29x faster alone; in the network the Winograd family took 5 %
+// (272x480) and 16 % (544x960) less time (Zen 5, bench/RESULTS.md, twenty-sixth session). U's
+// next slice asked for too made it 1-18 % slower.
 // The epilogue comes with the flags `epi` (built with -DEPI_RUNTIME; kernels/common.cl): bias,
 // residual, activation. The run group rg is an argument too (not a build option, which made a
 // program per layer: 12 of the network's 40 were Winograd ones).

@@ -31,7 +31,7 @@
 // output lines (owned, and the residual's): both transforms had waited on memory. 136 x 240 x
 // 48 with a residual 1.10-1.29x faster alone; in the network the Winograd family took 5 %
 // (272x480) and 16 % (544x960) less time (Zen 5, bench/RESULTS.md, twenty-sixth session). U's
-// next slice asked for too made it 1-18 % slower.
+// next slice asked for too made it slower: 1-18 % at 48 channels, 13-63 % at 384.
 // The epilogue comes with the flags `epi` (built with -DEPI_RUNTIME; kernels/common.cl): bias,
 // residual, activation. The run group rg is an argument too (not a build option, which made a
 // program per layer: 12 of the network's 40 were Winograd ones).

@@ -296,7 +296,10 @@ TEST_CASE("tuning db: every tuner past the budget keeps its heuristic and stores
       CHECK_FALSE(db.find("conv2d", "cpu nv=" + std::to_string(vectors)));
     }
     // Direct, the heuristic; its pixel tuner (which it asks first) refused as well.
-    CHECK(ops::conv3x3_winograd_choice(g) == 0);
-    CHECK_FALSE(db.find("winograd", "3x3 s1 c=48"));
+    for (int c : {48, 384}) {
+      CAPTURE(c);
+      CHECK(ops::conv3x3_winograd_choice(g, c, c) == 0);
+      CHECK_FALSE(db.find("winograd", ops::conv3x3_winograd_key(c, c)));
+    }
   }
 }

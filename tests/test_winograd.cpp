@@ -27,6 +27,7 @@
 
 #include "host/ops/conv2d.hpp"
 #include "host/ops/winograd.hpp"
+#include "host/tuning_db.hpp"
 #include "tests/harness.hpp"
 
 using namespace waft;
@@ -276,6 +277,46 @@ TEST_CASE("winograd: other strides and kernels keep the direct kernel") {
   CHECK(g.nodes().back().kernel == "conv2d_cpu");
   ops::conv2d(g, "wino", x, w3, 1, 1);
   CHECK(g.nodes().back().kernel == "winograd_cpu");
+}
+
+TEST_CASE("winograd: each 3x3 convolution takes the stored transform of its shape class") {
+  // ops::conv3x3_winograd_choice: the class nearer in log(cin x cout), 48 -> 48 or 384 -> 384
+  // (a tie, 384 -> 48, goes to the first). Stored choices that differ per class, F(6x6) and
+  // F(4x4), must reach each layer's transformed weights (alpha^2 = 64 or 36 rows).
+  CHECK(ops::conv3x3_winograd_key(48, 48) == "3x3 s1 c=48");
+  CHECK(ops::conv3x3_winograd_key(96, 96) == "3x3 s1 c=48");
+  CHECK(ops::conv3x3_winograd_key(384, 48) == "3x3 s1 c=48");
+  CHECK(ops::conv3x3_winograd_key(48, 384) == "3x3 s1 c=48");
+  CHECK(ops::conv3x3_winograd_key(192, 192) == "3x3 s1 c=384");
+  CHECK(ops::conv3x3_winograd_key(384, 384) == "3x3 s1 c=384");
+  CHECK(ops::conv3x3_winograd_key(768, 384) == "3x3 s1 c=384");
+  if (tune_mode() == TuneMode::Off) {
+    MESSAGE("WAFT_TUNE=off: every 3x3 convolution is direct; nothing to route");
+    return;
+  }
+  auto dev = test::device_with_memory_tuning();
+  if (dev->tuning().conv != KernelStyle::CPU) {
+    MESSAGE("the device runs the tiled convolutions: no Winograd choice to route");
+    return;
+  }
+  Graph g(dev);
+  for (const auto& [key, m] : {std::pair<std::string, int>{"3x3 s1 c=48", 6}, {"3x3 s1 c=384", 4}})
+    dev->tuning_db().store("winograd", key,
+                           {{"m", m}, {"heuristic", g.tuning().heuristic_name("winograd", key)}});
+  struct Layer {
+    int cin, cout, m;
+  };
+  for (const Layer& l : {Layer{48, 48, 6}, Layer{96, 96, 6}, Layer{384, 48, 6}, Layer{192, 192, 4},
+                         Layer{384, 384, 4}}) {
+    CAPTURE(l.cin);
+    CAPTURE(l.cout);
+    CHECK(ops::conv3x3_winograd_choice(g, l.cin, l.cout) == l.m);
+    const std::string name = "c" + std::to_string(l.cin) + "_" + std::to_string(l.cout);
+    const auto w = ops::upload_conv2d(g, name, std::vector<float>(size_t(l.cout) * l.cin * 9, 0.f),
+                                      {}, l.cout, l.cin, 3);
+    REQUIRE(w.winograd != kNoTensor);
+    CHECK(g.shape(w.winograd).h == (l.m + 2) * (l.m + 2));
+  }
 }
 
 TEST_CASE("winograd: tiles a run, the fewest computed past the row's end") {

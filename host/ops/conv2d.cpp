@@ -1,6 +1,7 @@
 #include "host/ops/conv2d.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <sstream>
 
 #include "host/ops/winograd.hpp"
@@ -9,58 +10,88 @@ namespace waft::ops {
 
 namespace {
 
-// The Winograd tuner measures the network's most frequent 3x3 convolution: 48 -> 48 channels
-// over a half-resolution map (136 x 240 at a 272 x 480 input), with bias, per transform size.
-constexpr int kTuneH = 136, kTuneW = 240, kTuneC = 48;
-const char* const kWinogradKey = "3x3 s1 c=48";
+// The Winograd tuner's shape classes, each measured on one of the network's 3x3 stride-1
+// convolutions (with bias) at a 272 x 480 input. What decides between F(4x4) and F(6x6) is the
+// size of the transformed weights U (alpha^2 x cin x cout floats, read once per pass of a run of
+// tiles) against the scratch that bounds a run (alpha^2 x cin x tiles floats, host/ops/
+// winograd.cpp): 48 -> 48 channels over a half-resolution map (the DPT refinements, the most
+// frequent) have U within L2 and many tiles; 384 -> 384 over a 1/16 map (the iteration ViTs'
+// last patch embedding) have 36 MiB of U at F(6x6) and only 3 tiles a pass, against 20 MiB and
+// 8 tiles at F(4x4): on Zen 5 F(6x6) ran there at 0.7-0.9x the direct convolution's speed and
+// F(4x4) at 1.3-1.7x (bench/RESULTS.md, twenty-seventh session), where at 48 channels F(6x6)
+// won. A convolution takes the class nearer in log(cin x cout) (384 -> 48 is midway: there the
+// two sizes measured alike).
+struct WinogradClass {
+  const char* key;
+  int h, w, cin, cout;
+};
+constexpr WinogradClass kWinogradClasses[] = {{"3x3 s1 c=48", 136, 240, 48, 48},
+                                              {"3x3 s1 c=384", 17, 30, 384, 384}};
+constexpr int kTuneH = 136, kTuneW = 240, kTuneC = 48;  // the strided pixel tuner's map
 
-// The tuned 3x3 convolution, direct (m = 0) or Winograd F(m x m, 3x3), compiled, input written.
-std::unique_ptr<Graph> conv3x3_graph(const std::shared_ptr<Device>& dev, int m) {
+const WinogradClass& winograd_class(int cin, int cout) {
+  const double lw = std::log(double(cin) * cout);
+  const WinogradClass* best = &kWinogradClasses[0];
+  for (const WinogradClass& c : kWinogradClasses)
+    if (std::abs(lw - std::log(double(c.cin) * c.cout)) <
+        std::abs(lw - std::log(double(best->cin) * best->cout)) - 1e-9)
+      best = &c;
+  return *best;
+}
+
+// The tuned 3x3 convolution of class c, direct (m = 0) or Winograd F(m x m, 3x3), compiled,
+// input written.
+std::unique_ptr<Graph> conv3x3_graph(const std::shared_ptr<Device>& dev, const WinogradClass& c,
+                                     int m) {
   auto g = std::make_unique<Graph>(dev);
   Tuning tu = g->tuning();
   tu.conv_winograd = m;
   g->set_tuning(tu);
-  std::vector<float> w(size_t(kTuneC) * kTuneC * 9), b(kTuneC), x(size_t(kTuneH) * kTuneW * kTuneC);
+  std::vector<float> w(size_t(c.cout) * c.cin * 9), b(c.cout), x(size_t(c.h) * c.w * c.cin);
   for (size_t i = 0; i < w.size(); ++i) w[i] = float(int(i * 7 % 13) - 6) * 0.01f;
   for (size_t i = 0; i < x.size(); ++i) x[i] = float(int(i * 5 % 11) - 5) * 0.1f;
-  for (int i = 0; i < kTuneC; ++i) b[i] = 0.01f * i;
-  const TensorId xi = g->input("x", Shape{1, kTuneH, kTuneW, kTuneC});
-  const Conv2dWeights cw = upload_conv2d(*g, "tune", w, b, kTuneC, kTuneC, 3);
+  for (int i = 0; i < c.cout; ++i) b[i] = 0.01f * i;
+  const TensorId xi = g->input("x", Shape{1, c.h, c.w, c.cin});
+  const Conv2dWeights cw = upload_conv2d(*g, "tune", w, b, c.cout, c.cin, 3);
   g->mark_output(conv2d(*g, "tune", xi, cw, 1, 1));
   g->compile();
   g->write(xi, x);
   return g;
 }
 
-int tune_winograd(Graph& g) {
+int tune_winograd(Graph& g, const WinogradClass& c) {
   TuningDb& db = g.device().tuning_db();
   std::lock_guard<std::recursive_mutex> lock(db.measuring());
-  if (auto v =
-          db.find("winograd", kWinogradKey, g.tuning().heuristic_name("winograd", kWinogradKey)))
+  if (auto v = db.find("winograd", c.key, g.tuning().heuristic_name("winograd", c.key)))
     return v->value("m", 0);
   // The direct candidate's pixel blocking first, so that its tuner's progress line does not
   // land inside this one's.
-  conv_cpu_pixels_choice(g, conv2d_vectors(g.tuning(), kTuneC));
+  conv_cpu_pixels_choice(g, conv2d_vectors(g.tuning(), c.cout));
   std::vector<int> sizes{0};  // direct first: the heuristic
   for (int m : {6, 4})
-    if (winograd_supported(g, kTuneC, m)) sizes.push_back(m);
+    if (winograd_supported(g, c.cin, m)) sizes.push_back(m);
   // F(2x2) only where neither larger tile fits the device: it lost to F(4x4) on every CPU
   // measured (bench/RESULTS.md and kernels/tuning/: the Xeon, the AVX2 EPYC, the Zen 5, there
   // 3.64 against 3.11 ms, and 2.00 for F(6x6)), and each candidate is a program to build on
   // first use.
-  if (sizes.size() == 1 && winograd_supported(g, kTuneC, 2)) sizes.push_back(2);
-  TuningRun run(g, "winograd " + std::string(kWinogradKey), sizes.size(),
+  if (sizes.size() == 1 && winograd_supported(g, c.cin, 2)) sizes.push_back(2);
+  TuningRun run(g, "winograd " + std::string(c.key), sizes.size(),
                 "3x3 convolutions (direct or Winograd)");
   if (!run.granted()) return 0;
   std::vector<std::unique_ptr<Graph>> graphs;
-  for (int m : sizes) graphs.push_back(conv3x3_graph(g.device_ptr(), m));
+  for (int m : sizes) graphs.push_back(conv3x3_graph(g.device_ptr(), c, m));
   std::vector<double> ms = tuner_race_ms(graphs, 5, 5, 0);
   size_t pick = tuner_confirmed_pick(graphs, ms, kTuneMargin);
   // F(6x6) holds 64/36 of F(4x4)'s transformed weights (845 against 670 MiB for DAv2S-4): it
-  // has to beat F(4x4) by the margin too, else F(4x4) stands (when it beats direct).
+  // has to beat F(4x4) by the margin too, else F(4x4) stands (when it beats direct). The two
+  // are first run alternately a few more times, as a pick is against the heuristic: at 48
+  // channels on Zen 5 they measured 4 to 23 % apart from one tune to the next (the race's
+  // five runs each), and two of three tunes fell inside the margin.
   const auto f4 = std::find(sizes.begin(), sizes.end(), 4);
   if (sizes[pick] == 6 && f4 != sizes.end()) {
     const size_t i4 = size_t(f4 - sizes.begin());
+    for (int r = 0; r < 5; ++r)
+      for (const size_t i : {i4, pick}) ms[i] = std::min(ms[i], tuner_run_ms(*graphs[i]));
     if (!(ms[pick] < kTuneMargin * ms[i4])) pick = ms[i4] < kTuneMargin * ms[0] ? i4 : 0;
   }
   const double direct_ms = ms[0];
@@ -81,11 +112,11 @@ int tune_winograd(Graph& g) {
   std::ostringstream details;
   details << best_ms << " ms; direct " << direct_ms << " ms" << others.str();
   run.finish(choice, details.str());
-  db.store("winograd", kWinogradKey,
+  db.store("winograd", c.key,
            {{"m", best},
             {"choice", choice},
             {"ms", best_ms},
-            {"heuristic", g.tuning().heuristic_name("winograd", kWinogradKey)},
+            {"heuristic", g.tuning().heuristic_name("winograd", c.key)},
             {"heuristic_ms", direct_ms},
             {"candidates_ms", all}});
   return best;
@@ -189,16 +220,21 @@ int conv_cpu_pixels_choice(Graph& g, int vectors) {
   return tune_conv_pixels(g, vectors, key);
 }
 
-int conv3x3_winograd_choice(Graph& g) {
+int conv3x3_winograd_choice(Graph& g, int cin, int cout) {
   const Tuning& tu = g.tuning();
   if (tu.conv_winograd >= 0) return tu.conv_winograd;  // forced (tests, WAFT_WINOGRAD)
   if (tu.conv != KernelStyle::CPU || tune_mode() == TuneMode::Off) return 0;
-  if (auto v = g.device().tuning_db().find("winograd", kWinogradKey,
-                                           tu.heuristic_name("winograd", kWinogradKey))) {
+  const WinogradClass& c = winograd_class(cin, cout);
+  if (auto v =
+          g.device().tuning_db().find("winograd", c.key, tu.heuristic_name("winograd", c.key))) {
     const int m = v->value("m", 0);
     if (m == 0 || winograd_size_valid(m)) return m;
   }
-  return tune_winograd(g);
+  return tune_winograd(g, c);
+}
+
+std::string conv3x3_winograd_key(int cin, int cout) {
+  return winograd_class(cin, cout).key;
 }
 
 namespace {
@@ -277,7 +313,7 @@ Conv2dWeights upload_conv2d(Graph& g, const std::string& name, const std::vector
   cw.cin = cin;
   cw.k = k;
   cw.vectors = conv2d_vectors(g.tuning(), cout);
-  const int wm = k == 3 ? conv3x3_winograd_choice(g) : 0;
+  const int wm = k == 3 ? conv3x3_winograd_choice(g, cin, cout) : 0;
   const bool winograd = wm != 0 && winograd_supported(g, cin, wm);
   if (winograd) cw.winograd = upload_winograd_weight(g, name, w, cout, cin, wm);
   // A convolution known to be stride 1, pad 1 needs only the transformed weights (4x the direct

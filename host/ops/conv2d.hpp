@@ -8,6 +8,7 @@
 // local-memory tiles) comes from the graph's Tuning (`conv`).
 #pragma once
 
+#include <string>
 #include <vector>
 
 #include "host/ops/op_util.hpp"
@@ -37,10 +38,14 @@ constexpr size_t kConvCpuGroup = 8;
 // Columns of the packed weight: cout rounded up to the widest channel block conv2d_vectors may
 // pick for it (a multiple of every block it may pick, so the width depends on cout alone).
 int conv2d_ldw(int cout);
-// Stride-1 3x3 convolutions direct (0) or through Winograd F(m x m, 3x3) (m = 2, 4, 6) on this
-// graph's device: Tuning::conv_winograd when set (>= 0: tests, WAFT_WINOGRAD), else the device's
-// stored choice, else (WAFT_TUNE not off, CPU-style kernels) measured now and stored, else 0.
-int conv3x3_winograd_choice(Graph& g);
+// Stride-1 3x3 convolutions of cin -> cout channels direct (0) or through Winograd F(m x m, 3x3)
+// (m = 2, 4, 6) on this graph's device: Tuning::conv_winograd when set (>= 0: tests,
+// WAFT_WINOGRAD), else the device's stored choice for the convolution's shape class, else
+// (WAFT_TUNE not off, CPU-style kernels) measured now for that class and stored, else 0.
+int conv3x3_winograd_choice(Graph& g, int cin, int cout);
+// The tuning key ("3x3 s1 c=48", "3x3 s1 c=384") of the shape class whose choice a cin -> cout
+// convolution takes (conv2d.cpp: the nearer class in log(cin x cout)).
+std::string conv3x3_winograd_key(int cin, int cout);
 // Output size of one spatial dimension; throws when the kernel does not fit.
 int conv2d_out_size(int in, int k, int stride, int pad);
 

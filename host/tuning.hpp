@@ -60,17 +60,20 @@ struct Tuning {
   // registers where they can (Tuning::for_device); the heuristic of the device's tuned choice.
   // Two and three vectors take 6 pixels (12 and 18 accumulators of 32 registers): with two, 4
   // lost to 6 and 8 by 7-22 % on the network's stride-2 convolutions (Zen 5, `waft-bench-ops
-  // conv3x3 ... --stride 2 --conv-px 4,6,8`); with three the tuner chose 6 over 4 in each of
-  // four runs, by 10-17 % (bench/RESULTS.md, twenty-seventh session). With 4 as the heuristic
-  // the race was {4, 3, 6}, and a noisy host could settle it on 4.
+  // conv3x3 ... --stride 2 --conv-px 4,6,8`); with three the tuner chose 6 in each of five
+  // runs (over 4 by 10-17 % in the three where 4 was the heuristic), though alone on the same
+  // shape the two measured within 1 % (bench/RESULTS.md, twenty-seventh session). With 4 as the
+  // heuristic the race was {4, 3, 6}, and a noisy host could settle it on 4.
   int conv_cpu_pixels[3] = {8, 6, 6};
   // Use conv_cpu_pixels as they are (tests and benchmarks set them) instead of the device's
   // tuned choice (ops::conv_cpu_pixels_choice), of which they are the heuristic.
   bool conv_cpu_pixels_forced = false;
   // Stride-1 3x3 convolutions (pad 1) through Winograd F(m x m, 3x3): 0 = direct, else m (2, 4
-  // or 6). Chosen per device by the tuner, as direct vs Winograd is a matter of each CPU's memory
-  // bandwidth against its FMA throughput.
-  // -1: chosen per device (ops::conv3x3_winograd_choice: measured direct vs Winograd).
+  // or 6). Chosen per device and shape class by the tuner, as direct vs Winograd is a matter of
+  // each CPU's memory bandwidth against its FMA throughput, and F(4x4) vs F(6x6) of its caches
+  // against the layer's transformed weights.
+  // -1: chosen per device and class (ops::conv3x3_winograd_choice, ops::conv3x3_winograd_key:
+  // measured direct vs Winograd).
   int conv_winograd = -1;
   // Winograd: runs of tiles that share one pass over the transformed weights U (kernels/
   // winograd.cl's RG), as many as have their scratch within winograd_group_bytes (ops::

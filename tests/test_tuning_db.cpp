@@ -179,6 +179,10 @@ TEST_CASE("tuning db: every committed table was measured against today's heurist
         want = std::to_string(tu.conv_cpu_pixel_candidates(vectors).at(0)) + " px x " +
                std::to_string(16 * vectors);
       } else if (family == "winograd") {
+        int c = 0;
+        REQUIRE(std::sscanf(key.c_str(), "3x3 s1 c=%d", &c) == 1);
+        // A class key that ops::conv3x3_winograd_choice looks up (a misspelt one never would).
+        CHECK(key == ops::conv3x3_winograd_key(c, c));
         want = "direct";
       } else {
         FAIL("no heuristic known for the family " << family);

@@ -300,6 +300,9 @@ TEST_CASE("winograd: each 3x3 convolution takes the stored transform of its shap
     return;
   }
   Graph g(dev);
+  Tuning t = g.tuning();
+  t.conv_winograd = -1;  // the stored choices, whatever WAFT_WINOGRAD says
+  g.set_tuning(t);
   for (const auto& [key, m] : {std::pair<std::string, int>{"3x3 s1 c=48", 6}, {"3x3 s1 c=384", 4}})
     dev->tuning_db().store("winograd", key,
                            {{"m", m}, {"heuristic", g.tuning().heuristic_name("winograd", key)}});

@@ -19,8 +19,12 @@ namespace {
 // last patch embedding) have 36 MiB of U at F(6x6) and only 3 tiles a pass, against 20 MiB and
 // 8 tiles at F(4x4): on Zen 5 F(6x6) ran there at 0.7-0.9x the direct convolution's speed and
 // F(4x4) at 1.3-1.7x (bench/RESULTS.md, twenty-seventh session), where at 48 channels F(6x6)
-// won. A convolution takes the class nearer in log(cin x cout) (384 -> 48 is midway: there the
-// two sizes measured alike).
+// won. A convolution takes the class nearer in log(cin x cout), i.e. in ratio; 384 -> 48 is
+// midway and goes with the first (F(6x6) led there at 17x30, 1.52x against 1.24x, and they
+// measured alike at 34x60). Two classes are a compromise: 192 -> 192 falls in the second, where
+// F(4x4) was 3 % (alone) to 15 % (in the network at 544x960) slower than F(6x6) at 68x120 and
+// alike at 34x60, for a gain of about 30 ms on the 384-channel layers at 544x960; a third class
+// would cost first use a race and its programs (some 4 s, of the 90 s it is allowed).
 struct WinogradClass {
   const char* key;
   int h, w, cin, cout;
@@ -30,14 +34,20 @@ constexpr WinogradClass kWinogradClasses[] = {{"3x3 s1 c=48", 136, 240, 48, 48},
 constexpr int kTuneH = 136, kTuneW = 240, kTuneC = 48;  // the strided pixel tuner's map
 
 const WinogradClass& winograd_class(int cin, int cout) {
-  const double lw = std::log(double(cin) * cout);
+  const double log_size = std::log(double(cin) * cout);
+  const auto distance = [&](const WinogradClass& c) {
+    return std::abs(log_size - std::log(double(c.cin) * c.cout));
+  };
   const WinogradClass* best = &kWinogradClasses[0];
+  // A later class must be nearer by more than the logs' rounding: the midpoint (384 -> 48) is a
+  // tie in exact arithmetic, and it goes to the first class whichever way the logs round.
   for (const WinogradClass& c : kWinogradClasses)
-    if (std::abs(lw - std::log(double(c.cin) * c.cout)) <
-        std::abs(lw - std::log(double(best->cin) * best->cout)) - 1e-9)
-      best = &c;
+    if (distance(c) < distance(*best) - 1e-9) best = &c;
   return *best;
 }
+
+// Alternating runs that settle F(6x6) against F(4x4) and direct after the race (tune_winograd).
+constexpr int kWinogradConfirmRounds = 5;
 
 // The tuned 3x3 convolution of class c, direct (m = 0) or Winograd F(m x m, 3x3), compiled,
 // input written.
@@ -82,17 +92,23 @@ int tune_winograd(Graph& g, const WinogradClass& c) {
   for (int m : sizes) graphs.push_back(conv3x3_graph(g.device_ptr(), c, m));
   std::vector<double> ms = tuner_race_ms(graphs, 5, 5, 0);
   size_t pick = tuner_confirmed_pick(graphs, ms, kTuneMargin);
-  // F(6x6) holds 64/36 of F(4x4)'s transformed weights (845 against 670 MiB for DAv2S-4): it
-  // has to beat F(4x4) by the margin too, else F(4x4) stands (when it beats direct). The two
-  // are first run alternately a few more times, as a pick is against the heuristic: at 48
-  // channels on Zen 5 they measured 4 to 23 % apart from one tune to the next (the race's
+  // F(6x6) holds 64/36 of F(4x4)'s transformed weights (DAv2S-4: 737 MiB of weights with
+  // F(6x6) throughout, 614 with F(4x4)): it has to beat F(4x4) by the margin too, else F(4x4)
+  // stands where it beats direct by the margin (and F(6x6) where only it does). The three are
+  // first run alternately a few more times, as a pick is against the heuristic: at 48 channels
+  // on Zen 5 F(6x6) and F(4x4) measured 4 to 23 % apart from one tune to the next (the race's
   // five runs each), and two of three tunes fell inside the margin.
   const auto f4 = std::find(sizes.begin(), sizes.end(), 4);
   if (sizes[pick] == 6 && f4 != sizes.end()) {
-    const size_t i4 = size_t(f4 - sizes.begin());
-    for (int r = 0; r < 5; ++r)
-      for (const size_t i : {i4, pick}) ms[i] = std::min(ms[i], tuner_run_ms(*graphs[i]));
-    if (!(ms[pick] < kTuneMargin * ms[i4])) pick = ms[i4] < kTuneMargin * ms[0] ? i4 : 0;
+    const size_t i6 = pick, i4 = size_t(f4 - sizes.begin());
+    for (int r = 0; r < kWinogradConfirmRounds; ++r)
+      for (const size_t i : {size_t(0), i4, i6}) ms[i] = std::min(ms[i], tuner_run_ms(*graphs[i]));
+    const bool f6_beats_direct = ms[i6] < kTuneMargin * ms[0];
+    const bool f4_beats_direct = ms[i4] < kTuneMargin * ms[0];
+    if (f6_beats_direct && (ms[i6] < kTuneMargin * ms[i4] || !f4_beats_direct))
+      pick = i6;
+    else
+      pick = f4_beats_direct ? i4 : 0;
   }
   const double direct_ms = ms[0];
   const int best = sizes[pick];
@@ -244,7 +260,8 @@ int wide_vectors(int cout) {
   const int vecs = ceil_div(cout, 16);
   if (vecs <= 3) return vecs;
   // Wider channels: blocks of 2 vectors (x 4 pixels) measured faster on PoCL than 3 (x 4) at
-  // 96 and 192 channels; 3 only where it pads less.
+  // 96 and 192 channels; 3 only where it pads less. (Measured when 4 pixels were the
+  // heuristic for both; 6 is now, Tuning::conv_cpu_pixels.)
   const int waste3 = static_cast<int>(round_up(vecs, 3)) - vecs;
   const int waste2 = static_cast<int>(round_up(vecs, 2)) - vecs;
   return waste3 < waste2 ? 3 : 2;
@@ -313,7 +330,10 @@ Conv2dWeights upload_conv2d(Graph& g, const std::string& name, const std::vector
   cw.cin = cin;
   cw.k = k;
   cw.vectors = conv2d_vectors(g.tuning(), cout);
-  const int wm = k == 3 ? conv3x3_winograd_choice(g, cin, cout) : 0;
+  // A 3x3 convolution known to be strided or padded otherwise never takes the Winograd kernel:
+  // no transformed weights (dead memory) and no tuner run for its class.
+  const bool may_winograd = k == 3 && (stride == 0 || stride == 1) && (pad < 0 || pad == 1);
+  const int wm = may_winograd ? conv3x3_winograd_choice(g, cin, cout) : 0;
   const bool winograd = wm != 0 && winograd_supported(g, cin, wm);
   if (winograd) cw.winograd = upload_winograd_weight(g, name, w, cout, cin, wm);
   // A convolution known to be stride 1, pad 1 needs only the transformed weights (4x the direct

@@ -58,13 +58,14 @@ struct Tuning {
   // CPU conv2d and conv_transpose: output pixels per work-item for 1, 2 and 3 float16 vectors of
   // output channels (ops::conv2d_vectors; 2, 3, 4, 6 or 8), sized so the accumulators stay in
   // registers where they can (Tuning::for_device); the heuristic of the device's tuned choice.
-  // Two and three vectors take 6 pixels (12 and 18 accumulators of 32 registers): with two, 4
-  // lost to 6 and 8 by 7-22 % on the network's stride-2 convolutions (Zen 5, `waft-bench-ops
-  // conv3x3 ... --stride 2 --conv-px 4,6,8`); with three the tuner chose 6 in each of five
-  // runs (over 4 by 10-17 % in the three where 4 was the heuristic), though alone on the same
-  // shape the two measured within 1 % (bench/RESULTS.md, twenty-seventh session). With 4 as the
-  // heuristic the race was {4, 3, 6}, and a noisy host could settle it on 4.
-  int conv_cpu_pixels[3] = {8, 6, 6};
+  // Two vectors take 6 pixels (12 accumulators of 32 registers): 4 lost to 6 and 8 by 7-22 % on
+  // the network's stride-2 convolutions (Zen 5, `waft-bench-ops conv3x3 ... --stride 2
+  // --conv-px 4,6,8`), and with 4 as the heuristic the race was {4, 3, 6}, which a noisy host
+  // could settle on 4. Three vectors keep 4, so their race is {4, 3, 6}: there 8 lost (0.93x)
+  // and its program is the costliest of the candidates to build (3.3-3.5 s on first use,
+  // against 1.0 s for 3 pixels), while the tuner chose 6 over 4 in each of five runs; as the
+  // heuristic, 6 measured within 1 % of 4 alone (bench/RESULTS.md, twenty-seventh session).
+  int conv_cpu_pixels[3] = {8, 6, 4};
   // Use conv_cpu_pixels as they are (tests and benchmarks set them) instead of the device's
   // tuned choice (ops::conv_cpu_pixels_choice), of which they are the heuristic.
   bool conv_cpu_pixels_forced = false;

@@ -261,7 +261,7 @@ int wide_vectors(int cout) {
   if (vecs <= 3) return vecs;
   // Wider channels: blocks of 2 vectors (x 4 pixels) measured faster on PoCL than 3 (x 4) at
   // 96 and 192 channels; 3 only where it pads less. (Measured when 4 pixels were the
-  // heuristic for both; 6 is now, Tuning::conv_cpu_pixels.)
+  // heuristic for both; two vectors take 6 now, Tuning::conv_cpu_pixels.)
   const int waste3 = static_cast<int>(round_up(vecs, 3)) - vecs;
   const int waste2 = static_cast<int>(round_up(vecs, 2)) - vecs;
   return waste3 < waste2 ? 3 : 2;

@@ -63,7 +63,7 @@ struct Tuning {
   // --conv-px 4,6,8`), and with 4 as the heuristic the race was {4, 3, 6}, which a noisy host
   // could settle on 4. Three vectors keep 4, so their race is {4, 3, 6}: there 8 lost (0.93x)
   // and its program is the costliest of the candidates to build (3.3-3.5 s on first use,
-  // against 1.0 s for 3 pixels), while the tuner chose 6 over 4 in each of five runs; as the
+  // against 1.0 s for 3 pixels), while the tuner chose 6 in five of six runs (3 once); as the
   // heuristic, 6 measured within 1 % of 4 alone (bench/RESULTS.md, twenty-seventh session).
   int conv_cpu_pixels[3] = {8, 6, 4};
   // Use conv_cpu_pixels as they are (tests and benchmarks set them) instead of the device's

@@ -269,6 +269,16 @@ TEST_CASE("winograd: other strides and kernels keep the direct kernel") {
   const auto w1 = ops::upload_conv2d(g, "w1", test::random_vector(16 * 16, 2), {}, 16, 16, 1);
   CHECK(w3.winograd != kNoTensor);
   CHECK(w1.winograd == kNoTensor);
+  // Known to be strided (or padded otherwise): no transformed weights, which it would never use.
+  const auto w3s2 =
+      ops::upload_conv2d(g, "w3s2", test::random_vector(16 * 16 * 9, 3), {}, 16, 16, 3, 2, 1);
+  const auto w3p0 =
+      ops::upload_conv2d(g, "w3p0", test::random_vector(16 * 16 * 9, 4), {}, 16, 16, 3, 1, 0);
+  CHECK(w3s2.winograd == kNoTensor);
+  CHECK(w3p0.winograd == kNoTensor);
+  CHECK(w3s2.w != kNoTensor);
+  ops::conv2d(g, "s2 known", x, w3s2, 2, 1);
+  CHECK(g.nodes().back().kernel == "conv2d_cpu");
   ops::conv2d(g, "s2", x, w3, 2, 1);
   CHECK(g.nodes().back().kernel == "conv2d_cpu");
   ops::conv2d(g, "p0", x, w3, 1, 0);

@@ -101,8 +101,7 @@ int tune_winograd(Graph& g, const WinogradClass& c) {
   const auto f4 = std::find(sizes.begin(), sizes.end(), 4);
   if (sizes[pick] == 6 && f4 != sizes.end()) {
     const size_t i6 = pick, i4 = size_t(f4 - sizes.begin());
-    for (int r = 0; r < kWinogradConfirmRounds; ++r)
-      for (const size_t i : {size_t(0), i4, i6}) ms[i] = std::min(ms[i], tuner_run_ms(*graphs[i]));
+    tuner_rerun(graphs, ms, {0, i4, i6}, kWinogradConfirmRounds);
     const bool f6_beats_direct = ms[i6] < kTuneMargin * ms[0];
     const bool f4_beats_direct = ms[i4] < kTuneMargin * ms[0];
     if (f6_beats_direct && (ms[i6] < kTuneMargin * ms[i4] || !f4_beats_direct))

@@ -154,6 +154,14 @@ inline size_t tuner_pick(const std::vector<double>& ms, double margin) {
   return best;
 }
 
+// The candidates `which` run alternately `rounds` more times, their figures in ms (the minima)
+// updated in place: the confirmation a pick gets against the figures it is compared with.
+inline void tuner_rerun(const std::vector<std::unique_ptr<Graph>>& graphs, std::vector<double>& ms,
+                        const std::vector<size_t>& which, int rounds) {
+  for (int r = 0; r < rounds; ++r)
+    for (const size_t i : which) ms[i] = std::min(ms[i], tuner_run_ms(*graphs[i]));
+}
+
 // tuner_pick, with a pick other than the heuristic confirmed: the two are run alternately
 // `rounds` more times and their figures (the minima) updated, and the pick stands only if it
 // still beats the heuristic by the margin, else the heuristic is kept (no other candidate can
@@ -166,8 +174,7 @@ inline size_t tuner_confirmed_pick(const std::vector<std::unique_ptr<Graph>>& gr
                                    std::vector<double>& ms, double margin, int rounds = 3) {
   const size_t pick = tuner_pick(ms, margin);
   if (pick == 0) return 0;
-  for (int r = 0; r < rounds; ++r)
-    for (const size_t i : {size_t(0), pick}) ms[i] = std::min(ms[i], tuner_run_ms(*graphs[i]));
+  tuner_rerun(graphs, ms, {0, pick}, rounds);
   return tuner_pick(ms, margin);
 }
 

@@ -91,10 +91,22 @@ typedef float16 waft_float16u __attribute__((aligned(4)));
 // epilogue around it stayed a call. With the epilogue inline too, the GELU of a 130560 x 48 x 48
 // GEMM costs 1.4 ms over the products' 4.0 ms, against 2.6 ms before, and the GEMM family runs
 // 2-4 % faster in the network (Zen 3, 2026-12-22).
+// WAFT_NOINLINE keeps a rarely taken path out of line, where inlining it into every call site
+// costs first use its compile time and buys nothing: store_epilogue16's tail (a vector that N
+// cuts, a scalar epilogue per channel), inlined at each of a micro-kernel's RM x CB stores, was
+// most of the work-group function PoCL compiles for each GEMM and convolution program. Out of
+// line, that compile took 2.4-3x less time (GEMM 8 x 48: 2.6-2.8 -> 0.87-0.92 s; 8 x 32: 1.5-1.7
+// -> 0.62-0.69 s), whole programs 1.4-1.9x less (GEMM) and 2.0-2.9x (direct convolutions), and
+// a first use of DAv2S-4 at 544x960 without a table took 56.6-58.2 s against 73.5-74.3 s (with
+// the QKV packing's zero padding out of line too, kernels/gemm.cl: 58.6-63.5 s against
+// 87.8-88.2 s in slower minutes), the kernels as fast (Zen 5, bench/RESULTS.md, twenty-eighth
+// session).
 #if defined(__clang__)
 #define WAFT_INLINE __attribute__((always_inline)) inline
+#define WAFT_NOINLINE __attribute__((noinline))
 #else
 #define WAFT_INLINE inline
+#define WAFT_NOINLINE
 #endif
 
 // prefetch_bytes(p, n): asks for the cache lines of the n bytes from p ahead of their use, where
@@ -356,6 +368,17 @@ inline void store_epilogue1(float v, int c, size_t pix, __global const store_t* 
   store1(Y, y_off + pix * ldy + c, v);
 }
 
+// store_epilogue16's tail: channels [c, N) of a vector that N cuts, out of line (WAFT_NOINLINE).
+WAFT_NOINLINE void store_epilogue_tail16(float16 v, int c, size_t pix, int N,
+                                         __global const store_t* bias, __global const float* scale,
+                                         __global const store_t* R, int r_off, int ldr,
+                                         __global store_t* Y, int y_off, int ldy, int epi) {
+  float t[16];
+  vstore16(v, 0, t);
+  for (int j = 0; j < N - c; ++j)
+    store_epilogue1(t[j], c + j, pix, bias, scale, R, r_off, ldr, Y, y_off, ldy, epi);
+}
+
 // Finishes 16 output channels [c, c+16) of output row `pix` (a flat pixel index) for the
 // convolution and GEMM families: y = act(v + bias) * scale + residual, at channel offsets y_off
 // / r_off in rows of ldy / ldr values. scale (the GEMM's layer-scale factors, float whatever the
@@ -375,10 +398,7 @@ WAFT_INLINE void store_epilogue16(float16 v, int c, size_t pix, int N,
     if (EPI_RES(epi)) v += loadv16(0, R + r_off + pix * ldr + c);
     storev16(v, 0, y);
   } else {
-    float t[16];
-    vstore16(v, 0, t);
-    for (int j = 0; j < N - c; ++j)
-      store_epilogue1(t[j], c + j, pix, bias, scale, R, r_off, ldr, Y, y_off, ldy, epi);
+    store_epilogue_tail16(v, c, pix, N, bias, scale, R, r_off, ldr, Y, y_off, ldy, epi);
   }
 }
 

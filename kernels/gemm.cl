@@ -137,6 +137,17 @@
 // T, but no entry it loads is left unwritten). Bias only (the launcher checks): no activation,
 // scale or residual.
 #define GEMM_CPU_ARGS GEMM_ARGS, int T, int Tp, __global store_t *kt, __global store_t *vp
+// The zeros of tokens [T, Tp) in 16 columns of a head's values (vh: the columns' first) or keys
+// (kh: component d's), written once a sample by its last token: out of line (WAFT_NOINLINE,
+// kernels/common.cl), where inlined they were compiled at each of the micro-kernel's stores.
+WAFT_NOINLINE void qkv_pack_value_padding(__global store_t* vh, int T, int Tp) {
+  for (int jj = T; jj < Tp; ++jj)
+    for (int l = 0; l < 16; ++l) store1(vh, jj * 64 + l, 0.0f);
+}
+WAFT_NOINLINE void qkv_pack_key_padding(__global store_t* kh, int T, int Tp) {
+  for (int jj = T; jj < Tp; ++jj)
+    for (int l = 0; l < 16; ++l) store1(kh, (jj / 16) * 1024 + l * 16 + jj % 16, 0.0f);
+}
 WAFT_INLINE void qkv_pack_store16(float16 v, int c, int m, int N, __global const store_t* bias,
                                   __global store_t* C, int c_off, int ldc, int T, int Tp,
                                   __global store_t* kt, __global store_t* vp, int epi) {
@@ -155,9 +166,7 @@ WAFT_INLINE void qkv_pack_store16(float16 v, int c, int m, int N, __global const
   if (value) {
     __global store_t* vh = vp + bh * Tp * 64 + d;
     storev16(v, 0, vh + (size_t)j * 64);
-    if (j == T - 1)
-      for (int jj = T; jj < Tp; ++jj)
-        for (int l = 0; l < 16; ++l) store1(vh, jj * 64 + l, 0.0f);
+    if (j == T - 1) qkv_pack_value_padding(vh, T, Tp);
     return;
   }
   __global store_t* kh = kt + bh * Tp * 64 + d * 16;  // this head's keys, component d
@@ -178,9 +187,7 @@ WAFT_INLINE void qkv_pack_store16(float16 v, int c, int m, int N, __global const
   store1(k, 208, v.sd);
   store1(k, 224, v.se);
   store1(k, 240, v.sf);
-  if (j == T - 1)
-    for (int jj = T; jj < Tp; ++jj)
-      for (int l = 0; l < 16; ++l) store1(kh, (jj / 16) * 1024 + l * 16 + jj % 16, 0.0f);
+  if (j == T - 1) qkv_pack_key_padding(kh, T, Tp);
 }
 #define STORE16(v, c, row) \
   qkv_pack_store16(v, c, row, N, bias, C, c_off, ldc, T, Tp, kt, vp, epi)

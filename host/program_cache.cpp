@@ -66,8 +66,10 @@ std::string device_build_options(const DeviceInfo& d) {
   // per program; on AVX-512 CPUs where its LLVM declines the attention's `#pragma unroll 4`
   // ("loop not unrolled"; the hint gained 12 % on Zen 3, and the rolled loop kept on Zen 5
   // measured 3-7 % faster than one unrolled by hand, bench/RESULTS.md 2026-12-24). -w on PoCL;
-  // kernel warnings still show on every other driver (GPUs, Oclgrind).
-  return on_pocl_cpu(d, "-w");
+  // kernel warnings still show on every other driver (GPUs, Oclgrind). WAFT_OUT_OF_LINE: the
+  // kernels' rarely taken paths as calls (WAFT_NOINLINE, kernels/common.cl), which cut PoCL's
+  // compile of a GEMM or convolution program 1.4-2.9x.
+  return on_pocl_cpu(d, "-w -DWAFT_OUT_OF_LINE");
 }
 
 std::string wide_loads_option(const DeviceInfo& d) {

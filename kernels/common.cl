@@ -91,22 +91,31 @@ typedef float16 waft_float16u __attribute__((aligned(4)));
 // epilogue around it stayed a call. With the epilogue inline too, the GELU of a 130560 x 48 x 48
 // GEMM costs 1.4 ms over the products' 4.0 ms, against 2.6 ms before, and the GEMM family runs
 // 2-4 % faster in the network (Zen 3, 2026-12-22).
-// WAFT_NOINLINE keeps a rarely taken path out of line, where inlining it into every call site
-// costs first use its compile time and buys nothing: store_epilogue16's tail (a vector that N
-// cuts, a scalar epilogue per channel), inlined at each of a micro-kernel's RM x CB stores, was
-// most of the work-group function PoCL compiles for each GEMM and convolution program. Out of
-// line, that compile took 2.4-3x less time (GEMM 8 x 48: 2.6-2.8 -> 0.87-0.92 s; 8 x 32: 1.5-1.7
-// -> 0.62-0.69 s), whole programs 1.4-1.9x less (GEMM) and 2.0-2.9x (direct convolutions), and
-// a first use of DAv2S-4 at 544x960 without a table took 56.6-58.2 s against 73.5-74.3 s (with
-// the QKV packing's zero padding out of line too, kernels/gemm.cl: 58.6-63.5 s against
-// 87.8-88.2 s in slower minutes), the kernels as fast (Zen 5, bench/RESULTS.md, twenty-eighth
-// session).
 #if defined(__clang__)
 #define WAFT_INLINE __attribute__((always_inline)) inline
-#define WAFT_NOINLINE __attribute__((noinline))
 #else
 #define WAFT_INLINE inline
-#define WAFT_NOINLINE
+#endif
+
+// WAFT_NOINLINE marks a path that each call site takes rarely (at most once a row or pixel, for
+// the last block of channels), kept out of line where inlining it at every call site cost first
+// use compile time and bought nothing: store_epilogue16's tail (a vector that N cuts, a scalar
+// epilogue per channel), inlined at each of a micro-kernel's stores (RM x CB in a GEMM, PX x NV
+// in a direct convolution), was most of the work-group function PoCL compiles for each GEMM and
+// convolution program. Out of line, that compile took 2.2-3.2x less time (GEMM 8 x 48: 2.6-2.8
+// -> 0.87-0.92 s; 8 x 32: 1.5-1.7 -> 0.62-0.69 s), whole programs 1.4-1.9x less (GEMM) and
+// 2.0-2.9x (direct convolutions), and a first use of DAv2S-4 at 544x960 without a table took
+// 56.6-58.2 s against 73.5-74.3 s (with the QKV packing's zero padding out of line too,
+// kernels/gemm.cl: 58.6-63.5 s against 87.8-88.2 s in slower minutes), the kernels as fast (Zen
+// 5, bench/RESULTS.md, twenty-eighth session). A call only where the host asks for it
+// (-DWAFT_OUT_OF_LINE: PoCL's CPU devices, host/program_cache.cpp device_build_options) and the
+// compiler is Clang-based; elsewhere inline as before, so that no GPU program gains a call
+// (some older GPU back-ends reject calls; the CPU-style kernels are in every program of their
+// family). static either way: a program that never calls it has no copy of it.
+#if defined(__clang__) && defined(WAFT_OUT_OF_LINE)
+#define WAFT_NOINLINE static __attribute__((noinline))
+#else
+#define WAFT_NOINLINE static WAFT_INLINE
 #endif
 
 // prefetch_bytes(p, n): asks for the cache lines of the n bytes from p ahead of their use, where
